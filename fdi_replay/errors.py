@@ -1,0 +1,60 @@
+"""The tool's error types: one base class, turned into one line by the CLI."""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "FdiReplayError",
+    "InterruptedRunError",
+    "LogFormatError",
+    "LogReadError",
+    "ModelError",
+    "SignalError",
+    "TopicError",
+    "UsageError",
+]
+
+
+class FdiReplayError(Exception):
+    """Base of every error the tool raises on purpose.
+
+    The message is one line that says what is wrong, where (file, topic, joint)
+    and, where possible, what the user can do. The CLI prints it as
+    ``fdi-replay: error: <message>`` and exits with :attr:`exit_code`.
+    """
+
+    exit_code: int = 2
+
+
+class UsageError(FdiReplayError):
+    """A command-line option or setting is out of range or inconsistent."""
+
+
+class ConfigError(FdiReplayError):
+    """A TOML config or robot file is malformed (names file, line and key)."""
+
+
+class LogReadError(FdiReplayError):
+    """A log cannot be opened or read (missing, empty, truncated, corrupt)."""
+
+
+class LogFormatError(LogReadError):
+    """The file or folder is not a log format the tool recognises."""
+
+
+class TopicError(FdiReplayError):
+    """Requested topics or fields are missing or ambiguous in the log."""
+
+
+class SignalError(FdiReplayError):
+    """Signals are unusable: too few samples, joints missing, bad values."""
+
+
+class ModelError(FdiReplayError):
+    """The robot model is inconsistent with the log or with itself."""
+
+
+class InterruptedRunError(FdiReplayError):
+    """The user interrupted the run (Ctrl-C)."""
+
+    exit_code = 130
