@@ -1,0 +1,149 @@
+"""Result records shared by the observers, detection, report and regression.
+
+* :class:`ResidualResult` — what a residual generator returns (observers).
+* :class:`Event` — one threshold event on one joint (detection).
+* :class:`TrueFault` — one fault of a log's ground truth (``<stem>.truth.json``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.errors import ConfigError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "FAULT_KINDS",
+    "SCHEMES",
+    "Event",
+    "FaultKind",
+    "ResidualResult",
+    "Scheme",
+    "TrueFault",
+    "Truth",
+    "load_truth",
+]
+
+Scheme = Literal["nominal", "adaptive", "adapt-detect"]
+SCHEMES: tuple[Scheme, ...] = ("nominal", "adaptive", "adapt-detect")
+
+#: fault kinds: bias u_f = b; partial loss u_f = c·u (0 < c < 1); total failure
+#: u_f = u; saturation (applied torque clipped); unknown (classification only).
+FaultKind = Literal["bias", "partial", "total", "saturation", "unknown"]
+FAULT_KINDS: tuple[FaultKind, ...] = ("bias", "partial", "total", "saturation", "unknown")
+
+
+@dataclass
+class ResidualResult:
+    """Output of one residual generator over a log.
+
+    ``t_s``: (N,) seconds from the first sample; ``r``: (N, n) residuals [N·m];
+    ``theta``: parameter estimates over time by name, each (N,). Names are
+    ``"<param>"`` for the shared vector of the adaptive scheme and
+    ``"<joint>.<param>"`` for the per-joint copies of adapt-and-detect
+    (e.g. ``"joint1.a4"``); ``theta0`` holds the initial values θ̂(0).
+    """
+
+    scheme: Scheme
+    t_s: NDArray[np.float64]
+    r: NDArray[np.float64]
+    joint_names: tuple[str, ...]
+    theta: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    theta0: dict[str, float] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """Columns ``t_s``, ``r_<joint>`` and ``theta_<name>`` (dots become underscores)."""
+        import pandas as pd
+
+        cols: dict[str, NDArray[np.float64]] = {"t_s": self.t_s}
+        for j, name in enumerate(self.joint_names):
+            cols[f"r_{name}"] = self.r[:, j]
+        for name, values in self.theta.items():
+            cols[f"theta_{name.replace('.', '_')}"] = values
+        return pd.DataFrame(cols)
+
+
+@dataclass(frozen=True)
+class Event:
+    """One threshold event: residual of ``joint`` beyond its threshold.
+
+    Times are seconds from the log start (``*_s``) and absolute nanoseconds
+    (``*_ns``). ``level`` is ``"warning"`` or ``"fault"`` (the highest reached).
+    ``kind`` is the classified fault type; ``fit`` holds the classification's
+    estimates and quality (e.g. ``{"b": 0.05, "r2": 0.98}`` or ``{"c": 0.5, ...}``).
+    """
+
+    joint: str
+    start_s: float
+    end_s: float
+    start_ns: int
+    end_ns: int
+    peak: float
+    mean: float
+    sign: int
+    level: str
+    kind: FaultKind = "unknown"
+    fit: dict[str, float] = field(default_factory=dict)
+    scheme: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (the ``events.json`` entry)."""
+        d = asdict(self)
+        d["type"] = d.pop("kind")
+        return d
+
+
+@dataclass(frozen=True)
+class TrueFault:
+    """One fault of the ground truth: on ``joint`` of ``kind`` over [start_s, end_s]."""
+
+    joint: str
+    kind: FaultKind
+    start_s: float
+    end_s: float
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """A log's ground truth as written by the simulator (``<stem>.truth.json``)."""
+
+    faults: tuple[TrueFault, ...]
+    raw: dict[str, Any]
+
+    @property
+    def scenario(self) -> str:
+        """Scenario name."""
+        return str(self.raw.get("scenario", {}).get("name", ""))
+
+
+def load_truth(path: str | Path) -> Truth:
+    """Read ``<stem>.truth.json``; plain JSON only (never evaluated)."""
+    path = Path(path)
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+        faults = tuple(
+            TrueFault(
+                joint=str(f["joint"]),
+                kind=f["kind"],
+                start_s=float(f["start_s"]),
+                end_s=float(f["end_s"]),
+                params={k: float(v) for k, v in dict(f.get("params", {})).items()},
+            )
+            for f in raw["faults"]
+        )
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{path}: not a valid truth file: {err}") from err
+    for f in faults:
+        if f.kind not in FAULT_KINDS:
+            raise ConfigError(f"{path}: unknown fault kind {f.kind!r} for joint {f.joint}")
+    return Truth(faults=faults, raw=raw)
