@@ -26,6 +26,16 @@ class QualityFinding:
     end_s: float | None = None
     count: int = 1
 
+    def as_dict(self) -> dict[str, object]:
+        """Plain dict for JSON reports."""
+        return {
+            "kind": self.kind,
+            "message": self.message,
+            "start_s": self.start_s,
+            "end_s": self.end_s,
+            "count": self.count,
+        }
+
 
 @dataclass
 class Signals:

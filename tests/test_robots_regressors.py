@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdi_replay.robots import PlanarTwoR, RobotModel, nonzero_columns, pendubot
+from fdi_replay.robots import PlanarTwoR, RobotModel, load_robot, nonzero_columns, pendubot
 
 
 def _random_states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -17,9 +17,13 @@ GEARED = PlanarTwoR.from_physical(
     m1=0.6, m2=0.6, l1=0.3, d1=0.3, d2=0.2, I1=0.054, I2=0.025, inertia_about="joint",
     fv=(0.001, 0.001), fc=(0.09, 0.08), rotor_inertia=(6.3e-5, 6.3e-5), gear_ratio=(6.0, 6.0),
 )  # fmt: skip
+#: rotor turning against its joint (negative gear ratio): a6 < 0
+DFKI = load_robot("dfki_pendubot")
+MODELS = [pendubot(), GEARED, DFKI]
+IDS = ["pendubot", "geared", "dfki"]
 
 
-@pytest.mark.parametrize("model", [pendubot(), GEARED], ids=["pendubot", "geared"])
+@pytest.mark.parametrize("model", MODELS, ids=IDS)
 def test_regressors_reproduce_momentum_and_alpha(model: PlanarTwoR) -> None:
     q, qd = _random_states(500, 3)
     p = np.einsum("nij,j->ni", model.Y_p(q, qd), model.theta_p())
@@ -28,7 +32,7 @@ def test_regressors_reproduce_momentum_and_alpha(model: PlanarTwoR) -> None:
     np.testing.assert_allclose(a, model.alpha(q, qd), rtol=0, atol=1e-14)
 
 
-@pytest.mark.parametrize("model", [pendubot(), GEARED], ids=["pendubot", "geared"])
+@pytest.mark.parametrize("model", MODELS, ids=IDS)
 def test_alpha_matches_its_definition_from_the_inertia_matrix(model: PlanarTwoR) -> None:
     """α_i = −½ q̇ᵀ ∂M/∂q_i q̇ + g_i + F_vi q̇_i + F_ci sign q̇_i, ∂M/∂q_i numerically."""
     q, qd = _random_states(200, 5)
@@ -64,7 +68,7 @@ def test_pendubot_coefficients_match_the_paper() -> None:
     assert isinstance(m, RobotModel)
 
 
-@pytest.mark.parametrize("model", [pendubot(), GEARED], ids=["pendubot", "geared"])
+@pytest.mark.parametrize("model", MODELS, ids=IDS)
 def test_row_columns_are_the_nonzero_columns(model: PlanarTwoR) -> None:
     for i in range(2):
         assert model.row_columns(i) == nonzero_columns(model, i)

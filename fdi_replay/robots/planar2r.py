@@ -12,7 +12,9 @@ joint ``i`` and ``I_i`` the inertia about that centre of mass::
 
 ``a6`` is zero in the paper's form. Rotor inertia of a motor carried on link 1
 (joint 2's motor, rotor inertia ``Ir`` about its axis, gear ratio ``gr``) adds
-``Ir`` to ``M11``, ``gr·Ir`` to ``M12`` and ``gr²·Ir`` to ``M22``: folding those
+``Ir`` to ``M11``, ``gr·Ir`` to ``M12`` and ``gr²·Ir`` to ``M22`` (its kinetic energy
+is ½ Ir (q̇1 + gr q̇2)²; a negative ``gr`` means the rotor turns against its joint,
+as in models that write ``M12 = … − gr·Ir``). Folding those
 into ``a1``/``a3`` leaves a constant off-diagonal remainder ``a6 = gr Ir (1 − gr)``,
 which the model and its regressors carry as an extra θ_p column whenever it is
 non-zero, so ``p = Y_p θ_p`` still holds exactly.
@@ -223,7 +225,8 @@ class PlanarTwoR:
         ``inertia_about`` is ``"com"`` (I_i about link i's centre of mass, the
         paper's convention) or ``"joint"`` (about joint i's axis). Rotor ``k``
         (inertia about its own axis, before the gear) adds ``gr_k² Ir_k`` on its
-        joint; rotor 2 rides on link 1 and also couples as in the module docstring.
+        joint; rotor 2 rides on link 1 and also couples as in the module docstring
+        (gear ratios are signed: negative when the rotor turns against its joint).
         """
         if inertia_about == "joint":
             I1, I2 = I1 - m1 * d1**2, I2 - m2 * d2**2

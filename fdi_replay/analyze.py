@@ -1,0 +1,376 @@
+"""The default command: ``fdi-replay LOG [--report] [options]``.
+
+Thin: options → :class:`fdi_replay.config.Settings` (a ``--config`` file first,
+the command line winning) → :func:`fdi_replay.pipeline.analyze_log` → a short
+summary on stdout, and the report files when asked. Exit codes: 0 done, 2 bad
+input or options, 3 a fault was detected and ``--fail-on-fault`` was given,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import textwrap
+from pathlib import Path
+from typing import Any
+
+from fdi_replay.config import (
+    Settings,
+    load_config,
+    parse_floats,
+    parse_joint_map,
+    parse_schemes,
+    parse_window,
+    settings_from,
+)
+from fdi_replay.errors import UsageError
+
+__all__ = ["EXIT_FAULT", "add_arguments", "run", "settings_from_args", "summary_lines"]
+
+#: exit code for ``--fail-on-fault`` when a fault was detected
+EXIT_FAULT = 3
+
+_S = argparse.SUPPRESS
+
+#: fault events listed per scheme in the stdout summary
+MAX_LISTED = 10
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``fdi-replay LOG``; every default is stated in its help."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.description = textwrap.fill(
+        "Replay a robot log (MCAP, ROS 1 .bag, ROS 2 bag folder), estimate joint velocities "
+        "from positions, run the generalized-momentum residual generators and report "
+        "actuator fault events per joint.",
+        width=79,
+    )
+    d = _stage_defaults()
+    parser.epilog = (
+        "exit codes: 0 done, 2 bad input or options, 3 fault detected with --fail-on-fault, "
+        "130 interrupted.\nA file <log stem>.truth.json beside the log is used as ground "
+        "truth automatically (metrics in the report)."
+    )
+    parser.add_argument("log", metavar="LOG", help="the log file or ROS 2 bag folder (read only)")
+
+    out = parser.add_argument_group("output")
+    out.add_argument(
+        "--report",
+        action="store_true",
+        default=_S,
+        help="write the HTML report <out>/<log stem>.html, same as --format html (default: off)",
+    )
+    out.add_argument(
+        "--format",
+        dest="formats",
+        metavar="LIST",
+        default=_S,
+        help="report formats, comma separated: html, png (one file per figure), json "
+        "(<log stem>.events.json); e.g. --format html,png,json (default: none, summary only)",
+    )
+    out.add_argument(
+        "--out",
+        metavar="DIR",
+        default=_S,
+        help="folder for the report files (default: reports/)",
+    )
+    out.add_argument(
+        "--export",
+        metavar="FILE",
+        default=_S,
+        help="write the time series (q, q̇, u, r, thresholds, θ̂) to FILE: .csv, .parquet "
+        "or .mcap (default: no export)",
+    )
+    out.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=_S,
+        help="no progress bar and no summary on stdout (default: off)",
+    )
+    out.add_argument(
+        "--fail-on-fault",
+        action="store_true",
+        default=_S,
+        help=f"exit with code {EXIT_FAULT} when a fault is detected, for CI (default: off)",
+    )
+
+    ana = parser.add_argument_group("analysis")
+    ana.add_argument(
+        "--scheme",
+        metavar="NAME",
+        default=_S,
+        help="residual generator: nominal (4), adaptive (7)(9)(12), adapt-detect (14)-(15), "
+        "or all; comma lists allowed (default: adapt-detect)",
+    )
+    ana.add_argument(
+        "--robot",
+        metavar="pendubot|FILE.toml",
+        default=_S,
+        help="robot model: a built-in name or a robot TOML file (default: pendubot)",
+    )
+    ana.add_argument(
+        "--K",
+        metavar="K",
+        default=_S,
+        help="residual gain K_i [1/s], one value or one per joint, comma separated; "
+        f"time constant 1/K (default: {d['K']})",
+    )
+    ana.add_argument(
+        "--gamma",
+        metavar="Γ",
+        default=_S,
+        help="adaptation gain Γ (both Γ_α and Γ_p) of the adaptive schemes "
+        f"(default: {d['gamma']})",
+    )
+    ana.add_argument(
+        "--theta0-scale",
+        dest="theta0_scale",
+        metavar="F",
+        default=_S,
+        help="initial estimates θ̂(0) as a fraction of the model's values (adaptive schemes; "
+        f"default: {d['init_fraction']}; the paper uses 0.9)",
+    )
+    ana.add_argument(
+        "--threshold",
+        metavar="H",
+        default=_S,
+        help="fault threshold [N·m], one value or one per joint; the warning level is "
+        f"{d['warning_fraction']} of it (default: {d['threshold']}, threshold mode "
+        f"{d['mode']}: see [detect] in the config)",
+    )
+    ana.add_argument(
+        "--calibrate",
+        metavar="A:B",
+        default=_S,
+        help="calibrate thresholds on the fault-free window A..B seconds, e.g. 0:2 "
+        "(default: no calibration)",
+    )
+    ana.add_argument(
+        "--truth",
+        metavar="FILE",
+        default=_S,
+        help="ground-truth JSON (default: <log stem>.truth.json beside the log, if present)",
+    )
+    ana.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML file with any of these settings; command-line options win (default: none)",
+    )
+
+    sig = parser.add_argument_group("reading the log")
+    sig.add_argument(
+        "--position-topic",
+        dest="position_topic",
+        metavar="TOPIC",
+        default=_S,
+        help="topic with joint positions (default: found automatically, e.g. /joint_states)",
+    )
+    sig.add_argument(
+        "--command-topic",
+        dest="command_topic",
+        metavar="TOPIC",
+        default=_S,
+        help="topic with commanded torques (default: found automatically)",
+    )
+    sig.add_argument(
+        "--joints",
+        metavar="LIST",
+        default=_S,
+        help="the log's joint names for the model's joints, in model order, comma separated "
+        "(default: the log uses the model's joint names)",
+    )
+    sig.add_argument(
+        "--joint-map",
+        dest="joint_map",
+        metavar="MODEL=LOG,...",
+        default=_S,
+        help="which log joint is which model joint, e.g. joint1=shoulder (default: same names)",
+    )
+    sig.add_argument(
+        "--time",
+        choices=("header", "log"),
+        default=_S,
+        help="time stamps from the message header or the recorder's log time (default: header)",
+    )
+    sig.add_argument(
+        "--start", metavar="S", default=_S, help="analyse from S seconds (default: log start)"
+    )
+    sig.add_argument(
+        "--end", metavar="S", default=_S, help="analyse up to S seconds (default: log end)"
+    )
+    sig.add_argument(
+        "--rate",
+        metavar="HZ",
+        default=_S,
+        help="resample onto a uniform grid at HZ (default: the log's position rate)",
+    )
+    sig.add_argument(
+        "--velocity",
+        choices=("backward", "central", "savgol", "lowpass"),
+        default=_S,
+        help="numerical differentiation of positions (default: backward, as in the paper)",
+    )
+    sig.add_argument(
+        "--strict",
+        action="store_true",
+        default=_S,
+        help="refuse damaged logs instead of analysing what was recovered (default: off)",
+    )
+
+
+def _float(option: str, value: str) -> float:
+    try:
+        return float(value)
+    except ValueError:
+        raise UsageError(f"{option}: expected a number, got {value!r}") from None
+
+
+def _formats(value: str) -> tuple[str, ...]:
+    from fdi_replay.report import parse_formats
+
+    return parse_formats(value)
+
+
+def _stage_defaults() -> dict[str, Any]:
+    """The stages' own defaults, for the help text (stays right when they change)."""
+    d: dict[str, Any] = {
+        "K": 50.0,
+        "gamma": 0.01,
+        "init_fraction": 0.9,
+        "threshold": 0.025,
+        "warning_fraction": 0.5,
+        "mode": "adaptive",
+    }
+    try:
+        from fdi_replay.detect import DEFAULTS
+        from fdi_replay.observers import ObserverSettings
+    except ImportError:  # pragma: no cover - a stage being rebuilt
+        return d
+    obs = ObserverSettings()
+    d.update(
+        K=obs.K,
+        gamma=obs.gamma_alpha,
+        init_fraction=obs.init_fraction,
+        threshold=DEFAULTS.threshold,
+        warning_fraction=DEFAULTS.warning_fraction,
+        mode=DEFAULTS.mode,
+    )
+    return d
+
+
+#: options whose text value needs converting (the rest are taken as given)
+_CONVERTERS: dict[str, Any] = {
+    "K": lambda v: parse_floats("--K", v),
+    "gamma": lambda v: parse_floats("--gamma", v),
+    "threshold": lambda v: parse_floats("--threshold", v),
+    "theta0_scale": lambda v: _float("--theta0-scale", v),
+    "calibrate": lambda v: parse_window("--calibrate", v),
+    "scheme": parse_schemes,
+    "joint_map": parse_joint_map,
+    "joints": lambda v: tuple(x.strip() for x in v.split(",") if x.strip()),
+    "start": lambda v: _float("--start", v),
+    "end": lambda v: _float("--end", v),
+    "rate": lambda v: _float("--rate", v),
+    "formats": _formats,
+}
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """Settings from ``--config`` (if any) and the options given explicitly."""
+    given: dict[str, Any] = {}
+    for key, value in vars(args).items():
+        if key in ("log", "config"):
+            continue
+        conv = _CONVERTERS.get(key)
+        given[key] = conv(value) if conv is not None else value
+    config = load_config(args.config) if getattr(args, "config", None) else {}
+    return settings_from(config, given)
+
+
+def summary_lines(result: Any) -> list[str]:
+    """The short stdout summary: one header line, one line per event, a verdict."""
+    s = result.signals
+    dur = float(s.t_s[-1]) if s.n_samples else 0.0
+    lines = [
+        f"{result.log_path.name}: {s.n_samples} samples, {dur:.3f} s, "
+        f"joints {', '.join(s.joint_names)}; schemes {', '.join(o.scheme for o in result.outcomes)}"
+    ]
+    from fdi_replay.report.html import INFO_KINDS
+
+    problems = [f for f in s.quality if f.kind not in INFO_KINDS]
+    if problems:
+        lines.append(f"  data quality: {len(problems)} finding(s), first: {problems[0].message}")
+    for o in result.outcomes:
+        faults = o.fault_events
+        warnings = len(o.detection.events) - len(faults)
+        lines.append(f"  {o.scheme}: {len(faults)} fault event(s), {warnings} warning(s)")
+        for e in faults[:MAX_LISTED]:
+            lines.append(
+                f"    {e.joint}: {e.start_s:.3f}–{e.end_s:.3f} s, peak {e.peak:+.4f} N·m, "
+                f"type {e.kind}"
+            )
+        if len(faults) > MAX_LISTED:
+            lines.append(f"    ... and {len(faults) - MAX_LISTED} more (see the report)")
+        brief = _metrics_brief(o.metrics or {})
+        if brief:
+            lines.append(f"    vs truth: {brief}")
+    n_fault = sum(len(o.fault_events) for o in result.outcomes)
+    lines.append("FAULT DETECTED" if n_fault else "no fault detected")
+    return lines
+
+
+def _metrics_brief(m: dict[str, Any]) -> str:
+    summary = m.get("summary", m)
+    if not isinstance(summary, dict):
+        return ""
+    parts = []
+    for key, label in (
+        ("detected", "detected"),
+        ("faults", "of"),
+        ("isolated", "isolated"),
+        ("type_correct", "type right"),
+        ("max_confirm_delay_s", "max delay [s]"),
+        ("false_alarms", "false alarms"),
+    ):
+        v = summary.get(key)
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            parts.append(f"{label} {v:.3f}" if isinstance(v, float) else f"{label} {v}")
+    return ", ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the analysis of one log; return the exit code."""
+    settings = settings_from_args(args)
+    log = Path(args.log)
+    from fdi_replay.pipeline import analyze_log
+
+    result = analyze_log(log, settings)
+    formats = list(settings.formats)
+    if settings.report and "html" not in formats:
+        formats.insert(0, "html")
+    written: list[Path] = []
+    if formats:
+        from fdi_replay.report import write_reports
+
+        command = f"fdi-replay {shlex.quote(str(log))} --config SETTINGS.toml"
+        written = write_reports(
+            result.report_input(),
+            Path(settings.out),
+            formats,
+            settings_toml=result.settings_toml(),
+            command=command,
+        )
+    if settings.export:
+        from fdi_replay.report import export_timeseries
+
+        written.append(export_timeseries(result.report_input(), settings.export))
+    if not settings.quiet:
+        for line in summary_lines(result):
+            print(line)
+        for p in written:
+            print(f"wrote {p}")
+    if settings.fail_on_fault and result.fault_detected:
+        return EXIT_FAULT
+    return 0

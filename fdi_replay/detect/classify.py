@@ -1,0 +1,239 @@
+"""Fault type of one event from its residual and the joint's commanded torque.
+
+The residual is a first-order lag of the fault torque, (5) ṙ = −K r + K u_f, so each
+candidate fault signal is passed through the same lag before it is compared with r:
+
+* bias          u_f = b                 r ≈ b·L[1]
+* partial loss  u_f = c·u, 0 < c < 1    r ≈ c·L[u]
+* total failure u_f = u                 r ≈ L[u]
+* saturation    u_f = u − clip(u, ±s)   r ≈ L[u − clip(u, ±s)]
+
+where L is the lag 1/(1 + s/K) started from rest at the window's first sample. The
+lag's unknown state there is one more regressor, its free response r₀·e^{−K(t−t₀)},
+so the window may start after the fault did. It may also start before (an event
+opened by a pre-fault excursion): the onset t_on of u_f·H(t − t_on) is searched over
+the first 0.3 s of the window and kept (``fit["onset_s"]``) only when it fits
+significantly better than an onset at the window start. The last ``2/K + window`` seconds of
+the event are left out (there the fault has usually ended and r decays back). When
+the residual was smoothed for detection, the same linear filter is applied to r and
+to every candidate, which keeps the model exact.
+
+Fit quality: ``rms`` of the fit residual and ``r2 = 1 − Σe²/Σr²`` (uncentred — a
+constant r is explained by a constant model with r2 ≈ 1, which the centred R² would
+not show). Choice: each model is compared with the general fit b + c·u; its excess
+``(rms² − rms_general²)`` is measured in noise variances per independent sample
+(``f_bias``, ``f_cu``; the smoothing makes about one independent sample per filter
+length). The c·u family (partial, or total when 0.8 ≤ c ≤ 1.2) wins when its excess
+is the smaller and bias's is significant (> 4). When neither is significantly worse —
+the commanded torque barely varies in the window, so L[1] and L[u] are collinear, or
+noise dominates — bias is chosen by parsimony and ``fit["ambiguous"] = 1``.
+``fit["mixed"] = 1`` when both are significantly worse than b + c·u together (e.g. a
+fault seen through a model error that scales with u). Saturation is chosen when its
+fit is significantly better than the chosen one. A best r2 below 0.5 gives
+``unknown``. On a passive joint (no actuator) any fault is a total failure of the
+commanded torque.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.detect.filters import lowpass, moving_average
+from fdi_replay.results import FaultKind
+
+__all__ = ["classify"]
+
+FloatArray = NDArray[np.float64]
+
+_SMOOTH_S = 0.05  # the fit's moving average [s] (at least the detection's)
+_SIGNIFICANT = 4.0  # excess over the best fit, in noise variances per independent sample
+_MIN_R2 = 0.5
+_ONSET_S = 0.3  # onset searched over the first 0.3 s (at most a third) of the window
+_ONSET_STEPS = 31
+_MAX_FIT_S = 60.0  # a long event is classified on its first minute
+_TOTAL_BAND = (0.8, 1.2)  # c in this band reads as total failure
+_MIN_SAMPLES = 10
+
+
+def _lag(t: FloatArray, f: FloatArray, K: float) -> FloatArray:
+    """L[f]: (5) ẋ = K(f − x), x(t₀) = 0, exact for f held over each interval."""
+    # the low-pass starts at its first input: prepend a zero input at t₀ (Δt = 0)
+    y = lowpass(np.concatenate(([t[0]], t)), np.concatenate(([0.0], f)), 1.0 / K)
+    return y[1:]
+
+
+def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
+    coef = np.asarray(np.linalg.lstsq(A, y, rcond=None)[0], dtype=np.float64)
+    e = y - A @ coef
+    return coef, float(np.sqrt(np.mean(e * e)))
+
+
+def classify(
+    t_s: FloatArray,
+    r: FloatArray,
+    u: FloatArray,
+    start: int,
+    stop: int,
+    *,
+    actuated: bool,
+    K: float = 50.0,
+    window_samples: int = 1,
+    lowpass_tau_s: float = 0.0,
+    trim_s: float | None = None,
+) -> tuple[FaultKind, dict[str, float]]:
+    """Fault type and fit of the event on samples ``[start, stop)`` of one joint.
+
+    ``r`` is the joint's residual (unfiltered), ``u`` its commanded torque, ``K`` the
+    observer gain of (4). ``window_samples``/``lowpass_tau_s`` are the detection
+    filter; the fit smooths r and every candidate alike with a moving average of at
+    least ``_SMOOTH_S`` (and the low-pass), skipping the filter's start-up samples.
+    ``trim_s`` (default ``2/K`` plus the filter length) is left out at the end; an
+    event longer than a minute is classified on its first minute. Returns the kind
+    and a dict with ``b``, ``c``, ``r2``, ``rms`` (of the chosen model), ``rms_bias``,
+    ``rms_partial``, ``rms_total``, ``rms_general`` (b + c·u), ``f_bias``/``f_cu``
+    (excess of each model over the general one in units of the noise variance per
+    independent sample), ``u_variation``, ``u_corr``, ``onset_s``, ``ambiguous``,
+    ``mixed``, ``n``, and for saturation ``saturation`` (the clip level) and
+    ``rms_saturation``.
+    """
+    if not (math.isfinite(K) and K > 0):
+        K = 50.0
+    t_all = np.asarray(t_s, dtype=np.float64)
+    start = max(0, int(start))
+    stop = min(int(stop), t_all.shape[0])
+    dt = (
+        float(np.median(np.diff(t_all[start : min(stop, start + 1001)])))
+        if stop - start > 1
+        else 0.0
+    )
+    if trim_s is None:
+        trim_s = 2.0 / K + window_samples * dt
+    if stop - start > 1:
+        end_t = t_all[stop - 1] - trim_s
+        fit_stop = int(np.searchsorted(t_all[start:stop], end_t, side="right")) + start
+        if fit_stop - start >= max(_MIN_SAMPLES, (stop - start) // 2):
+            stop = fit_stop
+    if dt > 0 and t_all[stop - 1] - t_all[start] > _MAX_FIT_S:  # long events: first minute
+        stop = int(np.searchsorted(t_all, t_all[start] + _MAX_FIT_S, side="right"))
+    n = stop - start
+    if n < _MIN_SAMPLES or not dt > 0:
+        return "unknown", {"n": float(n)}
+    # smoothing for the fit: at least _SMOOTH_S, at most a quarter of the window
+    m = max(window_samples, min(round(_SMOOTH_S / dt), n // 4), 1)
+    skip = min(m - 1 + math.ceil(3.0 * lowpass_tau_s / dt), n - _MIN_SAMPLES)
+    t = t_all[start:stop]
+    uu = np.asarray(u[start:stop], dtype=np.float64)
+
+    def smooth(x: FloatArray) -> FloatArray:
+        return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
+
+    y = smooth(np.asarray(r[start:stop], dtype=np.float64))
+    free = smooth(np.exp(-K * (t - t[0])))  # free response of the lag's initial state
+    # fault onset inside the window (the event may start with a pre-fault excursion):
+    # u_f = (b + c·u)·H(t − t_on), t_on on a grid over the first part of the window,
+    # chosen by the general fit; t_on = t₀ when the fault began before the window
+    ones = np.ones(n)
+    k_max = min(n // 3, round(_ONSET_S / dt))
+    n_eff = max(1.0, (n - skip) / m)  # roughly independent samples after smoothing
+    rms_at: dict[int, float] = {}
+    for k in np.unique(np.linspace(0, k_max, _ONSET_STEPS).astype(int)) if k_max > 0 else [0]:
+        H = (np.arange(n) >= k).astype(np.float64)
+        A = np.column_stack([smooth(_lag(t, H, K)), smooth(_lag(t, H * uu, K)), free])
+        rms_at[int(k)] = _lstsq(A, y)[1]
+    best_k = min(rms_at, key=lambda k: rms_at[k])
+    # a later onset only when it explains r significantly better than "from the start"
+    gain = (rms_at[0] ** 2 - rms_at[best_k] ** 2) / max(rms_at[best_k] ** 2 / n_eff, 1e-30)
+    if gain < _SIGNIFICANT:
+        best_k = 0
+    H_on = (np.arange(n) >= best_k).astype(np.float64)
+    L1 = smooth(_lag(t, ones * H_on, K))
+    Lu = smooth(_lag(t, uu * H_on, K))
+    energy = float(np.sqrt(np.mean(y * y)))
+
+    (b, _), rms_b = _lstsq(np.column_stack([L1, free]), y)
+    (c, _), rms_p = _lstsq(np.column_stack([Lu, free]), y)
+    _, rms_t = _lstsq(free[:, None], y - Lu)
+    _, rms_g = _lstsq(np.column_stack([L1, Lu, free]), y)
+    # how much u varies: correlation of L[1] and L[u] after removing the free response
+    res1 = L1 - free * float(free @ L1) / float(free @ free)
+    resu = Lu - free * float(free @ Lu) / float(free @ free)
+    denom = float(np.linalg.norm(res1) * np.linalg.norm(resu))
+    corr = abs(float(res1 @ resu) / denom) if denom > 0 else 1.0
+    u_rms = float(np.sqrt(np.mean(uu * uu)))
+    u_var = float(np.std(uu) / u_rms) if u_rms > 0 else 0.0
+    noise = max(rms_g**2, 1e-12 * max(energy**2, 1e-30)) / n_eff
+
+    def excess(rms: float) -> float:
+        """(rms² − rms_general²) per noise variance of one independent sample."""
+        return max(0.0, rms**2 - rms_g**2) / noise
+
+    def r2(rms: float) -> float:
+        return 1.0 - (rms / energy) ** 2 if energy > 0 else 0.0
+
+    # c·u family: total when c ≈ 1 (its fixed-c fit then is the relevant one)
+    if _TOTAL_BAND[0] <= c <= _TOTAL_BAND[1]:
+        cu_kind: FaultKind = "total"
+        rms_cu = min(rms_p, rms_t)
+    elif 0.0 < c < _TOTAL_BAND[0]:
+        cu_kind = "partial"
+        rms_cu = rms_p
+    else:
+        cu_kind = "unknown"
+        rms_cu = rms_p
+    f_b, f_cu = excess(rms_b), excess(rms_cu)
+    fit: dict[str, float] = {
+        "b": float(b),
+        "c": float(c),
+        "rms_bias": rms_b,
+        "rms_partial": rms_p,
+        "rms_total": rms_t,
+        "rms_general": rms_g,
+        "f_bias": f_b,
+        "f_cu": f_cu,
+        "u_variation": u_var,
+        "u_corr": corr,
+        "onset_s": float(t[best_k]),
+        "ambiguous": 0.0,
+        "n": float(n),
+    }
+
+    if not actuated:
+        # passive joint: the commanded torque is never delivered, u_f = u
+        fit.update(rms=rms_t, r2=r2(rms_t))
+        return "total", fit
+
+    kind: FaultKind
+    if cu_kind == "unknown" or (f_b < _SIGNIFICANT and f_cu < _SIGNIFICANT) or f_b <= f_cu:
+        # neither b nor c·u is significantly worse than the other (u nearly constant in
+        # the window, or noise dominating): a constant by parsimony, flagged ambiguous
+        kind, rms = "bias", rms_b
+        fit["ambiguous"] = float(cu_kind != "unknown" and f_cu < _SIGNIFICANT)
+    else:
+        kind, rms = cu_kind, rms_cu
+    fit["mixed"] = float(min(f_b, f_cu) > _SIGNIFICANT)
+
+    # saturation: u_f = u − clip(u, ±s), s searched over the |u| levels in the window
+    au = np.abs(uu)
+    best_sat: tuple[float, float] | None = None
+    for qnt in np.linspace(0.05, 0.95, 19):
+        s = float(np.quantile(au, qnt))
+        if s <= 0:
+            continue
+        Ls = smooth(_lag(t, (uu - np.clip(uu, -s, s)) * H_on, K))
+        _, rms_s = _lstsq(free[:, None], y - Ls)
+        if best_sat is None or rms_s < best_sat[1]:
+            best_sat = (s, rms_s)
+    if best_sat is not None:
+        gain = (rms**2 - best_sat[1] ** 2) / max(min(rms_g, best_sat[1]) ** 2 / n_eff, 1e-30)
+        if gain > _SIGNIFICANT:
+            fit["saturation"] = best_sat[0]
+            fit["rms_saturation"] = best_sat[1]
+            kind, rms = "saturation", best_sat[1]
+
+    fit.update(rms=rms, r2=r2(rms))
+    if fit["r2"] < _MIN_R2:
+        kind = "unknown"
+    return kind, fit

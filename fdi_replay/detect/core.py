@@ -1,0 +1,284 @@
+"""``detect``: residuals → filtered residuals, thresholds and classified events."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.detect.classify import classify
+from fdi_replay.detect.events import intervals
+from fdi_replay.detect.filters import filter_signal, window_samples
+from fdi_replay.detect.settings import DEFAULTS, DetectSettings
+from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_thresholds
+from fdi_replay.errors import SignalError, UsageError
+from fdi_replay.results import Event, ResidualResult
+
+__all__ = ["Detection", "detect", "envelope", "observer_gains"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Detection:
+    """What :func:`detect` found on one residual result.
+
+    ``r_filtered``, ``threshold_warning``, ``threshold_fault``: (N, n), always
+    time-varying arrays (constant columns for fixed thresholds); ``blanked``: (N,)
+    True where no event may start (start-up blanking, outside segments).
+    ``settings``: the effective settings (JSON-ready), with per-joint threshold
+    records under ``"thresholds"`` and the filter lag under ``"filter"``.
+    """
+
+    events: list[Event]
+    r_filtered: FloatArray
+    threshold_warning: FloatArray
+    threshold_fault: FloatArray
+    settings: dict[str, Any]
+    joint_names: tuple[str, ...] = ()
+    scheme: str = ""
+    blanked: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def events_of(self, joint: str) -> list[Event]:
+        """Events of one joint, by name."""
+        return [e for e in self.events if e.joint == joint]
+
+
+def observer_gains(result: ResidualResult) -> list[float]:
+    """The observer gain K_i of each joint from ``result.settings["K"]`` (50 if absent)."""
+    n = len(result.joint_names)
+    raw = result.settings.get("K", 50.0)
+    try:
+        if isinstance(raw, Mapping):
+            ks = [float(raw.get(j, 50.0)) for j in result.joint_names]
+        elif np.ndim(raw) == 0:
+            ks = [float(raw)] * n
+        else:
+            ks = [float(x) for x in np.asarray(raw, dtype=np.float64).ravel()]
+    except (TypeError, ValueError):
+        ks = [50.0] * n
+    if len(ks) != n:
+        ks = [ks[0] if ks else 50.0] * n
+    return [k if math.isfinite(k) and k > 0 else 50.0 for k in ks]
+
+
+def _actuated(
+    result: ResidualResult, actuated: Sequence[bool] | Mapping[str, bool] | None
+) -> list[bool]:
+    joints = result.joint_names
+    src: Any = actuated if actuated is not None else result.settings.get("actuated")
+    if src is None:
+        return [True] * len(joints)
+    if isinstance(src, Mapping):
+        return [bool(src.get(j, True)) for j in joints]
+    vals = [bool(x) for x in src]
+    if len(vals) != len(joints):
+        raise UsageError(
+            f"detection: {len(vals)} actuated flags given for {len(joints)} joints "
+            f"({', '.join(joints)})"
+        )
+    return vals
+
+
+def _segments(segments: Sequence[tuple[int, int]] | None, N: int) -> list[tuple[int, int]]:
+    if not segments:
+        return [(0, N)]
+    out = []
+    for seg in segments:
+        a, b = int(seg[0]), int(seg[1])
+        if not (0 <= a <= b <= N):
+            raise SignalError(f"detection: segment ({a}, {b}) is outside the {N} samples")
+        out.append((a, b))
+    return out
+
+
+def _check(result: ResidualResult, u: FloatArray, t_ns: NDArray[np.int64]) -> None:
+    N, n = result.r.shape if result.r.ndim == 2 else (result.r.shape[0], -1)
+    if result.r.ndim != 2 or n != len(result.joint_names):
+        raise SignalError(
+            f"detection: residuals have shape {result.r.shape}, expected (N, "
+            f"{len(result.joint_names)}) for joints {', '.join(result.joint_names)}"
+        )
+    if u.shape != (N, n):
+        raise SignalError(f"detection: commanded torques have shape {u.shape}, expected {(N, n)}")
+    if t_ns.shape != (N,) or result.t_s.shape != (N,):
+        raise SignalError(
+            f"detection: {t_ns.shape[0]} time stamps and {result.t_s.shape[0]} residual "
+            f"times for {N} residual samples"
+        )
+
+
+def _check_finite(
+    t_s: FloatArray,
+    r: FloatArray,
+    u: FloatArray,
+    joints: Sequence[str],
+    segs: Sequence[tuple[int, int]],
+) -> None:
+    """Residuals and torques must be finite inside the segments (outside they may be NaN)."""
+    for a, b in segs:
+        for what, x in (("residual", r), ("commanded torque", u)):
+            bad = ~np.isfinite(x[a:b])
+            if bad.any():
+                k, j = np.argwhere(bad)[0]
+                raise SignalError(
+                    f"detection: {what} of joint {joints[j]} is NaN or inf at "
+                    f"t = {t_s[a + k]:.6f} s; check the log's positions and torques there"
+                )
+
+
+def _filter_info(t_s: FloatArray, s: DetectSettings) -> dict[str, Any]:
+    m = window_samples(t_s, s.window_s)
+    dt = float(np.median(np.diff(t_s))) if t_s.shape[0] > 1 else 0.0
+    return {
+        "window_samples": m,
+        "window_s": m * dt if s.window_s > 0 else 0.0,
+        "lowpass_tau_s": s.lowpass_tau_s,
+        # group delay of the causal moving average, (m − 1)/2 samples, plus τ of the low-pass
+        "lag_s": 0.5 * (m - 1) * dt + s.lowpass_tau_s,
+    }
+
+
+def envelope(
+    result: ResidualResult,
+    settings: DetectSettings = DEFAULTS,
+    *,
+    window: tuple[float, float] | None = None,
+    segments: Sequence[tuple[int, int]] | None = None,
+) -> dict[str, float]:
+    """Fault-free envelope max |r̄| per joint of a (separate, fault-free) log.
+
+    Pass the result as ``DetectSettings(envelope=...)`` to calibrate another log's
+    thresholds. ``window`` limits it to part of the log; the blanking is excluded.
+    """
+    t_s = np.asarray(result.t_s, dtype=np.float64)
+    segs = _segments(segments, t_s.shape[0])
+    rf = filter_signal(
+        t_s,
+        np.asarray(result.r, dtype=np.float64),
+        window_s=settings.window_s,
+        lowpass_tau_s=settings.lowpass_tau_s,
+        segments=segs,
+    )
+    blanked = blank_mask(t_s, segs, settings.blank_s)
+    return envelope_of(t_s, rf, result.joint_names, window, blanked)
+
+
+def detect(
+    result: ResidualResult,
+    u: FloatArray,
+    t_ns: NDArray[np.int64],
+    settings: DetectSettings = DEFAULTS,
+    *,
+    segments: Sequence[tuple[int, int]] | None = None,
+    actuated: Sequence[bool] | Mapping[str, bool] | None = None,
+) -> Detection:
+    """Threshold, isolate (per joint) and classify events in ``result``.
+
+    ``u``: (N, n) commanded torques in ``result.joint_names`` order; ``t_ns``: (N,)
+    absolute stamps. ``segments``: sample ranges run separately (filters restart and
+    blanking applies at each). ``actuated``: per joint (sequence in joint order or
+    mapping by name); default ``result.settings["actuated"]`` or all actuated.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    _check(result, u, t_ns)
+    joints = tuple(result.joint_names)
+    t_s = np.asarray(result.t_s, dtype=np.float64)
+    r = np.asarray(result.r, dtype=np.float64)
+    N = r.shape[0]
+    segs = _segments(segments, N)
+    _check_finite(t_s, r, u, joints, segs)
+    act = _actuated(result, actuated)
+    gains = observer_gains(result)
+
+    rf = filter_signal(
+        t_s, r, window_s=settings.window_s, lowpass_tau_s=settings.lowpass_tau_s, segments=segs
+    )
+    uf = filter_signal(
+        t_s, u, window_s=settings.window_s, lowpass_tau_s=settings.lowpass_tau_s, segments=segs
+    )
+    # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
+    applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
+    blanked = blank_mask(t_s, segs, settings.blank_s)
+    h_f, info = fault_thresholds(
+        t_s, rf, applied, joints, settings=settings, segments=segs, blanked=blanked
+    )
+    h_w = settings.warning_fraction * h_f
+    a = np.abs(rf)
+
+    events: list[Event] = []
+    for i, joint in enumerate(joints):
+        for s0, s1 in segs:
+            if s1 - s0 < 1:
+                continue
+            ts = t_s[s0:s1]
+            m = window_samples(ts, settings.window_s)
+            for iv in intervals(
+                ts,
+                a[s0:s1, i],
+                h_w[s0:s1, i],
+                h_f[s0:s1, i],
+                blanked[s0:s1],
+                release_fraction=settings.release_fraction,
+                min_duration_s=settings.min_duration_s,
+                merge_gap_s=settings.merge_gap_s,
+            ):
+                start, stop = s0 + iv.start, s0 + iv.stop
+                seg_r = rf[start:stop, i]
+                k_peak = int(np.argmax(np.abs(seg_r)))
+                mean = float(np.mean(seg_r))
+                peak = float(seg_r[k_peak])
+                level = "fault" if iv.fault_confirm >= 0 else "warning"
+                confirm = s0 + (iv.fault_confirm if iv.fault_confirm >= 0 else iv.confirm)
+                # classify on the segment's raw residual from the event start, with the
+                # detection filter repeated inside the fit
+                kind, fit = classify(
+                    t_s,
+                    r[:, i],
+                    u[:, i],
+                    start,
+                    stop,
+                    actuated=act[i],
+                    K=gains[i],
+                    window_samples=m,
+                    lowpass_tau_s=settings.lowpass_tau_s,
+                )
+                fit["confirm_s"] = float(t_s[confirm])
+                events.append(
+                    Event(
+                        joint=joint,
+                        start_s=float(t_s[start]),
+                        end_s=float(t_s[stop - 1]),
+                        start_ns=int(t_ns[start]),
+                        end_ns=int(t_ns[stop - 1]),
+                        peak=peak,
+                        mean=mean,
+                        sign=1 if (mean if mean != 0 else peak) >= 0 else -1,
+                        level=level,
+                        kind=kind,
+                        fit=fit,
+                        scheme=result.scheme,
+                    )
+                )
+    events.sort(key=lambda e: (e.start_s, joints.index(e.joint)))
+
+    eff = settings.to_dict()
+    eff["thresholds"] = info
+    eff["filter"] = _filter_info(t_s, settings)
+    eff["K"] = dict(zip(joints, gains, strict=True))
+    eff["actuated"] = dict(zip(joints, act, strict=True))
+    return Detection(
+        events=events,
+        r_filtered=rf,
+        threshold_warning=h_w,
+        threshold_fault=h_f,
+        settings=eff,
+        joint_names=joints,
+        scheme=result.scheme,
+        blanked=blanked,
+    )

@@ -1,0 +1,84 @@
+"""Causal residual filters (moving average, first-order low-pass), per segment."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["filter_signal", "lowpass", "moving_average", "window_samples"]
+
+FloatArray = NDArray[np.float64]
+
+
+def window_samples(t_s: FloatArray, window_s: float) -> int:
+    """Moving-average length in samples: ``max(1, round(window_s / median dt))``."""
+    if window_s <= 0 or t_s.shape[0] < 2:
+        return 1
+    dt = float(np.median(np.diff(t_s)))
+    if not dt > 0:
+        return 1
+    return max(1, round(window_s / dt))
+
+
+def moving_average(x: FloatArray, m: int) -> FloatArray:
+    """Causal mean of the last ``m`` samples along axis 0 (fewer at the start).
+
+    Over backward differences this telescopes: the mean of
+    ``(q_k − q_{k−1})/dt`` over ``m`` samples is ``(q_k − q_{k−m})/(m·dt)``.
+    """
+    if m <= 1 or x.shape[0] == 0:
+        return np.array(x, dtype=np.float64, copy=True)
+    cs = np.cumsum(x, axis=0, dtype=np.float64)
+    out = np.empty_like(cs)
+    out[:m] = cs[:m] / np.arange(1, min(m, x.shape[0]) + 1).reshape((-1,) + (1,) * (x.ndim - 1))
+    out[m:] = (cs[m:] - cs[:-m]) / m
+    return out
+
+
+def lowpass(t_s: FloatArray, x: FloatArray, tau_s: float) -> FloatArray:
+    """First-order low-pass ``τ ẏ + y = x``, exact for piecewise-constant input.
+
+    ``y_0 = x_0``; ``y_k = y_{k−1} + (1 − e^{−Δt_k/τ})(x_k − y_{k−1})``, along axis 0.
+    """
+    y = np.array(x, dtype=np.float64, copy=True)
+    if tau_s <= 0 or x.shape[0] < 2:
+        return y
+    a = 1.0 - np.exp(-np.diff(t_s) / tau_s)
+    _lowpass_loop(a, y)
+    return y
+
+
+def _lowpass_loop_py(a: FloatArray, y: FloatArray) -> None:
+    for k in range(1, y.shape[0]):
+        y[k] = y[k - 1] + a[k - 1] * (y[k] - y[k - 1])
+
+
+_lowpass_loop: Callable[[FloatArray, FloatArray], None]
+try:  # the loop is tiny; compile it where numba is available
+    from numba import njit
+
+    _lowpass_loop = njit(cache=True)(_lowpass_loop_py)
+except ImportError:  # pragma: no cover - numba is a dependency
+    _lowpass_loop = _lowpass_loop_py
+
+
+def filter_signal(
+    t_s: FloatArray,
+    x: FloatArray,
+    *,
+    window_s: float,
+    lowpass_tau_s: float,
+    segments: Sequence[tuple[int, int]],
+) -> FloatArray:
+    """Moving average then low-pass, restarted at each segment (samples outside stay)."""
+    out = np.array(x, dtype=np.float64, copy=True)
+    for start, stop in segments:
+        if stop <= start:
+            continue
+        ts = t_s[start:stop]
+        m = window_samples(ts, window_s)
+        seg = moving_average(out[start:stop], m)
+        out[start:stop] = lowpass(ts, seg, lowpass_tau_s)
+    return out

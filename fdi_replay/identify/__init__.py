@@ -1,0 +1,244 @@
+"""``fdi-replay identify HEALTHY_LOG -o my_robot.toml``: identify the robot from a healthy log.
+
+Least squares on the momentum form of the dynamics, no accelerations (the method
+is documented in :mod:`fdi_replay.identify.core`). The output is a robot file the
+other commands take (``fdi-replay LOG --robot my_robot.toml``); ``--report DIR``
+adds an HTML page with the fit and the coefficients against the prior.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from fdi_replay.errors import ModelError, UsageError
+from fdi_replay.identify.core import (
+    Identification,
+    IdentifySettings,
+    build_equations,
+    identify_arrays,
+    parameter_names,
+    smooth_velocity,
+)
+from fdi_replay.identify.robotfile import identified_model, robot_toml, write_robot_file
+from fdi_replay.robots.base import RobotModel
+from fdi_replay.signals import Signals
+
+if TYPE_CHECKING:
+    from fdi_replay.io import SignalOptions
+
+__all__ = [
+    "Identification",
+    "IdentifySettings",
+    "add_arguments",
+    "build_equations",
+    "identified_model",
+    "identify_arrays",
+    "identify_signals",
+    "load_prior",
+    "parameter_names",
+    "robot_toml",
+    "run",
+    "smooth_velocity",
+    "write_robot_file",
+]
+
+
+def load_prior(spec: str) -> RobotModel:
+    """The prior model: a built-in robot name (``pendubot``) or a robot TOML file."""
+    from fdi_replay.robots.loader import load_robot
+
+    model: RobotModel = load_robot(spec)
+    return model
+
+
+def _joint_index(model: RobotModel, signals: Signals) -> list[int]:
+    idx = []
+    for name in model.joint_names:
+        if name not in signals.joint_names:
+            msg = (
+                f"identify: joint {name!r} of robot {model.name} is not in the log"
+                f" (log joints: {', '.join(signals.joint_names)}); map the joints or pick"
+                " another --robot"
+            )
+            raise ModelError(msg)
+        idx.append(signals.joint_names.index(name))
+    return idx
+
+
+def identify_signals(
+    model: RobotModel, signals: Signals, settings: IdentifySettings | None = None
+) -> Identification:
+    """Identify from aligned :class:`Signals`, joints matched to the model by name."""
+    idx = _joint_index(model, signals)
+    s = settings or IdentifySettings()
+    qd = signals.qd[:, idx] if signals.qd is not None else None
+    result = identify_arrays(
+        model,
+        signals.t_s,
+        signals.q[:, idx],
+        signals.u[:, idx],
+        qd=qd,
+        segments=signals.segments,
+        settings=s,
+    )
+    t = signals.t_s
+    result.provenance.update(
+        {
+            "samples": int(signals.n_samples),
+            "log_duration_s": float(t[-1] - t[0]) if t.size else 0.0,
+            "rate_hz": float((t.size - 1) / (t[-1] - t[0])) if t.size > 1 else 0.0,
+            "segments": len(signals.segments),
+            "joints": list(model.joint_names),
+            "prior_model": model.name,
+            "format": str(signals.meta.get("format", "")),
+            "position_topic": str(signals.meta.get("position_topic", "")),
+            "command_topic": str(signals.meta.get("command_topic", "")),
+            "quality_findings": len(signals.quality),
+        }
+    )
+    return result
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``fdi-replay identify``."""
+    parser.add_argument("log", help="a fault-free log (MCAP, ROS 1 .bag, ROS 2 bag folder, CSV)")
+    parser.add_argument(
+        "--robot",
+        default="pendubot",
+        help="prior model: built-in robot name or robot TOML file",
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, help="robot TOML file to write (identified model)"
+    )
+    parser.add_argument("--report", metavar="DIR", help="also write an HTML/PNG report into DIR")
+    d = IdentifySettings()
+    parser.add_argument(
+        "--window", type=float, default=d.window_s, help="window length of the equations [s]"
+    )
+    parser.add_argument(
+        "--velocity",
+        choices=("fit", "backward", "given"),
+        default=d.velocity,
+        help="velocities: zero-phase local quadratic fit, backward differences, or the log's",
+    )
+    parser.add_argument(
+        "--smooth", type=float, default=d.smooth_s, help="half-width of the velocity fit [s]"
+    )
+    parser.add_argument(
+        "--max-rel-se",
+        type=float,
+        default=d.max_rel_se,
+        help="keep a coefficient only if its relative standard error is at most this",
+    )
+    parser.add_argument(
+        "--latency",
+        type=float,
+        default=d.latency_s,
+        help="delay between a logged command and the torque it produces [s]",
+    )
+    parser.add_argument(
+        "--no-bounds",
+        action="store_true",
+        help="do not hold inertias > 0 and friction ≥ 0",
+    )
+    g = parser.add_argument_group("signals")
+    g.add_argument("--position-topic", help="JointState topic with positions")
+    g.add_argument("--command-topic", help="topic (or /topic.field) with commanded torques")
+    g.add_argument(
+        "--joint-map",
+        default="",
+        metavar="MODEL=LOG,...",
+        help="which log joint is which model joint, e.g. joint1=shoulder (default: same names)",
+    )
+    g.add_argument("--time", choices=("header", "log"), default="header", help="time base")
+    g.add_argument("--start", type=float, help="use the log from this time on [s]")
+    g.add_argument("--end", type=float, help="use the log up to this time [s]")
+
+
+def _signal_options(args: argparse.Namespace, model: RobotModel) -> SignalOptions:
+    from fdi_replay.config import parse_joint_map
+    from fdi_replay.io import SignalOptions
+
+    joint_map = parse_joint_map(args.joint_map)
+    for robot in joint_map:
+        if robot not in model.joint_names:
+            known = ", ".join(model.joint_names)
+            msg = f"--joint-map: {robot!r} is not a joint of robot {model.name} ({known})"
+            raise UsageError(msg)
+    return SignalOptions(
+        position_topic=args.position_topic,
+        command_topic=args.command_topic,
+        joints=tuple(model.joint_names),
+        joint_map=joint_map,
+        time_base=args.time,
+        start_s=args.start,
+        end_s=args.end,
+    )
+
+
+def _sha256(path: Path) -> str:
+    if not path.is_file():
+        return ""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``fdi-replay identify``."""
+    settings = IdentifySettings(
+        window_s=args.window,
+        smooth_s=args.smooth,
+        velocity=args.velocity,
+        max_rel_se=args.max_rel_se,
+        bounds=not args.no_bounds,
+        latency_s=args.latency,
+    )
+    settings.check()
+    out = Path(args.output)
+    if out.is_dir():
+        raise UsageError(f"-o {out}: is a folder; give a file name such as my_robot.toml")
+    prior = load_prior(args.robot)
+    from fdi_replay.io import load_signals
+
+    signals = load_signals(args.log, _signal_options(args, prior))
+    result = identify_signals(prior, signals, settings)
+    result.provenance = {
+        "log": str(args.log),
+        "log_sha256": _sha256(Path(args.log)),
+        "prior": str(args.robot),
+        **result.provenance,
+    }
+    model = identified_model(prior, result, label=out.stem or f"{prior.name}-identified")
+    write_robot_file(out, model, result)
+    _print_summary(result, out)
+    if args.report:
+        from fdi_replay.identify.report import write_report
+
+        page = write_report(result, args.report)
+        print(f"report: {page}")
+    return 0
+
+
+def _print_summary(result: Identification, out: Path) -> None:
+    rel = result.rel_se()
+    lines = [f"identified from {result.n_windows} windows of {result.settings.window_s} s:"]
+    for k, name in enumerate(result.names):
+        if result.identified[k]:
+            lines.append(
+                f"  {name:<5} {result.theta[k]: .5g}  ± {100 * rel[k]:.2g} %"
+                f"  (prior {result.prior[k]:.5g})"
+            )
+        else:
+            lines.append(f"  {name:<5} {result.theta[k]: .5g}  {result.status[name]}")
+    for j, name in enumerate(result.joint_names):
+        lines.append(
+            f"  fit {name}: RMS {result.rms[j]:.3g} N·m (prior model {result.rms_prior[j]:.3g} N·m)"
+        )
+    lines.append(f"wrote {out}")
+    print("\n".join(lines))

@@ -1,0 +1,533 @@
+"""The ``Reader`` protocol behind every log format, and the bulk loaders built on it.
+
+A format reader only has to list its topics and yield raw message batches
+(:class:`Batch`: one topic, log times, one byte buffer with message offsets);
+decoding, the NumPy fast path for JointState, and field extraction are shared
+here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.errors import LogReadError, TopicError
+from fdi_replay.io.jointstate import (
+    FIELDS,
+    Layout,
+    decode_same_layout,
+    parse_f64array_layout,
+    parse_layout,
+)
+from fdi_replay.io.typesys import Decoder, get_field, short_msgtype
+from fdi_replay.signals import QualityFinding
+
+__all__ = [
+    "BaseReader",
+    "Batch",
+    "FieldArrays",
+    "JointStateArrays",
+    "Message",
+    "Reader",
+    "TopicInfo",
+]
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic: type (``pkg/Name``), message encoding, count and first/last log time."""
+
+    name: str
+    msgtype: str
+    encoding: str
+    count: int
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean message rate from count and time span (None if it cannot be told)."""
+        if self.start_ns is None or self.end_ns is None or self.count < 2:
+            return None
+        span = (self.end_ns - self.start_ns) * 1e-9
+        return (self.count - 1) / span if span > 0 else None
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain dict for JSON."""
+        rate = self.rate_hz
+        return {
+            "name": self.name,
+            "msgtype": self.msgtype,
+            "encoding": self.encoding,
+            "count": self.count,
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "rate_hz": None if rate is None or not math.isfinite(rate) else rate,
+        }
+
+
+@dataclass
+class Batch:
+    """Raw messages of one topic: ``buf[offsets[k] : offsets[k] + lengths[k]]`` at ``log_ns[k]``."""
+
+    topic: str
+    log_ns: NDArray[np.int64]
+    buf: NDArray[np.uint8]
+    offsets: NDArray[np.int64]
+    lengths: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Message:
+    """One raw message."""
+
+    topic: str
+    log_ns: int
+    data: bytes
+
+
+@dataclass
+class JointStateArrays:
+    """A JointState topic in bulk, sorted by log time.
+
+    ``names`` is the union of joint names in order of first appearance; value
+    arrays are (N, len(names)) with NaN where a message lacks the joint or the
+    field, and ``has_<field>`` says which entries the message really carried.
+    ``header_ns`` is 0 where the stamp was not set.
+    """
+
+    topic: str
+    log_ns: NDArray[np.int64]
+    header_ns: NDArray[np.int64]
+    names: tuple[str, ...]
+    values: dict[str, NDArray[np.float64]]
+    has: dict[str, NDArray[np.bool_]]
+    n_fast: int = 0
+    n_generic: int = 0
+    n_layouts: int = 0
+    n_malformed: int = 0
+
+    @property
+    def n(self) -> int:
+        """Number of messages."""
+        return int(self.log_ns.shape[0])
+
+
+@dataclass
+class FieldArrays:
+    """A numeric array field (e.g. ``Float64MultiArray.data``) in bulk, sorted by log time."""
+
+    topic: str
+    field_path: str
+    log_ns: NDArray[np.int64]
+    header_ns: NDArray[np.int64]
+    values: NDArray[np.float64]  # (N, k), NaN-padded where a message is shorter
+    lengths: NDArray[np.int64]
+
+
+@runtime_checkable
+class Reader(Protocol):
+    """What every format reader offers (see :class:`BaseReader`)."""
+
+    format: str
+    path: Path
+    quality: list[QualityFinding]
+
+    @property
+    def topics(self) -> Mapping[str, TopicInfo]: ...
+
+    @property
+    def start_ns(self) -> int | None: ...
+
+    @property
+    def end_ns(self) -> int | None: ...
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[Message]: ...
+
+    def decode(self, topic: str, data: bytes) -> Any: ...
+
+    def load_joint_states(
+        self, topics: Iterable[str], *, fast: bool = True
+    ) -> dict[str, JointStateArrays]: ...
+
+    def load_field(self, topic: str, field_path: str, *, fast: bool = True) -> FieldArrays: ...
+
+    def __enter__(self) -> Reader: ...
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...
+
+
+_FieldPart = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
+
+
+@dataclass
+class _Part:
+    seq: NDArray[np.int64]
+    log_ns: NDArray[np.int64]
+    header_ns: NDArray[np.int64]
+    names: tuple[str, ...]
+    values: tuple[NDArray[np.float64], ...]  # per FIELDS, (m, len(names)) or (m, 0)
+    fast: bool
+
+
+class BaseReader:
+    """Shared behaviour; subclasses set ``format``, ``_topics`` and implement ``_batches``."""
+
+    format: str = "?"
+
+    def __init__(
+        self, path: str | Path, *, msg_dir: str | Path | None = None, strict: bool = False
+    ) -> None:
+        self.path = Path(path)
+        self.strict = strict
+        self.quality: list[QualityFinding] = []
+        self._topics: dict[str, TopicInfo] = {}
+        self._msgdefs: dict[str, str] = {}
+        self.decoder = Decoder(msg_dir)
+        #: called with the fraction of the log read so far (set by callers for a progress bar)
+        self.on_progress: Callable[[float], None] | None = None
+
+    # -- protocol ---------------------------------------------------------------------------
+    @property
+    def topics(self) -> Mapping[str, TopicInfo]:
+        """Topic name -> TopicInfo."""
+        return self._topics
+
+    @property
+    def start_ns(self) -> int | None:
+        """First log time over all topics."""
+        vals = [t.start_ns for t in self._topics.values() if t.start_ns is not None and t.count]
+        return min(vals) if vals else None
+
+    @property
+    def end_ns(self) -> int | None:
+        """Last log time over all topics."""
+        vals = [t.end_ns for t in self._topics.values() if t.end_ns is not None and t.count]
+        return max(vals) if vals else None
+
+    def close(self) -> None:
+        """Release file handles."""
+
+    def __enter__(self) -> BaseReader:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+        raise NotImplementedError
+
+    def _check_topics(self, topics: Iterable[str]) -> set[str]:
+        wanted = set(topics)
+        missing = sorted(wanted - set(self._topics))
+        if missing:
+            have = ", ".join(sorted(self._topics)) or "none"
+            raise TopicError(f"{self.path}: topic {missing[0]!r} not in the log; it has: {have}")
+        return wanted
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[Message]:
+        """Raw messages of ``topics`` (all topics if None), batch by batch."""
+        wanted = self._check_topics(self._topics if topics is None else topics)
+        for b in self._batches(wanted):
+            raw = b.buf.tobytes() if b.buf.size < (1 << 16) else None
+            for k in range(b.log_ns.shape[0]):
+                off, ln = int(b.offsets[k]), int(b.lengths[k])
+                data = raw[off : off + ln] if raw is not None else b.buf[off : off + ln].tobytes()
+                yield Message(b.topic, int(b.log_ns[k]), data)
+
+    def decode(self, topic: str, data: bytes) -> Any:
+        """Decode one raw message of ``topic`` with the generic decoder."""
+        info = self._topics[topic]
+        return self.decoder.decode(info.encoding, info.msgtype, data, self._msgdefs.get(topic, ""))
+
+    # -- bulk JointState ------------------------------------------------------------------------
+    def load_joint_states(
+        self, topics: Iterable[str], *, fast: bool = True
+    ) -> dict[str, JointStateArrays]:
+        """Load JointState topics in one pass; ``fast=False`` forces the generic decoder."""
+        wanted = self._check_topics(topics)
+        for t in wanted:
+            if short_msgtype(self._topics[t].msgtype).split("/")[-1] != "JointState":
+                raise TopicError(
+                    f"{self.path}: topic {t!r} is {self._topics[t].msgtype}, not JointState"
+                )
+        parts: dict[str, list[_Part]] = {t: [] for t in wanted}
+        layouts: dict[str, dict[int, list[Layout]]] = {t: {} for t in wanted}
+        seq_base = dict.fromkeys(wanted, 0)
+        malformed = dict.fromkeys(wanted, 0)
+        for b in self._batches(wanted):
+            m = int(b.log_ns.shape[0])
+            if m == 0:
+                continue
+            seq = np.arange(seq_base[b.topic], seq_base[b.topic] + m, dtype=np.int64)
+            seq_base[b.topic] += m
+            kind = self._topics[b.topic].encoding
+            rest = np.arange(m)
+            if fast and kind in ("cdr", "ros1"):
+                rest = self._fast_batch(b, kind, seq, layouts[b.topic], parts[b.topic])
+            for k in rest:
+                off, ln = int(b.offsets[k]), int(b.lengths[k])
+                part, bad = self._generic_one(b.topic, b.buf[off : off + ln].tobytes())
+                malformed[b.topic] += bad
+                parts[b.topic].append(_Part(seq[k : k + 1], b.log_ns[k : k + 1], *part, fast=False))
+        out = {}
+        for t in wanted:
+            arr = _assemble(t, parts[t])
+            arr.n_layouts = sum(len(v) for v in layouts[t].values())
+            arr.n_malformed = malformed[t]
+            out[t] = arr
+        return out
+
+    def _fast_batch(
+        self,
+        b: Batch,
+        kind: str,
+        seq: NDArray[np.int64],
+        layouts: dict[int, list[Layout]],
+        parts: list[_Part],
+    ) -> NDArray[np.int64]:
+        """Decode what matches a known layout; return indices left for the generic decoder."""
+        leftover: list[NDArray[np.int64]] = []
+        sizes, inverse = np.unique(b.lengths, return_inverse=True)
+        for si, size in enumerate(sizes.tolist()):
+            idx = np.flatnonzero(inverse == si)
+            cands = layouts.setdefault(int(size), [])
+            tried = 0
+            while idx.size and tried < 4:
+                layout = cands[tried] if tried < len(cands) else None
+                if layout is None:
+                    off = int(b.offsets[idx[0]])
+                    layout = parse_layout(b.buf[off : off + int(size)].tobytes(), kind)
+                    if layout is None:
+                        break
+                    cands.append(layout)
+                tried += 1
+                ok, stamp, vals = decode_same_layout(b.buf, b.offsets[idx], layout)
+                if ok.any():
+                    hit = idx[ok]
+                    n_names = len(layout.names)
+                    fixed_vals = tuple(
+                        v if v.shape[1] == n_names else np.empty((v.shape[0], 0)) for v in vals
+                    )
+                    if all(v.shape[1] in (0, n_names) for v in vals):
+                        parts.append(
+                            _Part(seq[hit], b.log_ns[hit], stamp, layout.names, fixed_vals, True)
+                        )
+                    else:  # arrays of a length other than the names: let the generic path judge
+                        leftover.append(hit)
+                idx = idx[~ok]
+            if idx.size:
+                leftover.append(idx)
+        if not leftover:
+            return np.empty(0, np.int64)
+        return np.sort(np.concatenate(leftover))
+
+    def _generic_one(
+        self, topic: str, data: bytes
+    ) -> tuple[tuple[NDArray[np.int64], tuple[str, ...], tuple[NDArray[np.float64], ...]], int]:
+        msg = self.decode(topic, data)
+        try:
+            names = tuple(str(x) for x in get_field(msg, "name"))
+            stamp_ns = _stamp_ns(msg)
+            vals = []
+            bad = 0
+            for f in FIELDS:
+                try:
+                    raw = get_field(msg, f)
+                except KeyError:
+                    raw = []
+                v = np.asarray(raw if raw is not None else [], dtype=np.float64).reshape(1, -1)
+                if v.shape[1] not in (0, len(names)):
+                    bad = 1
+                    v = np.empty((1, 0))
+                vals.append(v)
+        except (KeyError, TypeError, ValueError) as err:
+            raise LogReadError(
+                f"{self.path}: a message on {topic!r} is not a usable JointState ({err})"
+            ) from None
+        return (np.array([stamp_ns], np.int64), names, tuple(vals)), bad
+
+    # -- generic numeric field ------------------------------------------------------------------
+    def load_field(self, topic: str, field_path: str, *, fast: bool = True) -> FieldArrays:
+        """Load a numeric array field (dotted path, e.g. ``data``) of every message of ``topic``.
+
+        ``Float64MultiArray.data`` of CDR/ROS 1 messages takes the NumPy fast path
+        (same layout -> sliced at once); everything else is decoded message by message.
+        """
+        self._check_topics([topic])
+        path = [p for p in field_path.split(".") if p]
+        if not path:
+            raise TopicError(f"empty field path for topic {topic!r}")
+        info = self._topics[topic]
+        use_fast = (
+            fast
+            and path == ["data"]
+            and info.msgtype.split("/")[-1] == "Float64MultiArray"
+            and info.encoding in ("cdr", "ros1")
+        )
+        rows: list[_FieldPart] = []
+        seq = 0
+        layouts: dict[int, Layout] = {}
+        for b in self._batches({topic}):
+            m = int(b.log_ns.shape[0])
+            seqs = np.arange(seq, seq + m, dtype=np.int64)
+            seq += m
+            rest = np.arange(m)
+            if use_fast:
+                rest = self._fast_f64(b, info.encoding, seqs, layouts, rows)
+            for k in rest.tolist():
+                off, ln = int(b.offsets[k]), int(b.lengths[k])
+                msg = self.decode(topic, b.buf[off : off + ln].tobytes())
+                val = self._field_value(msg, topic, field_path, path)
+                try:
+                    stamp = _stamp_ns(msg)
+                except (KeyError, TypeError, ValueError):
+                    stamp = 0
+                stamp_a = np.array([stamp], np.int64)
+                rows.append((b.log_ns[k : k + 1], seqs[k : k + 1], stamp_a, val[None, :]))
+        empty = np.empty(0, np.int64)
+        log_ns = np.concatenate([r[0] for r in rows]) if rows else empty
+        seq_all = np.concatenate([r[1] for r in rows]) if rows else empty
+        stamps = np.concatenate([r[2] for r in rows]) if rows else empty
+        k_max = max((r[3].shape[1] for r in rows), default=0)
+        values = np.full((log_ns.shape[0], k_max), np.nan)
+        lengths = np.empty(log_ns.shape[0], np.int64)
+        at = 0
+        for r in rows:
+            m, w = r[3].shape
+            values[at : at + m, :w] = r[3]
+            lengths[at : at + m] = w
+            at += m
+        order = np.lexsort((seq_all, log_ns))
+        return FieldArrays(
+            topic, field_path, log_ns[order], stamps[order], values[order], lengths[order]
+        )
+
+    def _fast_f64(
+        self,
+        b: Batch,
+        kind: str,
+        seqs: NDArray[np.int64],
+        layouts: dict[int, Layout],
+        rows: list[_FieldPart],
+    ) -> NDArray[np.int64]:
+        leftover: list[NDArray[np.int64]] = []
+        sizes, inverse = np.unique(b.lengths, return_inverse=True)
+        for si, size in enumerate(sizes.tolist()):
+            idx = np.flatnonzero(inverse == si)
+            layout = layouts.get(int(size))
+            if layout is None:
+                off = int(b.offsets[idx[0]])
+                layout = parse_f64array_layout(b.buf[off : off + int(size)].tobytes(), kind)
+                if layout is None:
+                    leftover.append(idx)
+                    continue
+                layouts[int(size)] = layout
+            ok, _, (data, *_) = decode_same_layout(b.buf, b.offsets[idx], layout)
+            hit = idx[ok]
+            if hit.size:
+                rows.append((b.log_ns[hit], seqs[hit], np.zeros(hit.size, np.int64), data))
+            if (~ok).any():
+                leftover.append(idx[~ok])
+        if not leftover:
+            return np.empty(0, np.int64)
+        return np.sort(np.concatenate(leftover))
+
+    def _field_value(
+        self, msg: Any, topic: str, field_path: str, path: list[str]
+    ) -> NDArray[np.float64]:
+        obj = msg
+        try:
+            for p in path:
+                obj = get_field(obj, p)
+            val: NDArray[np.float64] = np.asarray(obj, dtype=np.float64).ravel()
+        except KeyError as err:
+            raise TopicError(
+                f"{self.path}: messages on {topic!r} ({self._topics[topic].msgtype}) "
+                f"have no field {field_path!r} (missing {err})"
+            ) from None
+        except (TypeError, ValueError):
+            raise TopicError(
+                f"{self.path}: field {field_path!r} of {topic!r} is not numeric"
+            ) from None
+        return val
+
+
+def _stamp_ns(msg: Any) -> int:
+    """Header stamp of a decoded message in ns (ROS 2 sec/nanosec, ROS 1 JSON secs/nsecs)."""
+    stamp = get_field(get_field(msg, "header"), "stamp")
+    try:
+        sec = get_field(stamp, "sec")
+    except KeyError:
+        sec = get_field(stamp, "secs")
+    try:
+        nsec = get_field(stamp, "nanosec")
+    except KeyError:
+        nsec = get_field(stamp, "nsecs")
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _assemble(topic: str, parts: list[_Part]) -> JointStateArrays:
+    names: list[str] = []
+    index: dict[str, int] = {}
+    for p in parts:
+        for nm in p.names:
+            if nm not in index:
+                index[nm] = len(names)
+                names.append(nm)
+    total = sum(int(p.seq.shape[0]) for p in parts)
+    nj = len(names)
+    seq = np.empty(total, np.int64)
+    log_ns = np.empty(total, np.int64)
+    header_ns = np.empty(total, np.int64)
+    values = {f: np.full((total, nj), np.nan) for f in FIELDS}
+    has = {f: np.zeros((total, nj), bool) for f in FIELDS}
+    row = 0
+    n_fast = 0
+    for p in parts:
+        m = int(p.seq.shape[0])
+        sl = slice(row, row + m)
+        seq[sl] = p.seq
+        log_ns[sl] = p.log_ns
+        header_ns[sl] = p.header_ns
+        cols = np.array([index[nm] for nm in p.names], np.int64)
+        for f, v in zip(FIELDS, p.values, strict=True):
+            if v.shape[1] and cols.size:
+                values[f][sl, cols] = v
+                has[f][sl, cols] = True
+        if p.fast:
+            n_fast += m
+        row += m
+    if total < 2 or (
+        (np.diff(log_ns) >= 0).all() and ((np.diff(log_ns) > 0) | (np.diff(seq) > 0)).all()
+    ):
+        order: NDArray[np.int64] | slice = slice(None)  # already in (log time, arrival) order
+    else:
+        order = np.lexsort((seq, log_ns))
+    return JointStateArrays(
+        topic,
+        log_ns[order],
+        header_ns[order],
+        tuple(names),
+        {f: v[order] for f, v in values.items()},
+        {f: h[order] for f, h in has.items()},
+        n_fast=n_fast,
+        n_generic=total - n_fast,
+    )

@@ -1,0 +1,371 @@
+"""MCAP reader: summary for instant topic listing, chunk-level bulk reads, damage recovery.
+
+Record layout follows the MCAP specification (opcode u8, length u64, content).
+With a summary section (Statistics + ChunkIndex records) topics, counts and
+times come from it without touching the data. Without one — no footer, cut
+off, or written without summary — the data section is read by a linear scan.
+A file cut off mid-record keeps every complete chunk before the cut; the
+bytes read and lost go into ``reader.quality`` (``strict=True`` refuses such a
+file instead). A chunk whose CRC does not match, a decompression error or a
+declared size out of bounds is a :class:`LogReadError`.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.errors import LogFormatError, LogReadError
+from fdi_replay.io._scan import ChunkRecords, scan_records
+from fdi_replay.io.base import BaseReader, Batch, TopicInfo
+from fdi_replay.signals import QualityFinding
+
+__all__ = ["MAGIC", "McapReader"]
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
+#: largest chunk the reader will decompress (declared size checked before allocation)
+MAX_CHUNK_BYTES = 1 << 28
+_FOOTER_LEN = 1 + 8 + 20
+_RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
+
+
+class _Buf:
+    """Bounds-checked little-endian reads from one record's content."""
+
+    def __init__(self, data: bytes, where: str) -> None:
+        self.d = data
+        self.p = 0
+        self.where = where
+
+    def take(self, n: int) -> bytes:
+        if n < 0 or self.p + n > len(self.d):
+            raise LogReadError(f"{self.where}: a record field runs past its record")
+        out = self.d[self.p : self.p + n]
+        self.p += n
+        return out
+
+    def u16(self) -> int:
+        return int(struct.unpack("<H", self.take(2))[0])
+
+    def u32(self) -> int:
+        return int(struct.unpack("<I", self.take(4))[0])
+
+    def u64(self) -> int:
+        return int(struct.unpack("<Q", self.take(8))[0])
+
+    def string(self) -> str:
+        return self.take(self.u32()).decode("utf-8", errors="replace")
+
+    def blob32(self) -> bytes:
+        return self.take(self.u32())
+
+
+class McapReader(BaseReader):
+    """Read an MCAP file (ROS 2 CDR, ROS 1 or JSON message encodings)."""
+
+    format = "mcap"
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        msg_dir: str | Path | None = None,
+        strict: bool = False,
+        fh: BinaryIO | None = None,
+    ) -> None:
+        super().__init__(path, msg_dir=msg_dir, strict=strict)
+        self._fh = fh if fh is not None else open(self.path, "rb")  # noqa: SIM115
+        try:
+            self._fh.seek(0, 2)
+            self.size = self._fh.tell()
+            self._schemas: dict[int, tuple[str, str, bytes]] = {}
+            self._channels: dict[int, tuple[str, int, str]] = {}
+            self.has_summary = False
+            self._open()
+        except BaseException:
+            self._fh.close()
+            raise
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+    # -- opening --------------------------------------------------------------------------------
+    def _open(self) -> None:
+        if self.size == 0:
+            raise LogReadError(f"{self.path}: the file is empty (0 bytes)")
+        self._fh.seek(0)
+        if self._fh.read(8) != MAGIC:
+            raise LogFormatError(f"{self.path}: not an MCAP file (bad magic bytes)")
+        if not self._read_summary():
+            self._scan_all()
+
+    def _read_summary(self) -> bool:
+        if self.size < 8 + _FOOTER_LEN + 8:
+            return False
+        self._fh.seek(self.size - 8 - _FOOTER_LEN)
+        tail = self._fh.read(_FOOTER_LEN + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            return False
+        summary_start = struct.unpack_from("<Q", tail, 9)[0]
+        footer_at = self.size - 8 - _FOOTER_LEN
+        if summary_start == 0 or not 8 <= summary_start < footer_at:
+            return False
+        self._fh.seek(summary_start)
+        data = self._fh.read(footer_at - summary_start)
+        counts: dict[int, int] | None = None
+        chunk_bounds: dict[int, list[int]] = {}
+        stats_times = (0, 0)
+        p = 0
+        while p + 9 <= len(data):
+            op = data[p]
+            (length,) = struct.unpack_from("<Q", data, p + 1)
+            if length > len(data) - p - 9:
+                return False
+            content = data[p + 9 : p + 9 + length]
+            p += 9 + length
+            where = f"{self.path} (summary)"
+            if op == OP_SCHEMA:
+                self._add_schema(_Buf(content, where))
+            elif op == OP_CHANNEL:
+                self._add_channel(_Buf(content, where))
+            elif op == OP_STATISTICS:
+                b = _Buf(content, where)
+                b.u64()
+                b.u16()
+                b.u32()
+                b.u32()
+                b.u32()
+                b.u32()
+                stats_times = (b.u64(), b.u64())
+                m = _Buf(b.blob32(), where)
+                counts = {}
+                while m.p < len(m.d):
+                    cid = m.u16()
+                    counts[cid] = m.u64()
+            elif op == OP_CHUNK_INDEX:
+                b = _Buf(content, where)
+                t0, t1 = b.u64(), b.u64()
+                b.u64()
+                b.u64()
+                m = _Buf(b.blob32(), where)
+                while m.p < len(m.d):
+                    cid = m.u16()
+                    m.u64()
+                    lo_hi = chunk_bounds.setdefault(cid, [t0, t1])
+                    lo_hi[0] = min(lo_hi[0], t0)
+                    lo_hi[1] = max(lo_hi[1], t1)
+        if counts is None:
+            return False
+        self.has_summary = True
+        for cid, (topic, schema_id, enc) in self._channels.items():
+            n = counts.get(cid, 0)
+            lo, hi = chunk_bounds.get(cid, list(stats_times))
+            self._merge_topic(
+                topic, schema_id, enc, n, int(lo) if n else None, int(hi) if n else None
+            )
+        return True
+
+    def _add_schema(self, b: _Buf) -> None:
+        sid = b.u16()
+        name = b.string()
+        enc = b.string()
+        data = b.blob32()
+        self._schemas[sid] = (name, enc, data)
+
+    def _add_channel(self, b: _Buf) -> None:
+        cid = b.u16()
+        sid = b.u16()
+        topic = b.string()
+        enc = b.string()
+        self._channels[cid] = (topic, sid, enc)
+
+    def _merge_topic(  # noqa: PLR0917
+        self, topic: str, schema_id: int, enc: str, n: int, lo: int | None, hi: int | None
+    ) -> None:
+        name, _, sdata = self._schemas.get(schema_id, ("", "", b""))
+        old = self._topics.get(topic)
+        if old is not None:
+            n += old.count
+            lo = _opt(min, lo, old.start_ns)
+            hi = _opt(max, hi, old.end_ns)
+        self._topics[topic] = TopicInfo(topic, name or "?", enc, n, lo, hi)
+        if sdata:
+            self._msgdefs[topic] = sdata.decode("utf-8", errors="replace")
+
+    def _scan_all(self) -> None:
+        """No usable summary: count messages by reading every chunk."""
+        counts: dict[int, list[int]] = {}
+        for cid, log_ns in self._iter_channel_times():
+            c = counts.setdefault(cid, [0, 2**63 - 1, -(2**63)])
+            c[0] += int(log_ns.shape[0])
+            c[1] = min(c[1], int(log_ns.min()))
+            c[2] = max(c[2], int(log_ns.max()))
+        for cid, (topic, sid, enc) in self._channels.items():
+            n, lo, hi = counts.get(cid, [0, 0, 0])
+            self._merge_topic(topic, sid, enc, n, lo if n else None, hi if n else None)
+        self.quality.append(
+            QualityFinding(
+                "no_summary", f"{self.path.name}: no MCAP summary; read by a linear scan"
+            )
+        )
+
+    def _iter_channel_times(self) -> Iterator[tuple[int, NDArray[np.int64]]]:
+        for buf, recs in self._iter_buffers():
+            if recs.channel.size == 0:
+                continue
+            for cid in np.unique(recs.channel).tolist():
+                yield int(cid), recs.log_time[recs.channel == cid]
+            del buf
+
+    # -- data -----------------------------------------------------------------------------------
+    def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
+        """Yield (buffer, scanned records) for each chunk and each top-level message run."""
+        fh = self._fh
+        pos = 8
+        ended = False
+        report = not self.quality or all(q.kind != "truncated" for q in self.quality)
+        while pos + 9 <= self.size:
+            fh.seek(pos)
+            head = fh.read(9)
+            op = head[0]
+            (length,) = struct.unpack_from("<Q", head, 1)
+            if length > self.size - pos - 9:
+                break
+            if op in (OP_DATA_END, OP_FOOTER):
+                ended = True
+                break
+            if op == OP_MESSAGE:  # unchunked file: take the run of message records at once
+                fh.seek(pos)
+                block = fh.read(max(9 + length, min(self.size - pos, _RUN_BYTES)))
+                raw = np.frombuffer(block, np.uint8)
+                recs = scan_records(raw)
+                limit = int(recs.other[0, 1]) - 9 if recs.other.shape[0] else recs.stop
+                keep = recs.data_off < limit
+                yield (
+                    raw,
+                    ChunkRecords(
+                        recs.channel[keep],
+                        recs.log_time[keep],
+                        recs.data_off[keep],
+                        recs.data_len[keep],
+                        recs.other[:0],
+                        limit,
+                    ),
+                )
+                pos += limit
+                if self.on_progress is not None:
+                    self.on_progress(pos / self.size)
+                continue
+            if op in (OP_CHUNK, OP_SCHEMA, OP_CHANNEL):
+                content = fh.read(length)
+                where = f"{self.path} (record at byte {pos})"
+                if op == OP_CHUNK:
+                    buf = self._decompress(content, where)
+                    recs = scan_records(buf)
+                    if recs.stop != buf.shape[0]:
+                        raise LogReadError(
+                            f"{where}: chunk records are malformed; the log is corrupt"
+                        )
+                    for o_op, o_off, o_len in recs.other.tolist():
+                        sub = _Buf(buf[o_off : o_off + o_len].tobytes(), where)
+                        if o_op == OP_SCHEMA:
+                            self._add_schema(sub)
+                        elif o_op == OP_CHANNEL:
+                            self._add_channel(sub)
+                    yield buf, recs
+                elif op == OP_SCHEMA:
+                    self._add_schema(_Buf(content, where))
+                else:
+                    self._add_channel(_Buf(content, where))
+            pos += 9 + length
+            if self.on_progress is not None and op == OP_CHUNK:
+                self.on_progress(pos / self.size)
+        if not ended and report:
+            lost = self.size - pos
+            if self.strict:
+                raise LogReadError(
+                    f"{self.path}: the MCAP file is cut off at byte {pos} of {self.size} "
+                    "(no summary/footer); run without --strict to analyse the complete chunks"
+                )
+            self.quality.append(
+                QualityFinding(
+                    "truncated",
+                    f"{self.path.name}: file cut off; recovered {pos} of {self.size} bytes "
+                    f"(all complete chunks), lost {lost} bytes after byte {pos}",
+                    count=lost,
+                )
+            )
+
+    def _decompress(self, content: bytes, where: str) -> NDArray[np.uint8]:
+        b = _Buf(content, where)
+        b.u64()
+        b.u64()
+        usize = b.u64()
+        crc = b.u32()
+        compression = b.string()
+        clen = b.u64()
+        data = b.take(clen)
+        if usize > MAX_CHUNK_BYTES:
+            raise LogReadError(f"{where}: chunk declares {usize} bytes, beyond the reader's limit")
+        try:
+            if compression == "":
+                out = data
+            elif compression == "zstd":
+                import zstandard
+
+                declared = zstandard.frame_content_size(data)
+                if declared not in (-1, usize):
+                    raise LogReadError(f"{where}: chunk sizes disagree; the log is corrupt")
+                out = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+            elif compression == "lz4":
+                import lz4.frame  # type: ignore[import-untyped]
+
+                out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize)
+            else:
+                raise LogReadError(f"{where}: unsupported chunk compression {compression!r}")
+        except LogReadError:
+            raise
+        except Exception as err:  # zstd/lz4 raise their own error types
+            raise LogReadError(
+                f"{where}: chunk does not decompress ({err}); the log is corrupt"
+            ) from None
+        if len(out) != usize:
+            raise LogReadError(f"{where}: chunk decompresses to {len(out)} bytes, not {usize}")
+        if crc and zlib.crc32(out) != crc:
+            raise LogReadError(f"{where}: chunk fails its CRC check; the log is corrupt")
+        return np.frombuffer(out, np.uint8)
+
+    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+        for buf, recs in self._iter_buffers():
+            channel = recs.channel
+            if channel.size == 0:
+                continue
+            for cid in np.unique(channel).tolist():
+                ch = self._channels.get(int(cid))
+                if ch is None or ch[0] not in topics:
+                    continue
+                mask = channel == cid
+                yield Batch(
+                    ch[0],
+                    recs.log_time[mask],
+                    buf,
+                    recs.data_off[mask],
+                    recs.data_len[mask],
+                )
+
+
+def _opt(fn: object, a: int | None, b: int | None) -> int | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return min(a, b) if fn is min else max(a, b)

@@ -1,0 +1,107 @@
+"""Recognise a log's format from its content and open the matching reader."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from fdi_replay.errors import LogFormatError, LogReadError
+from fdi_replay.io.base import BaseReader
+from fdi_replay.io.mcap_format import MAGIC
+
+__all__ = ["detect_format", "open_log"]
+
+_ROSBAG = b"#ROSBAG V"
+_SQLITE = b"SQLite format 3\x00"
+_PARQUET = b"PAR1"
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """One of ``mcap``, ``ros1``, ``ros2-folder``, ``ros2-sqlite3``, ``csv``, ``parquet``."""
+    p = Path(path)
+    if not p.exists():
+        raise LogReadError(f"{p}: no such file or folder")
+    if p.is_dir():
+        if (p / "metadata.yaml").is_file():
+            return "ros2-folder"
+        storage = [f.name for f in p.iterdir() if f.suffix in (".db3", ".mcap")]
+        if storage:
+            return "ros2-folder"  # the folder reader explains the missing metadata.yaml
+        raise LogFormatError(
+            f"{p}: a folder that is not a ROS 2 bag (no metadata.yaml, no .db3/.mcap files)"
+        )
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(64)
+    except OSError as err:
+        raise LogReadError(f"{p}: cannot open ({err.strerror})") from None
+    if not head:
+        raise LogReadError(f"{p}: the file is empty (0 bytes)")
+    if head.startswith(MAGIC):
+        return "mcap"
+    if head.startswith(_ROSBAG):
+        if not head.startswith(b"#ROSBAG V2.0"):
+            version = head[9:12].decode("ascii", errors="replace")
+            raise LogFormatError(f"{p}: ROS bag version {version} is not supported (only 2.0)")
+        return "ros1"
+    if head.startswith(_SQLITE):
+        return "ros2-sqlite3"
+    if head.startswith(_PARQUET):
+        return "parquet"
+    if _looks_like_csv(head):
+        return "csv"
+    raise LogFormatError(
+        f"{p}: not a recognised log (MCAP, ROS 1 bag, ROS 2 bag, CSV, Parquet) — "
+        "its first bytes match none of them"
+    )
+
+
+def _looks_like_csv(head: bytes) -> bool:
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    first = text.splitlines()[0] if text.splitlines() else ""
+    return "," in first and all(c.isprintable() or c in "\t\r\n" for c in text)
+
+
+def open_log(
+    path: str | os.PathLike[str],
+    *,
+    msg_dir: str | os.PathLike[str] | None = None,
+    strict: bool = False,
+) -> BaseReader:
+    """Open a log for reading (use as a context manager).
+
+    Raises :class:`LogReadError`/:class:`LogFormatError` with one line when the
+    path is missing, empty, not a log, damaged, or holds no messages.
+    """
+    fmt = detect_format(path)
+    path = Path(path)
+    msg_dir = Path(msg_dir) if msg_dir is not None else None
+    reader: BaseReader
+    if fmt == "mcap":
+        from fdi_replay.io.mcap_format import McapReader
+
+        reader = McapReader(path, msg_dir=msg_dir, strict=strict)
+    elif fmt == "ros1":
+        from fdi_replay.io.ros1 import Ros1Reader
+
+        reader = Ros1Reader(path, msg_dir=msg_dir, strict=strict)
+    elif fmt == "ros2-folder":
+        from fdi_replay.io.ros2 import Ros2Reader
+
+        reader = Ros2Reader(path, msg_dir=msg_dir, strict=strict)
+    elif fmt == "ros2-sqlite3":
+        from fdi_replay.io.ros2 import SqliteReader
+
+        reader = SqliteReader(path, msg_dir=msg_dir, strict=strict)
+    else:
+        from fdi_replay.io.table import TableReader
+
+        reader = TableReader(path, kind=fmt, msg_dir=msg_dir, strict=strict)
+    if sum(t.count for t in reader.topics.values()) == 0:
+        reader.close()
+        names = ", ".join(sorted(reader.topics)) or "none"
+        raise LogReadError(f"{path}: the log holds no messages (topics: {names})")
+    return reader

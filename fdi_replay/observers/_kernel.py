@@ -1,0 +1,122 @@
+"""The compiled recursive core shared by all three residual generators.
+
+One loop serves the nominal (4), adaptive (7), (9), (12) and adapt-and-detect
+(14)–(15) schemes: a flat parameter vector ``theta`` and, per joint ``i``, lists
+of (regressor column, parameter index) pairs ``a_col/a_par[a_ptr[i]:a_ptr[i+1]]``
+for Y_α and ``p_col/p_par[...]`` for Y_p. The adaptive scheme maps every joint's
+row onto one shared θ̂; adapt-and-detect gives each joint its own copies.
+
+Discretisation, sample k with h = t_k − t_{k−1} (see :mod:`fdi_replay.observers`):
+
+    α̂_k  = Y_α,k θ̂_{k−1}                  g_{k−1} = u_{k−1} − ½ Y_α,{k−1} θ̂_{k−1}
+    S    = I_{k−1} + h (g_{k−1} − ½ α̂_k − ½ r_{k−1})   (u held, α̂ and r trapezoid)
+    r_k  = K (S − Y_p,k θ̂_{k−1}) / (1 + K h/2)     (trapezoid, r_k implicit)
+    I_k  = S − h/2 r_k
+    θ̂_k  = Π(θ̂_{k−1} + h Γ (Y_α,kᵀ; D_kᵀ) K r_k)   D_k = finite difference of Y_p
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["observer_kernel"]
+
+
+@njit(cache=True, nogil=True)
+def observer_kernel(  # noqa: PLR0917
+    t: np.ndarray,
+    u: np.ndarray,
+    Ya: np.ndarray,
+    Yp: np.ndarray,
+    D: np.ndarray,
+    K: np.ndarray,
+    gamma: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    a_ptr: np.ndarray,
+    a_col: np.ndarray,
+    a_par: np.ndarray,
+    p_ptr: np.ndarray,
+    p_col: np.ndarray,
+    p_par: np.ndarray,
+    adapt: bool,
+    restart: bool,
+    integ: np.ndarray,
+    r: np.ndarray,
+    g: np.ndarray,
+    theta: np.ndarray,
+    tprev: np.ndarray,
+    r_out: np.ndarray,
+    th_out: np.ndarray,
+    store_theta: bool,
+) -> None:
+    """Run samples ``0..L-1`` of one piece, updating the state arrays in place.
+
+    State: ``integ`` (n,) the integral I, ``r`` (n,) residual, ``g`` (n,) = u − ½ α̂ at the
+    previous sample with the current θ̂, ``theta`` (P,), ``tprev`` (1,) last time.
+    ``restart`` starts a segment at sample 0: r = 0 and integ = p̂ = Y_p θ̂_p.
+    """
+    L = t.shape[0]
+    n = u.shape[1]
+    P = theta.shape[0]
+    start = 0
+    if restart and L > 0:
+        for i in range(n):
+            ph = 0.0
+            for m in range(p_ptr[i], p_ptr[i + 1]):
+                ph += Yp[0, i, p_col[m]] * theta[p_par[m]]
+            ah = 0.0
+            for m in range(a_ptr[i], a_ptr[i + 1]):
+                ah += Ya[0, i, a_col[m]] * theta[a_par[m]]
+            integ[i] = ph  # r(0) = 0: the integral starts at p̂(0)
+            r[i] = 0.0
+            g[i] = u[0, i] - 0.5 * ah
+            r_out[0, i] = 0.0
+        if store_theta:
+            for j in range(P):
+                th_out[j, 0] = theta[j]
+        tprev[0] = t[0]
+        start = 1
+    for k in range(start, L):
+        h = t[k] - tprev[0]
+        hh = 0.5 * h
+        for i in range(n):
+            ah = 0.0
+            for m in range(a_ptr[i], a_ptr[i + 1]):
+                ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
+            ph = 0.0
+            for m in range(p_ptr[i], p_ptr[i + 1]):
+                ph += Yp[k, i, p_col[m]] * theta[p_par[m]]
+            # (7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p]: u held over the
+            # sample interval, Y_α θ̂_α and r by the trapezoid rule
+            S = integ[i] + h * (g[i] - 0.5 * ah - 0.5 * r[i])
+            rk = K[i] * (S - ph) / (1.0 + hh * K[i])
+            integ[i] = S - hh * rk
+            r[i] = rk
+            r_out[k, i] = rk
+        if adapt:
+            for i in range(n):
+                w = h * K[i] * r[i]
+                # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
+                for m in range(a_ptr[i], a_ptr[i + 1]):
+                    j = a_par[m]
+                    theta[j] += gamma[j] * Ya[k, i, a_col[m]] * w
+                # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
+                for m in range(p_ptr[i], p_ptr[i + 1]):
+                    j = p_par[m]
+                    theta[j] += gamma[j] * D[k, i, p_col[m]] * w
+            for j in range(P):  # projection onto [lo, hi]
+                if theta[j] < lo[j]:
+                    theta[j] = lo[j]
+                elif theta[j] > hi[j]:
+                    theta[j] = hi[j]
+        for i in range(n):
+            ah = 0.0
+            for m in range(a_ptr[i], a_ptr[i + 1]):
+                ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
+            g[i] = u[k, i] - 0.5 * ah
+        if store_theta:
+            for j in range(P):
+                th_out[j, k] = theta[j]
+        tprev[0] = t[k]

@@ -1,0 +1,270 @@
+"""``run_observer``: input checks, blocked regressor evaluation, the compiled loop."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.errors import ModelError, SignalError, UsageError
+from fdi_replay.observers._kernel import observer_kernel
+from fdi_replay.observers.layout import IntArray, Layout, build_layout
+from fdi_replay.observers.settings import ObserverSettings
+from fdi_replay.results import SCHEMES, ResidualResult, Scheme
+from fdi_replay.robots.base import FloatArray, RobotModel
+
+__all__ = [
+    "DEFAULT_BLOCK",
+    "Backend",
+    "ProgressLike",
+    "check_inputs",
+    "finite_difference",
+    "lag_index",
+    "run_observer",
+    "sample_period",
+]
+
+Backend = Literal["numba", "reference"]
+#: samples per block: one block's regressors (~2 MB) stay in cache for the loop
+DEFAULT_BLOCK = 1 << 13
+
+
+class ProgressLike(Protocol):
+    """Anything with ``update(advance)``, e.g. :class:`fdi_replay.progress.Progress`."""
+
+    def update(self, advance: float = 1.0) -> None:
+        """Advance by ``advance`` samples."""
+
+
+def run_observer(
+    model: RobotModel,
+    t_s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    u: NDArray[np.float64],
+    *,
+    scheme: Scheme,
+    settings: ObserverSettings | None = None,
+    segments: Sequence[tuple[int, int]] | None = None,
+    block_size: int = DEFAULT_BLOCK,
+    backend: Backend = "numba",
+    progress: ProgressLike | None = None,
+) -> ResidualResult:
+    """Run one residual generator over a log; see :mod:`fdi_replay.observers`.
+
+    ``q``, ``qd``, ``u``: (N, n) in the model's joint order; ``t_s``: (N,) seconds,
+    non-decreasing within each segment. ``segments``: ``(start, stop)`` sample
+    ranges; the observer restarts at each start (r = 0, integral at p̂(start)),
+    parameter estimates carry over. Samples outside every segment get r = NaN
+    and the estimates held.
+    """
+    settings = settings if settings is not None else ObserverSettings()
+    if scheme not in SCHEMES:
+        raise UsageError(f"unknown scheme {scheme!r}; use one of {', '.join(SCHEMES)}")
+    if backend not in ("numba", "reference"):
+        raise UsageError(f"unknown backend {backend!r}; use numba or reference")
+    if isinstance(block_size, bool) or not isinstance(block_size, int) or block_size < 1:
+        raise UsageError(f"block_size must be a positive integer, not {block_size!r}")
+    t, q, qd, u = check_inputs(model, t_s, q, qd, u)
+    segs = check_segments(segments, t.shape[0])
+    _check_monotonic(t, segs)
+    layout = build_layout(model, scheme, settings)
+    K = settings.K_vector(model.joint_names)
+    T = settings.T_fd if settings.T_fd is not None else sample_period(t)
+
+    if backend == "reference":
+        from fdi_replay.observers.reference import reference_run
+
+        r, th = reference_run(model, t=t, q=q, qd=qd, u=u, layout=layout, K=K, T=T,
+                              segments=segs)  # fmt: skip
+        if progress is not None:
+            progress.update(float(t.shape[0]))
+    else:
+        r, th = _compiled_run(model, t=t, q=q, qd=qd, u=u, layout=layout, K=K, T=T,
+                              segs=segs, block_size=block_size, progress=progress)  # fmt: skip
+
+    record = settings.to_dict()
+    record.update(
+        scheme=scheme,
+        backend=backend,
+        block_size=block_size,
+        K_per_joint=[float(k) for k in K],
+        T_fd_s=float(T),
+        integration="trapezoid; r implicit; parameter update explicit Euler",
+        parameters=layout.describe(),
+        segments=[list(s) for s in segs],
+    )
+    theta = {} if scheme == "nominal" else {name: th[j] for j, name in enumerate(layout.names)}
+    theta0 = (
+        {}
+        if scheme == "nominal"
+        else dict(zip(layout.names, map(float, layout.theta0), strict=True))
+    )
+    return ResidualResult(
+        scheme=scheme,
+        t_s=t,
+        r=r,
+        joint_names=tuple(model.joint_names),
+        theta=theta,
+        theta0=theta0,
+        settings=record,
+    )
+
+
+def _compiled_run(
+    model: RobotModel,
+    *,
+    t: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    u: FloatArray,
+    layout: Layout,
+    K: FloatArray,
+    T: float,
+    segs: list[tuple[int, int]],
+    block_size: int,
+    progress: ProgressLike | None,
+) -> tuple[FloatArray, FloatArray]:
+    N, n = q.shape
+    P = layout.theta0.shape[0]
+    store = layout.adapt
+    r_out = np.full((N, n), np.nan)
+    th_out = np.empty((P, N)) if store else np.empty((P, 0))
+    theta = layout.theta0.copy()
+    integ = np.zeros(n)
+    r = np.zeros(n)
+    g = np.zeros(n)
+    tprev = np.zeros(1)
+    held = 0  # samples before `held` have their θ̂ written
+    for s0, s1 in segs:
+        if store and held < s0:
+            th_out[:, held:s0] = theta[:, None]
+        for a in range(s0, s1, block_size):
+            b = min(a + block_size, s1)
+            Ya = model.Y_alpha(q[a:b], qd[a:b])
+            if layout.adapt:
+                j = lag_index(t, T, s0, a, b)
+                j0 = int(j.min())
+                Yp_ext = model.Y_p(q[j0:b], qd[j0:b])
+                Yp = Yp_ext[a - j0 :]
+                D = finite_difference(t, Yp, Yp_ext[j - j0], a, j)
+            else:
+                Yp = model.Y_p(q[a:b], qd[a:b])
+                D = Yp
+            observer_kernel(
+                t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
+                layout.a_ptr, layout.a_col, layout.a_par,
+                layout.p_ptr, layout.p_col, layout.p_par,
+                layout.adapt, a == s0, integ, r, g, theta, tprev,
+                r_out[a:b], th_out[:, a:b] if store else th_out, store,
+            )  # fmt: skip
+            if progress is not None:
+                progress.update(float(b - a))
+        held = s1
+    if store and held < N:
+        th_out[:, held:] = theta[:, None]
+    return r_out, th_out
+
+
+def lag_index(t: FloatArray, T: float, s0: int, a: int, b: int) -> IntArray:
+    """For samples k ∈ [a, b) of the segment starting at s0: the sample j nearest
+    to t_k − T with s0 ≤ j < k (j = k at the segment's first sample)."""
+    k = np.arange(a, b, dtype=np.int64)
+    target = t[a:b] - T
+    idx = np.searchsorted(t[s0:b], target, side="left").astype(np.int64) + s0
+    c1 = np.maximum(np.minimum(idx, k - 1), s0)
+    c0 = np.maximum(c1 - 1, s0)
+    pick0 = np.abs(target - t[c0]) < np.abs(t[c1] - target)
+    j: IntArray = np.where(pick0, c0, c1)
+    return np.where(k == s0, k, j)
+
+
+def finite_difference(
+    t: FloatArray, Yp: FloatArray, Yp_lag: FloatArray, a: int, j: IntArray
+) -> FloatArray:
+    """(12) (Y_p(t_k) − Y_p(t_j)) / (t_k − t_j); zero where t_j = t_k."""
+    dt = t[a : a + Yp.shape[0]] - t[j]
+    inv = np.divide(1.0, dt, out=np.zeros_like(dt), where=dt > 0)
+    out: FloatArray = (Yp - Yp_lag) * inv[:, None, None]
+    return out
+
+
+def sample_period(t: FloatArray) -> float:
+    """Median sample interval (the default T of (12)); 1 s for a single sample."""
+    if t.shape[0] < 2:
+        return 1.0
+    dt = np.diff(t)
+    pos = dt[dt > 0]
+    return float(np.median(pos)) if pos.size else 1.0
+
+
+def check_inputs(
+    model: RobotModel,
+    t_s: NDArray[np.float64],
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    u: NDArray[np.float64],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Shapes against the model, finite values; C-contiguous float64 copies only if needed."""
+    joints = tuple(model.joint_names)
+    n = len(joints)
+    t = np.ascontiguousarray(t_s, dtype=np.float64)
+    if t.ndim != 1 or t.shape[0] < 1:
+        raise SignalError(f"t_s must be a non-empty 1-D array of seconds, got shape {t.shape}")
+    N = t.shape[0]
+    out = []
+    for label, x in (("q", q), ("qd", qd), ("u", u)):
+        arr = np.ascontiguousarray(x, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[0] != N:
+            raise SignalError(f"{label} must have shape ({N}, {n}), got {arr.shape}")
+        if arr.shape[1] != n:
+            raise ModelError(
+                f"{label} has {arr.shape[1]} joints but robot {model.name!r} has {n} "
+                f"({', '.join(joints)})"
+            )
+        out.append(arr)
+    if not np.isfinite(t).all():
+        k = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise SignalError(f"t_s is not finite at sample {k}")
+    for label, arr in zip(("q", "qd", "u"), out, strict=True):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, i = (int(v) for v in np.argwhere(bad)[0])
+            raise SignalError(
+                f"{label} of joint {joints[i]} is not finite at t = {t[k]:.6f} s "
+                f"(sample {k}); drop or fill such samples, or split the log into segments"
+            )
+    return t, out[0], out[1], out[2]
+
+
+def check_segments(segments: Sequence[tuple[int, int]] | None, N: int) -> list[tuple[int, int]]:
+    """Sorted, non-overlapping, non-empty ranges within [0, N]."""
+    if segments is None or len(segments) == 0:
+        return [(0, N)]
+    segs: list[tuple[int, int]] = []
+    last = 0
+    for s in segments:
+        try:
+            s0, s1 = (int(v) for v in s)
+        except (TypeError, ValueError) as err:
+            raise UsageError(f"segment {s!r} is not a (start, stop) pair of indices") from err
+        if not (last <= s0 < s1 <= N):
+            raise UsageError(
+                f"segment ({s0}, {s1}) must be sorted, non-overlapping and within 0..{N}"
+            )
+        segs.append((s0, s1))
+        last = s1
+    return segs
+
+
+def _check_monotonic(t: FloatArray, segs: list[tuple[int, int]]) -> None:
+    for s0, s1 in segs:
+        back = np.flatnonzero(np.diff(t[s0:s1]) < 0)
+        if back.size:
+            k = s0 + int(back[0]) + 1
+            raise SignalError(
+                f"t_s goes backwards at sample {k} ({t[k - 1]:.6f} s → {t[k]:.6f} s); "
+                "sort the samples or split the log into segments"
+            )

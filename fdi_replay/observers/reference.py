@@ -1,0 +1,123 @@
+"""Plain Python/NumPy reference of the three schemes, sample by sample.
+
+Written independently of the compiled core (matrix products on whole regressor
+rows, the model's own ``momentum``/``alpha`` for the nominal scheme, a bisection
+for the finite-difference look-back) but with the same discretisation, so tests
+can hold the compiled core to it within 1e-9. Slow: for tests and benchmarks.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+
+from fdi_replay.observers.layout import Layout
+from fdi_replay.robots.base import FloatArray, RobotModel
+
+__all__ = ["reference_run"]
+
+
+def reference_run(
+    model: RobotModel,
+    *,
+    t: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    u: FloatArray,
+    layout: Layout,
+    K: FloatArray,
+    T: float,
+    segments: list[tuple[int, int]],
+) -> tuple[FloatArray, FloatArray]:
+    """Residuals (N, n) and estimates (P, N) (P = 0 columns for nominal)."""
+    N, n = q.shape
+    P = layout.theta0.shape[0]
+    adapt = layout.scheme != "nominal"
+    r_out = np.full((N, n), np.nan)
+    th_out = np.empty((P, N)) if adapt else np.empty((P, 0))
+    theta = layout.theta0.copy()
+    tl = [float(x) for x in t]
+
+    if layout.scheme == "nominal":
+        p_all = model.momentum(q, qd)
+        a_all = model.alpha(q, qd)
+
+        def estimates(k: int, th: FloatArray) -> tuple[FloatArray, FloatArray]:
+            return p_all[k], a_all[k]
+
+    else:
+        Yp_all = model.Y_p(q, qd)
+        Ya_all = model.Y_alpha(q, qd)
+        rows = [model.row_columns(i) for i in range(n)]
+        nP = len(model.theta_p_names)
+        # adapt-and-detect: joint i's copies [θ_p^i, θ_α^i] follow each other
+        offsets = np.cumsum([0] + [len(rc.p) + len(rc.alpha) for rc in rows])
+
+        def estimates(k: int, th: FloatArray) -> tuple[FloatArray, FloatArray]:
+            if layout.scheme == "adaptive":
+                return Yp_all[k] @ th[:nP], Ya_all[k] @ th[nP:]
+            ph = np.empty(n)
+            ah = np.empty(n)
+            for i, rc in enumerate(rows):
+                o = offsets[i]
+                ph[i] = Yp_all[k, i, list(rc.p)] @ th[o : o + len(rc.p)]
+                ah[i] = Ya_all[k, i, list(rc.alpha)] @ th[o + len(rc.p) : offsets[i + 1]]
+            return ph, ah
+
+        def update(k: int, th: FloatArray, Kr: FloatArray, h: float, s0: int) -> FloatArray:
+            j = _lag(tl, T, s0, k)
+            dt = tl[k] - tl[j]
+            Dk = (Yp_all[k] - Yp_all[j]) / dt if dt > 0 else np.zeros_like(Yp_all[k])
+            dth = np.zeros_like(th)
+            if layout.scheme == "adaptive":
+                dth[:nP] = Dk.T @ Kr  # (12) Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
+                dth[nP:] = Ya_all[k].T @ Kr  # (9) Γ_α Y_αᵀ K r
+            else:
+                for i, rc in enumerate(rows):  # (15), row i only
+                    o = offsets[i]
+                    dth[o : o + len(rc.p)] = Dk[i, list(rc.p)] * Kr[i]
+                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_all[k, i, list(rc.alpha)] * Kr[i]
+            out: FloatArray = np.clip(th + h * layout.gamma * dth, layout.lo, layout.hi)
+            return out
+
+    held = 0
+    for s0, s1 in segments:
+        if adapt:
+            th_out[:, held:s0] = theta[:, None]
+        integ = np.zeros(n)
+        r = np.zeros(n)
+        a_prev = np.zeros(n)
+        for k in range(s0, s1):
+            ph, ah = estimates(k, theta)
+            if k == s0:
+                integ = ph.copy()  # r(0) = 0: the integral starts at p̂(0)
+                r = np.zeros(n)
+            else:
+                h = tl[k] - tl[k - 1]
+                # u held over [t_{k−1}, t_k); α̂ and r by the trapezoid rule
+                S = integ + h * (u[k - 1] - 0.5 * (a_prev + ah) - 0.5 * r)
+                r = K * (S - ph) / (1.0 + 0.5 * h * K)
+                integ = S - 0.5 * h * r
+                if adapt:
+                    theta = update(k, theta, K * r, h, s0)
+            r_out[k] = r
+            if adapt:
+                th_out[:, k] = theta
+                a_prev = estimates(k, theta)[1]  # α̂_k with the updated θ̂_k
+            else:
+                a_prev = ah
+        held = s1
+    if adapt:
+        th_out[:, held:] = theta[:, None]
+    return r_out, th_out
+
+
+def _lag(t: list[float], T: float, s0: int, k: int) -> int:
+    """Sample nearest to t_k − T among s0..k−1 (k itself at the segment start)."""
+    if k == s0:
+        return k
+    target = t[k] - T
+    c1 = min(bisect.bisect_left(t, target, s0, k), k - 1)
+    c0 = max(c1 - 1, s0)
+    return c0 if abs(target - t[c0]) < abs(t[c1] - target) else c1

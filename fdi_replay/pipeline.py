@@ -1,0 +1,346 @@
+"""``analyze_log(path, settings)``: one log from file to events, without any printing.
+
+The CLI (``fdi-replay LOG``), the regression command and the fleet runner all
+call this. Stages, each in its own module::
+
+    fdi_replay.io.load_signals          log → Signals (q, u, t_ns, segments, quality)
+    fdi_replay.differentiate            q → q̇ (when the reader did not already)
+    fdi_replay.observers.run_observer   residuals r(t), estimates θ̂(t) per scheme
+    fdi_replay.detect.detect            thresholds → events per joint, fault type
+    fdi_replay.detect.score             events vs. truth (when a truth file exists)
+
+Settings for each stage come from :class:`fdi_replay.config.Settings`: the
+common options by name, plus the ``[signals]``, ``[observer]`` and ``[detect]``
+tables passed through to that stage's settings object.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdi_replay.config import Settings, to_toml
+from fdi_replay.errors import ConfigError, SignalError, UsageError
+from fdi_replay.progress import Progress
+from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
+from fdi_replay.results import Event, Scheme, Truth, load_truth
+from fdi_replay.signals import Signals
+
+__all__ = ["AnalysisResult", "analyze_log", "find_truth"]
+
+
+@dataclass
+class AnalysisResult:
+    """Everything one analysis produced; :meth:`report_input` feeds the report."""
+
+    log_path: Path
+    signals: Signals
+    outcomes: list[SchemeOutcome]
+    settings: Settings
+    effective: dict[str, Any]
+    truth: Truth | None = None
+    truth_path: Path | None = None
+    robot: str = ""
+    detections: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def events(self) -> list[Event]:
+        """All events of all schemes, in time order."""
+        out = [e for o in self.outcomes for e in o.detection.events]
+        return sorted(out, key=lambda e: (e.start_s, e.joint))
+
+    @property
+    def fault_detected(self) -> bool:
+        """Whether any scheme reported a fault-level event."""
+        return any(o.fault_events for o in self.outcomes)
+
+    def report_input(self) -> ReportInput:
+        """The plain data the report module draws."""
+        return ReportInput(
+            log_path=self.log_path,
+            signals=self.signals,
+            outcomes=self.outcomes,
+            settings=self.effective,
+            truth=self.truth,
+            truth_path=self.truth_path,
+            robot=self.robot,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: the ``events.json`` document (events, metrics, settings, quality)."""
+        from fdi_replay.report.events_json import events_document
+
+        return events_document(self.report_input())
+
+    def settings_toml(self) -> str:
+        """The effective settings as a TOML config that repeats this run."""
+        return to_toml(
+            self.effective,
+            header=f"fdi-replay settings for {self.log_path.name}\n"
+            "repeat with: fdi-replay LOG --config THIS_FILE",
+        )
+
+
+def find_truth(log_path: Path, explicit: str | None) -> Path | None:
+    """``--truth FILE`` if given, else ``<log stem>.truth.json`` beside the log if present."""
+    if explicit:
+        p = Path(explicit)
+        if not p.is_file():
+            raise ConfigError(f"--truth {p}: no such file")
+        return p
+    name = log_path.name.rstrip("/")
+    stems = {name.rsplit(".", 1)[0] if "." in name else name, name}
+    for stem in sorted(stems):
+        candidate = log_path.parent / f"{stem}.truth.json"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _build(
+    cls: Any,
+    overrides: Mapping[str, Any],
+    extra: Mapping[str, Any],
+    table: str,
+    defaults: Mapping[str, Any] | None = None,
+) -> Any:
+    """A stage's settings object: ``defaults`` < the ``[table]`` entries < ``overrides``.
+
+    ``overrides`` are the common options (command line or top-level config keys);
+    ``None`` there means "not given". Unknown keys of ``[table]`` are named.
+    """
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(extra) - names)
+    if unknown:
+        raise ConfigError(
+            f"[{table}]: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
+        )
+    kwargs = {k: v for k, v in (defaults or {}).items() if k in names}
+    kwargs.update(extra)
+    kwargs.update({k: v for k, v in overrides.items() if k in names and v is not None})
+    for k, v in list(kwargs.items()):
+        if isinstance(v, list) and k in ("bounds", "calibrate", "joints", "command_joint_order"):
+            kwargs[k] = tuple(v)
+    try:
+        return cls(**kwargs)
+    except TypeError as err:
+        raise ConfigError(f"[{table}]: {err}") from None
+
+
+def _per_joint(values: tuple[float, ...] | None, joints: tuple[str, ...], option: str) -> Any:
+    """One value for all joints → float; one per joint → {joint: value}."""
+    if values is None:
+        return None
+    if len(values) == 1:
+        return float(values[0])
+    if len(values) != len(joints):
+        raise UsageError(
+            f"{option}: {len(values)} values given but the robot has {len(joints)} joints "
+            f"({', '.join(joints)}); give one value or one per joint"
+        )
+    return {j: float(v) for j, v in zip(joints, values, strict=True)}
+
+
+def _settings_dict(obj: Any) -> dict[str, Any]:
+    to_dict = getattr(obj, "to_dict", None)
+    d: dict[str, Any] = dict(to_dict()) if callable(to_dict) else dataclasses.asdict(obj)
+    return d
+
+
+def analyze_log(
+    path: str | Path,
+    settings: Settings | None = None,
+    *,
+    progress_label: str = "replay",
+) -> AnalysisResult:
+    """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot)."""
+    from fdi_replay.detect import (
+        DetectSettings,
+        detect,
+        recommended_observer_settings,
+        score,
+    )
+    from fdi_replay.differentiate import differentiate_signals
+    from fdi_replay.io import SignalOptions, load_signals
+    from fdi_replay.observers import ObserverSettings, run_observer
+    from fdi_replay.robots.loader import load_robot
+
+    settings = (settings or Settings()).validate()
+    log_path = Path(path)
+    stages = settings.stages
+
+    model = load_robot(settings.robot)
+    joints = tuple(model.joint_names)
+
+    # cheap checks first: a bad truth file or option fails before the log is read
+    truth_path = find_truth(log_path, settings.truth)
+    truth = load_truth(truth_path) if truth_path is not None else None
+    joint_map = _joint_map(settings, joints)
+    sig_opts = _build(
+        SignalOptions,
+        {
+            "position_topic": settings.position_topic,
+            "command_topic": settings.command_topic,
+            "joints": joints,
+            "joint_map": joint_map or None,
+            "time_base": settings.time,
+            "start_s": settings.start,
+            "end_s": settings.end,
+            "rate_hz": settings.rate,
+            "strict": settings.strict,
+        },
+        stages.get("signals", {}),
+        "signals",
+    )
+    if settings.gamma is not None and len(settings.gamma) != 1:
+        raise UsageError(
+            "--gamma takes one value (Γ_α = Γ_p); give per-parameter gains as "
+            "gamma_alpha / gamma_p in the [observer] table of a --config file"
+        )
+    gamma = None if settings.gamma is None else float(settings.gamma[0])
+    obs = _build(
+        ObserverSettings,
+        {
+            "K": _per_joint(settings.K, joints, "--K"),
+            "gamma_alpha": gamma,
+            "gamma_p": gamma,
+            "init_fraction": settings.theta0_scale,
+        },
+        stages.get("observer", {}),
+        "observer",
+        # the detection defaults assume these (e.g. a finite-difference interval T)
+        defaults=recommended_observer_settings(),
+    )
+    det_settings = _build(
+        DetectSettings,
+        {
+            "threshold": _per_joint(settings.threshold, joints, "--threshold"),
+            "calibrate": settings.calibrate,
+        },
+        stages.get("detect", {}),
+        "detect",
+    )
+
+    signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
+    _check_joints(signals, joints, log_path)
+    vel_kw = dict(stages.get("velocity", {}))
+    _check_keys(vel_kw, ("method", "window", "order", "cutoff_hz"), "velocity")
+    velocity = settings.velocity or str(vel_kw.pop("method", "backward"))
+    if signals.qd is None:
+        differentiate_signals(signals, velocity, **vel_kw)
+    t_s = signals.t_s
+
+    outcomes: list[SchemeOutcome] = []
+    detections: dict[str, Any] = {}
+    n = signals.n_samples
+    total = float(n * len(settings.scheme))
+    qd = signals.qd
+    if qd is None:  # pragma: no cover - differentiate_signals always fills it
+        raise SignalError(f"{log_path}: no velocities could be estimated")
+    with Progress(total, progress_label, quiet=settings.quiet) as bar:
+        for scheme in settings.scheme:
+            scheme_name: Scheme = scheme  # type: ignore[assignment]
+            result = run_observer(
+                model,
+                t_s,
+                signals.q,
+                qd,
+                signals.u,
+                scheme=scheme_name,
+                settings=obs,
+                segments=signals.segments,
+                progress=bar,
+            )
+            det = detect(
+                result,
+                signals.u,
+                signals.t_ns,
+                det_settings,
+                segments=signals.segments,
+                actuated=tuple(model.actuated),
+            )
+            detections[scheme] = det
+            view = DetectionView.from_detection(det, (n, len(joints)))
+            view.events = [
+                e if e.scheme else dataclasses.replace(e, scheme=scheme) for e in view.events
+            ]
+            metrics = (
+                score(
+                    view.events,
+                    truth,
+                    joint_names=joints,
+                    duration_s=float(t_s[-1]) if n else 0.0,
+                )
+                if truth is not None
+                else None
+            )
+            outcomes.append(SchemeOutcome(result=result, detection=view, metrics=metrics))
+
+    effective = settings.to_dict()
+    effective.pop("stages", None)
+    for key in ("signals", "observer", "detect", "velocity"):
+        effective.pop(key, None)
+    effective["signals"] = _settings_dict(sig_opts)
+    effective["observer"] = _settings_dict(obs)
+    effective["detect"] = _settings_dict(det_settings)
+    effective["velocity"] = {"method": velocity, **vel_kw}
+    if truth_path is not None:
+        effective["truth"] = str(truth_path)
+    return AnalysisResult(
+        log_path=log_path,
+        signals=signals,
+        outcomes=outcomes,
+        settings=settings,
+        effective=effective,
+        truth=truth,
+        truth_path=truth_path,
+        robot=str(getattr(model, "name", settings.robot)),
+        detections=detections,
+    )
+
+
+def _joint_map(settings: Settings, joints: tuple[str, ...]) -> dict[str, str]:
+    """Model joint → log joint name, from ``--joints`` (in model order) and ``--joint-map``."""
+    out: dict[str, str] = {}
+    if settings.joints is not None:
+        if len(settings.joints) != len(joints):
+            raise UsageError(
+                f"--joints: {len(settings.joints)} names given but the robot model has "
+                f"{len(joints)} joints ({', '.join(joints)}); give one log joint name per "
+                "model joint, in model order"
+            )
+        out.update(zip(joints, settings.joints, strict=True))
+    unknown = sorted(set(settings.joint_map) - set(joints))
+    if unknown:
+        raise UsageError(
+            f"--joint-map: {', '.join(unknown)} not a joint of the robot model "
+            f"({', '.join(joints)}); write MODEL=LOG pairs"
+        )
+    out.update(settings.joint_map)
+    return out
+
+
+def _check_keys(given: Mapping[str, Any], known: tuple[str, ...], table: str) -> None:
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ConfigError(
+            f"[{table}]: unknown setting(s) {', '.join(unknown)}; known: {', '.join(known)}"
+        )
+
+
+def _check_joints(signals: Signals, joints: tuple[str, ...], log_path: Path) -> None:
+    got = tuple(signals.joint_names)
+    if got != joints:
+        raise UsageError(
+            f"{log_path}: the signals' joints ({', '.join(got)}) do not match the robot "
+            f"model's ({', '.join(joints)}); use --joint-map LOG=MODEL"
+        )
+    if signals.q.shape != signals.u.shape or signals.q.shape[1] != len(joints):
+        raise UsageError(f"{log_path}: positions and commands have different shapes")
+    if not np.all(np.isfinite(signals.t_ns)):
+        raise UsageError(f"{log_path}: non-finite time stamps")

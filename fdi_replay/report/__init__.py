@@ -1,0 +1,94 @@
+"""Reports of an analysed log: HTML, PNG figures, events JSON and time-series exports.
+
+``write_reports(data, out_dir, formats)`` writes, for a log ``<stem>.<ext>``:
+
+* ``html`` → ``<out>/<stem>.html``: one self-contained page (figures inlined);
+* ``png``  → ``<out>/<stem>.<figure>.png`` for each figure;
+* ``json`` → ``<out>/<stem>.events.json`` (see :mod:`fdi_replay.report.events_json`).
+
+Every file is written through :mod:`fdi_replay.atomic` (temporary file, then
+rename), so an interrupted run never leaves a half-written report, and names
+derived from the log go through :func:`fdi_replay.atomic.safe_child`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from fdi_replay.atomic import atomic_write_bytes, atomic_write_text, safe_child
+from fdi_replay.errors import UsageError
+from fdi_replay.report.export import EXPORT_SUFFIXES, export_timeseries, timeseries_frame
+from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
+
+__all__ = [
+    "EXPORT_SUFFIXES",
+    "FORMATS",
+    "DetectionView",
+    "ReportInput",
+    "SchemeOutcome",
+    "export_timeseries",
+    "parse_formats",
+    "timeseries_frame",
+    "write_reports",
+]
+
+FORMATS = ("html", "png", "json")
+
+
+def parse_formats(text: str | Iterable[str]) -> tuple[str, ...]:
+    """``"html,png"`` → ``("html", "png")``; unknown names raise UsageError."""
+    items = text.split(",") if isinstance(text, str) else list(text)
+    out: list[str] = []
+    for raw in items:
+        name = raw.strip().lower()
+        if not name:
+            continue
+        if name not in FORMATS:
+            raise UsageError(
+                f"--format: unknown format {raw.strip()!r}; choose from {', '.join(FORMATS)}"
+            )
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
+def write_reports(
+    data: ReportInput,
+    out_dir: str | Path,
+    formats: Iterable[str] = ("html",),
+    *,
+    settings_toml: str = "",
+    command: str = "",
+) -> list[Path]:
+    """Write the requested report formats into ``out_dir``; return the paths written."""
+    fmts = parse_formats(list(formats))
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    written: list[Path] = []
+    stem = data.stem
+    figures = None
+    if "html" in fmts or "png" in fmts:
+        from fdi_replay.report.figures import render_figures
+
+        figures = render_figures(data)
+    if "html" in fmts and figures is not None:
+        from fdi_replay.report.html import render_html
+
+        page = render_html(data, figures, settings_toml=settings_toml, command=command)
+        target = safe_child(out, f"{stem}.html")
+        atomic_write_text(target, page)
+        written.append(target)
+    if "png" in fmts and figures is not None:
+        for name, (_caption, png) in figures.items():
+            target = safe_child(out, f"{stem}.{name}.png")
+            atomic_write_bytes(target, png)
+            written.append(target)
+    if "json" in fmts:
+        from fdi_replay.report.events_json import dumps
+
+        target = safe_child(out, f"{stem}.events.json")
+        atomic_write_text(target, dumps(data))
+        written.append(target)
+    return written

@@ -1,0 +1,80 @@
+"""Plot decimation: keep the minimum and maximum of each pixel column.
+
+Analysis runs on every sample; only the figures see fewer points. For a trace of
+``N`` samples drawn ``width`` pixels wide, samples are grouped into ``width``
+consecutive bins and each bin contributes its minimum and its maximum, in time
+order, so spikes and envelopes look exactly as they would undecimated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["column_stats", "minmax_decimate", "minmax_indices"]
+
+
+def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
+    """Sample indices to draw for ``y`` (N,) at ``width`` pixel columns.
+
+    Returns all indices when ``N <= 2·width``; otherwise, per bin, the indices of
+    its minimum and maximum in increasing order. NaNs are kept where a bin holds
+    only NaNs (so gaps stay gaps).
+    """
+    n = int(y.shape[0])
+    width = max(int(width), 1)
+    if n <= 2 * width:
+        return np.arange(n, dtype=np.intp)
+    per_bin = -(-n // width)  # ceil
+    bins = -(-n // per_bin)
+    padded = np.empty(bins * per_bin, dtype=np.float64)
+    padded[:n] = y
+    padded[n:] = y[-1]
+    grid = padded.reshape(bins, per_bin)
+    nan = np.isnan(grid)
+    lo = np.argmin(np.where(nan, np.inf, grid), axis=1)
+    hi = np.argmax(np.where(nan, -np.inf, grid), axis=1)
+    base = np.arange(bins, dtype=np.intp) * per_bin
+    first = base + np.minimum(lo, hi)
+    second = base + np.maximum(lo, hi)
+    idx = np.stack([first, second], axis=1).reshape(-1)
+    idx = np.minimum(idx, n - 1)
+    return np.unique(idx)
+
+
+def minmax_decimate(
+    t: NDArray[np.float64], y: NDArray[np.float64], width: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(t, y)`` reduced to the min/max of each of ``width`` columns."""
+    idx = minmax_indices(y, width)
+    return t[idx], y[idx]
+
+
+def column_stats(
+    t: NDArray[np.float64], y: NDArray[np.float64], width: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per pixel column: time at its centre, min, max and mean of ``y`` (NaNs ignored).
+
+    For noisy traces (velocities from quantized positions, raw residuals) drawn
+    as a min/max band with the column mean on top. Short series come back whole
+    (min = max = mean = y).
+    """
+    n = int(y.shape[0])
+    width = max(int(width), 1)
+    if n <= 2 * width:
+        return t.copy(), y.copy(), y.copy(), y.copy()
+    per_bin = -(-n // width)
+    bins = -(-n // per_bin)
+    pad = bins * per_bin - n
+    grid = np.concatenate([y, np.full(pad, np.nan)]).reshape(bins, per_bin)
+    tg = np.concatenate([t, np.full(pad, np.nan)]).reshape(bins, per_bin)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo = np.nanmin(grid, axis=1)
+            hi = np.nanmax(grid, axis=1)
+            mean = np.nanmean(grid, axis=1)
+            tc = np.nanmean(tg, axis=1)
+    return tc, lo, hi, mean

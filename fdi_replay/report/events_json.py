@@ -1,0 +1,98 @@
+"""``<log stem>.events.json``: the events, metrics, settings and data quality.
+
+Shape (stable; more keys may be added)::
+
+    {"log": "experiment1.mcap", "scheme": "adapt-detect" | "all",
+     "schemes": ["adapt-detect"], "joints": ["joint1", "joint2"],
+     "events": [{"joint": ..., "start_s": ..., "end_s": ..., "peak": ...,
+                 "type": "bias", "scheme": ..., ...}],
+     "metrics": {...},                       # of the one scheme, or {scheme: {...}}
+     "by_scheme": {scheme: {"events": [...], "metrics": {...}}},
+     "settings": {...}, "quality": [{"kind": ..., "message": ..., ...}],
+     "log_info": {...}, "truth": {...} | null}
+
+NaN and infinite numbers become ``null`` so the file is strict JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from fdi_replay.report.model import ReportInput, SchemeOutcome
+
+__all__ = ["events_document", "jsonable"]
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` as plain JSON types (numpy scalars/arrays, tuples, paths, NaN → null)."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+def _event_dicts(outcome: SchemeOutcome) -> list[dict[str, Any]]:
+    out = []
+    for e in outcome.detection.events:
+        d = e.to_dict()
+        if not d.get("scheme"):
+            d["scheme"] = outcome.scheme
+        out.append(d)
+    return out
+
+
+def events_document(data: ReportInput) -> dict[str, Any]:
+    """The JSON document for ``data`` (see module docstring)."""
+    by_scheme: dict[str, dict[str, Any]] = {
+        o.scheme: {"events": _event_dicts(o), "metrics": o.metrics or {}} for o in data.outcomes
+    }
+    single = len(data.outcomes) == 1
+    events = [d for v in by_scheme.values() for d in v["events"]]
+    events.sort(key=lambda d: (d["start_s"], d["joint"]))
+    meta = {k: v for k, v in data.signals.meta.items() if k != "raw"}
+    doc: dict[str, Any] = {
+        "log": data.log_path.name,
+        "scheme": data.outcomes[0].scheme if single else "all",
+        "schemes": [o.scheme for o in data.outcomes],
+        "joints": list(data.joint_names),
+        "events": events,
+        "metrics": (data.outcomes[0].metrics or {})
+        if single
+        else {o.scheme: o.metrics or {} for o in data.outcomes},
+        "by_scheme": by_scheme,
+        "settings": dict(data.settings),
+        "quality": [asdict(f) for f in data.signals.quality],
+        "log_info": meta,
+        "robot": data.robot,
+        "truth": None
+        if data.truth is None
+        else {
+            "file": str(data.truth_path) if data.truth_path else None,
+            "faults": [asdict(f) for f in data.truth.faults],
+        },
+    }
+    result: dict[str, Any] = jsonable(doc)
+    return result
+
+
+def dumps(data: ReportInput) -> str:
+    """The document as indented strict JSON text."""
+    return json.dumps(events_document(data), indent=2, allow_nan=False, ensure_ascii=False) + "\n"

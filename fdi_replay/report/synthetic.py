@@ -1,0 +1,129 @@
+"""A small synthetic report input, for tests, benchmarks and trying the report out.
+
+It mimics the paper's Experiment 1 without a simulator: the residuals follow
+(5) ``ṙ_i = −K_i r_i + K_i u_f,i`` exactly for a bias of +0.05 N·m on joint 1
+over [3, 4] s and a total failure of joint 2 (u = −0.05 N·m) over [3.5, 4.5] s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
+from fdi_replay.results import Event, ResidualResult, TrueFault, Truth
+from fdi_replay.signals import QualityFinding, Signals
+
+__all__ = ["synthetic_input"]
+
+
+def synthetic_input(
+    *,
+    duration_s: float = 6.0,
+    rate_hz: float = 1000.0,
+    joints: tuple[str, str] = ("joint1", "joint2"),
+    K: float = 50.0,
+    h_fault: float = 0.02,
+    log_name: str = "synthetic.mcap",
+    meta_extra: dict[str, object] | None = None,
+    quality: list[QualityFinding] | None = None,
+) -> ReportInput:
+    """A :class:`ReportInput` with one adapt-detect outcome and its truth."""
+    n = round(duration_s * rate_hz) + 1
+    dt = 1.0 / rate_hz
+    t_s = np.arange(n, dtype=np.float64) * dt
+    t_ns = (1_700_000_000_000_000_000 + np.round(t_s * 1e9)).astype(np.int64)
+    u = np.zeros((n, 2))
+    u[:, 0] = 0.1 * np.sin(t_s)
+    win2 = (t_s >= 3.5) & (t_s < 4.5)
+    u[win2, 1] = -0.05
+    u_f = np.zeros((n, 2))
+    u_f[(t_s >= 3.0) & (t_s < 4.0), 0] = 0.05  # bias: u_f = +b
+    u_f[win2, 1] = u[win2, 1]  # total failure: u_f = u
+    r = np.zeros((n, 2))
+    for k in range(n - 1):  # (5) ṙ = −K r + K u_f, forward Euler
+        r[k + 1] = r[k] + dt * K * (u_f[k] - r[k])
+    q = np.column_stack([0.3 * np.sin(t_s), 0.1 * np.sin(2 * t_s)])
+    qd = np.column_stack([0.3 * np.cos(t_s), 0.2 * np.cos(2 * t_s)])
+    meta: dict[str, object] = {
+        "path": f"/logs/{log_name}",
+        "format": "mcap",
+        "position_topic": "/joint_states",
+        "command_topic": "/joint_commands",
+        "duration_s": float(t_s[-1]),
+        "rate_hz": rate_hz,
+        "start_ns": int(t_ns[0]),
+        "end_ns": int(t_ns[-1]),
+        "topics": ["/joint_states", "/joint_commands"],
+    }
+    meta.update(meta_extra or {})
+    signals = Signals(
+        t_ns=t_ns, q=q, u=u, joint_names=joints, qd=qd, quality=list(quality or []), meta=meta
+    )
+    theta = {
+        f"{joints[0]}.a4": 0.9 * 0.302 + 0.03 * (1 - np.exp(-t_s)),
+        f"{joints[0]}.a5": 0.9 * 0.0602 + 0.005 * (1 - np.exp(-t_s)),
+        f"{joints[1]}.a5": 0.9 * 0.0602 + 0.004 * (1 - np.exp(-t_s / 2)),
+    }
+    theta0 = {k: float(v[0]) for k, v in theta.items()}
+    result = ResidualResult(
+        scheme="adapt-detect",
+        t_s=t_s,
+        r=r,
+        joint_names=joints,
+        theta=theta,
+        theta0=theta0,
+        settings={"K": K},
+    )
+    events = []
+    for j, (name, kind) in enumerate(zip(joints, ("bias", "total"), strict=True)):
+        above = np.abs(r[:, j]) > h_fault
+        idx = np.flatnonzero(above)
+        if idx.size == 0:
+            continue
+        a, b = int(idx[0]), int(idx[-1])
+        seg = r[a : b + 1, j]
+        events.append(
+            Event(
+                joint=name,
+                start_s=float(t_s[a]),
+                end_s=float(t_s[b]),
+                start_ns=int(t_ns[a]),
+                end_ns=int(t_ns[b]),
+                peak=float(seg[np.argmax(np.abs(seg))]),
+                mean=float(seg.mean()),
+                sign=1 if seg.mean() > 0 else -1,
+                level="fault",
+                kind=kind,  # type: ignore[arg-type]
+                fit={"r2": 0.99},
+                scheme="adapt-detect",
+            )
+        )
+    h = np.full((n, 2), h_fault)
+    detection = DetectionView(
+        events=events, threshold_fault=h, threshold_warning=0.5 * h, r_filtered=None
+    )
+    truth = Truth(
+        faults=(
+            TrueFault(joints[0], "bias", 3.0, 4.0, {"b": 0.05}),
+            TrueFault(joints[1], "total", 3.5, 4.5, {}),
+        ),
+        raw={"scenario": {"name": "synthetic"}},
+    )
+    metrics = {
+        "faults": [
+            {"joint": joints[0], "detected": True, "delay_s": 0.014},
+            {"joint": joints[1], "detected": True, "delay_s": 0.011},
+        ],
+        "false_alarms": {"count": 0, "total_s": 0.0},
+    }
+    return ReportInput(
+        log_path=Path(f"/logs/{log_name}"),
+        signals=signals,
+        outcomes=[SchemeOutcome(result=result, detection=detection, metrics=metrics)],
+        settings={"scheme": ["adapt-detect"], "K": K, "threshold": h_fault},
+        truth=truth,
+        truth_path=None,
+        robot="pendubot",
+    )

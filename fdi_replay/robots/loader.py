@@ -1,0 +1,300 @@
+"""Load a robot model: a built-in name (``pendubot``) or a TOML robot file.
+
+A robot file describes a planar 2R arm in a vertical plane (q = 0 hanging
+down), either by physical parameters or by its dynamic coefficients::
+
+    [robot]
+    name = "my_arm"                 # optional, default: the file stem
+    kind = "planar2r"               # optional, the only kind so far
+    joints = ["shoulder", "elbow"]  # names as in the log (default joint1, joint2)
+    actuated = [true, false]        # default [true, true]
+
+    [physical]                      # either this table ...
+    m1 = 0.193                      # link masses [kg]
+    m2 = 0.073
+    l1 = 0.1492                     # length of link 1 [m]
+    d1 = 0.1032                     # centre of mass of link i from joint i [m]
+    d2 = 0.084
+    I1 = 0.0015                     # link inertias [kg m²]
+    I2 = 1.949e-4
+    inertia_about = "com"           # "com" (default) or "joint" (about joint i's axis)
+    g = 9.81                        # optional
+    rotor_inertia = [0.0, 0.0]      # optional, rotor inertia about its axis [kg m²]
+    gear_ratio = [1.0, 1.0]         # optional; negative: rotor turns the other way
+
+    [coefficients]                  # ... or this one
+    a1 = 5.89e-3                    # a1..a5 as in the paper, a6 optional (default 0)
+    a2 = 9.15e-4                    # (see fdi_replay.robots.planar2r)
+    a3 = 7.10e-4
+    a4 = 0.302
+    a5 = 0.0602
+
+    [friction]                      # optional, default zero
+    viscous = [5.753e-4, 0.28e-4]   # F_v [N m s/rad]
+    coulomb = [0.0052, 0.0001]      # F_c [N m]
+
+    [meta]                          # optional, free-form (provenance), not interpreted
+
+Errors name the file, the line and the key (:class:`~fdi_replay.errors.ConfigError`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdi_replay.errors import ConfigError
+from fdi_replay.robots.base import RobotModel
+from fdi_replay.robots.planar2r import G, PlanarTwoR
+
+__all__ = ["builtin_robots", "load_robot", "parse_robot"]
+
+_TOP = {"robot", "physical", "coefficients", "friction", "meta"}
+_ROBOT = {"name", "kind", "joints", "actuated"}
+_PHYSICAL = {
+    "m1", "m2", "l1", "d1", "d2", "I1", "I2", "inertia_about", "g",
+    "rotor_inertia", "gear_ratio",
+}  # fmt: skip
+_PHYSICAL_REQUIRED = ("m1", "m2", "l1", "d1", "d2", "I1", "I2")
+_COEFFS = {"a1", "a2", "a3", "a4", "a5", "a6"}
+_FRICTION = {"viscous", "coulomb"}
+
+
+def builtin_robots() -> dict[str, Path]:
+    """Built-in robot files by name (``fdi_replay/robots/data/*.toml``)."""
+    root = resources.files("fdi_replay.robots") / "data"
+    out = {
+        e.name[: -len(".toml")]: Path(str(e)) for e in root.iterdir() if e.name.endswith(".toml")
+    }
+    return dict(sorted(out.items()))
+
+
+def load_robot(spec: str | Path) -> RobotModel:
+    """A built-in robot by name (e.g. ``"pendubot"``, ``"panda"``), a TOML robot file,
+    or a URDF (``*.urdf``, needs the ``urdf`` extra)."""
+    key = str(spec)
+    if key.lower().endswith(".urdf") or key == "panda":
+        from fdi_replay.robots.urdf import load_urdf, panda_arm
+
+        return panda_arm() if key == "panda" else load_urdf(key)
+    builtins = builtin_robots()
+    if key in builtins:
+        path = builtins[key]
+    else:
+        path = Path(key)
+        if not path.is_file():
+            names = ", ".join(builtins)
+            raise ConfigError(f"unknown robot {key!r}: not a built-in ({names}) and no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: cannot read robot file: {err}") from err
+    return parse_robot(text, source=str(path), default_name=path.stem)
+
+
+def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robot") -> PlanarTwoR:
+    """Parse robot-file text (see the module docstring for the keys)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        msg = str(err)
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        where = f"{source}:{m.group(1)}" if m else source
+        raise ConfigError(f"{where}: not valid TOML: {msg}") from err
+    ctx = _Context(source, text)
+    ctx.check_keys("", data, _TOP)
+    robot = ctx.table(data, "robot")
+    ctx.check_keys("robot", robot, _ROBOT)
+    kind = robot.get("kind", "planar2r")
+    if kind != "planar2r":
+        raise ctx.error("robot", "kind", f"unknown kind {kind!r}; only 'planar2r' is supported")
+    name = robot.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise ctx.error("robot", "name", "must be a non-empty string")
+    joints = robot.get("joints", ["joint1", "joint2"])
+    if (
+        not isinstance(joints, list)
+        or len(joints) != 2
+        or not all(isinstance(j, str) and j for j in joints)
+        or joints[0] == joints[1]
+    ):
+        raise ctx.error("robot", "joints", "must be two different non-empty joint names")
+    actuated = robot.get("actuated", [True, True])
+    if (
+        not isinstance(actuated, list)
+        or len(actuated) != 2
+        or not all(isinstance(a, bool) for a in actuated)
+    ):
+        raise ctx.error("robot", "actuated", "must be two booleans, e.g. [true, false]")
+
+    friction = ctx.table(data, "friction", required=False)
+    ctx.check_keys("friction", friction, _FRICTION)
+    fv = ctx.pair("friction", friction, "viscous", (0.0, 0.0), minimum=0.0)
+    fc = ctx.pair("friction", friction, "coulomb", (0.0, 0.0), minimum=0.0)
+
+    has_phys, has_coef = "physical" in data, "coefficients" in data
+    if has_phys == has_coef:
+        raise ConfigError(f"{source}: give exactly one of the tables [physical] or [coefficients]")
+    common: dict[str, Any] = {
+        "fv": fv,
+        "fc": fc,
+        "joints": (joints[0], joints[1]),
+        "actuation": (actuated[0], actuated[1]),
+        "label": name,
+    }
+    if has_phys:
+        model = _physical(ctx, ctx.table(data, "physical"), common)
+    else:
+        coef = ctx.table(data, "coefficients")
+        ctx.check_keys("coefficients", coef, _COEFFS)
+        a1, a2, a3, a4, a5, a6 = (
+            ctx.number("coefficients", coef, k, 0.0 if k == "a6" else None)
+            for k in ("a1", "a2", "a3", "a4", "a5", "a6")
+        )
+        model = PlanarTwoR(a1=a1, a2=a2, a3=a3, a4=a4, a5=a5, a6=a6, **common)
+    _check_inertia(ctx, model, "physical" if has_phys else "coefficients")
+    return model
+
+
+def _physical(ctx: _Context, phys: dict[str, Any], common: dict[str, Any]) -> PlanarTwoR:
+    ctx.check_keys("physical", phys, _PHYSICAL)
+    m1, m2, l1, d1, d2, I1, I2 = (
+        ctx.number("physical", phys, k, minimum=0.0) for k in _PHYSICAL_REQUIRED
+    )
+    v = {"m1": m1, "m2": m2, "d1": d1, "d2": d2, "I1": I1, "I2": I2}
+    about = phys.get("inertia_about", "com")
+    if about not in ("com", "joint"):
+        raise ctx.error("physical", "inertia_about", f"must be 'com' or 'joint', not {about!r}")
+    if about == "joint":
+        for i in ("1", "2"):
+            if v[f"I{i}"] < v[f"m{i}"] * v[f"d{i}"] ** 2:
+                raise ctx.error(
+                    "physical", f"I{i}", f"inertia about the joint is below m{i}·d{i}² "
+                    "(the part of the centre of mass alone); is it about the centre of mass?"
+                )  # fmt: skip
+    g = ctx.number("physical", phys, "g", G, minimum=0.0)
+    rotor = ctx.pair("physical", phys, "rotor_inertia", (0.0, 0.0), minimum=0.0)
+    gear = ctx.pair("physical", phys, "gear_ratio", (1.0, 1.0))
+    return PlanarTwoR.from_physical(
+        m1=m1, m2=m2, l1=l1, d1=d1, d2=d2, I1=I1, I2=I2, g=g, inertia_about=about,
+        rotor_inertia=rotor, gear_ratio=gear, **common,
+    )  # fmt: skip
+
+
+def _check_inertia(ctx: _Context, model: PlanarTwoR, table: str) -> None:
+    """M(q) must be positive definite for every q (c2 ∈ [−1, 1])."""
+    c2 = np.linspace(-1.0, 1.0, 201)
+    m11 = model.a1 + 2 * model.a2 * c2
+    m12 = model.a3 + model.a6 + model.a2 * c2
+    det = m11 * model.a3 - m12**2
+    if not (model.a3 > 0 and (m11 > 0).all() and (det > 0).all()):
+        raise ConfigError(
+            f"{ctx.source}: [{table}] gives an inertia matrix M(q) that is not positive "
+            f"definite (a1={model.a1:.4g}, a2={model.a2:.4g}, a3={model.a3:.4g}, "
+            f"a6={model.a6:.4g}); check masses, lengths and inertias"
+        )
+
+
+class _Context:
+    """Error messages with file, line and key."""
+
+    def __init__(self, source: str, text: str) -> None:
+        self.source = source
+        self.lines = text.splitlines()
+
+    def line_of(self, table: str, key: str) -> int | None:
+        current = ""
+        head = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\s*(#.*)?$")
+        for no, line in enumerate(self.lines, start=1):
+            m = head.match(line)
+            if m:
+                current = m.group(1).strip("\"' ")
+                if not key and current == table:
+                    return no
+                continue
+            if (
+                key
+                and current == table
+                and re.match(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=", line)
+            ):
+                return no
+        return None
+
+    def error(self, table: str, key: str, problem: str) -> ConfigError:
+        no = self.line_of(table, key)
+        where = f"{self.source}:{no}" if no else self.source
+        full = f"{table}.{key}" if table and key else (table or key)
+        return ConfigError(f"{where}: {full}: {problem}")
+
+    def check_keys(self, table: str, data: dict[str, Any], allowed: set[str]) -> None:
+        for key in data:
+            if key not in allowed:
+                known = ", ".join(sorted(allowed))
+                label = f"[{key}]" if not table else key
+                raise self.error(table, key, f"unknown key {label!r}; known: {known}")
+
+    def table(self, data: dict[str, Any], name: str, *, required: bool = True) -> dict[str, Any]:
+        value = data.get(name)
+        if value is None:
+            if required:
+                raise ConfigError(f"{self.source}: missing table [{name}]")
+            return {}
+        if not isinstance(value, dict):
+            raise self.error("", name, f"must be a table [{name}]")
+        return value
+
+    def number(
+        self,
+        table: str,
+        data: dict[str, Any],
+        key: str,
+        default: float | None = None,
+        *,
+        minimum: float | None = None,
+    ) -> float:
+        if key not in data:
+            if default is None:
+                raise ConfigError(f"{self.source}: [{table}] is missing the key {key!r}")
+            return default
+        value = data[key]
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise self.error(table, key, f"must be a finite number, not {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.error(table, key, f"must be >= {minimum:g}, not {value!r}")
+        return float(value)
+
+    def pair(
+        self,
+        table: str,
+        data: dict[str, Any],
+        key: str,
+        default: tuple[float, float],
+        *,
+        minimum: float | None = None,
+    ) -> tuple[float, float]:
+        if key not in data:
+            return default
+        value = data[key]
+        ok = (
+            isinstance(value, list)
+            and len(value) == 2
+            and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in value
+            )
+        )
+        if not ok:
+            raise self.error(table, key, f"must be two numbers, one per joint, not {value!r}")
+        if minimum is not None and min(value) < minimum:
+            raise self.error(table, key, f"values must be >= {minimum:g}, not {value!r}")
+        return float(value[0]), float(value[1])

@@ -1,0 +1,149 @@
+"""analyze_log end to end on logs simulated into tmp_path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdi_replay.config import Settings, load_config, settings_from
+from fdi_replay.errors import ConfigError, UsageError
+from fdi_replay.pipeline import analyze_log, find_truth
+
+
+def _simulate(folder: Path, scenario: str, *, duration_s: float, ideal: bool) -> Path:
+    from fdi_replay.sim import simulate
+    from fdi_replay.sim.output import write_sim_log
+
+    result = simulate(scenario, duration_s=duration_s, ideal=ideal, seed=3)
+    log, _truth = write_sim_log(result, folder / f"{scenario}.mcap")
+    return log
+
+
+@pytest.fixture(scope="module")
+def exp1_ideal(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _simulate(tmp_path_factory.mktemp("exp1"), "experiment1", duration_s=5.0, ideal=True)
+
+
+@pytest.fixture(scope="module")
+def nofault(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("nofault")
+    return _simulate(folder, "experiment1_nofault", duration_s=4.0, ideal=True)
+
+
+def test_nominal_scheme_on_exact_model_finds_both_faults(exp1_ideal: Path) -> None:
+    res = analyze_log(exp1_ideal, Settings(scheme=("nominal",), quiet=True))
+    assert res.truth is not None and res.truth_path == find_truth(exp1_ideal, None)
+    (o,) = res.outcomes
+    faults = o.fault_events
+    # (5): each residual is a first-order lag of its own fault; one event per true fault,
+    # on the right joint (isolation), starting within a few time constants 1/K = 20 ms.
+    assert sorted(e.joint for e in faults) == ["joint1", "joint2"]
+    for e in faults:
+        true = next(f for f in res.truth.faults if f.joint == e.joint)
+        assert 0.0 <= e.start_s - true.start_s < 0.05
+        assert e.kind == true.kind
+    bias = next(e for e in faults if e.joint == "joint1")
+    assert bias.sign == 1 and bias.peak == pytest.approx(0.05, rel=0.3)
+    total = next(e for e in faults if e.joint == "joint2")
+    assert total.sign == -1  # r2 → u_f,2 = u2 = −0.05 N·m
+    summary = o.metrics["summary"]  # type: ignore[index]
+    assert summary["detected"] == 2 and summary["isolated"] == 2
+
+
+def test_all_schemes_and_effective_settings(exp1_ideal: Path) -> None:
+    res = analyze_log(
+        exp1_ideal, Settings(scheme=("nominal", "adaptive", "adapt-detect"), quiet=True)
+    )
+    assert [o.scheme for o in res.outcomes] == ["nominal", "adaptive", "adapt-detect"]
+    n = res.signals.n_samples
+    for o in res.outcomes:
+        assert o.result.r.shape == (n, 2)
+        assert o.detection.threshold_fault is not None
+        assert o.detection.threshold_fault.shape == (n, 2)
+        assert all(e.scheme == o.scheme for e in o.detection.events)
+    # adaptive schemes start at θ̂(0) = 0.9 θ (paper) and record it
+    ad = res.outcomes[2].result
+    assert ad.theta and all(
+        ad.theta0[k] == pytest.approx(float(v[0]), rel=1e-9) for k, v in ad.theta.items()
+    )
+    eff = res.effective
+    assert eff["observer"]["K"] == 50.0 and eff["observer"]["init_fraction"] == 0.9
+    assert "threshold" in eff["detect"] and eff["velocity"]["method"] == "backward"
+
+
+def test_settings_toml_repeats_the_run(exp1_ideal: Path, tmp_path: Path) -> None:
+    first = analyze_log(exp1_ideal, Settings(scheme=("nominal",), K=(40.0,), quiet=True))
+    cfg = tmp_path / "again.toml"
+    cfg.write_text(first.settings_toml(), encoding="utf-8")
+    again = analyze_log(exp1_ideal, settings_from(load_config(cfg), {}))
+    assert again.effective == first.effective
+    a, b = first.outcomes[0], again.outcomes[0]
+    np.testing.assert_array_equal(a.result.r, b.result.r)
+    assert a.detection.events == b.detection.events
+
+
+def test_gain_changes_the_residual_time_constant(exp1_ideal: Path) -> None:
+    """(5) ṙ = −K r + K u_f: after a bias step, r reaches (1 − e^{−1})·b at t = 1/K."""
+    for K in (20.0, 80.0):
+        res = analyze_log(exp1_ideal, Settings(scheme=("nominal",), K=(K,), quiet=True))
+        t = res.signals.t_s
+        r1 = res.outcomes[0].result.r[:, 0]
+        base = float(np.median(r1[(t > 2.5) & (t < 3.0)]))
+        k = int(np.searchsorted(t, 3.0 + 1.0 / K))
+        rise = (r1[k] - base) / 0.05
+        assert rise == pytest.approx(1 - np.exp(-1), abs=0.12)
+
+
+def test_fault_free_log_gives_no_fault_after_two_seconds(nofault: Path) -> None:
+    res = analyze_log(nofault, Settings(scheme=("nominal", "adaptive", "adapt-detect"), quiet=True))
+    for o in res.outcomes:
+        late = [e for e in o.fault_events if e.start_s > 2.0]
+        assert not late, (o.scheme, late)
+
+
+def test_stage_tables_reach_the_stages(exp1_ideal: Path) -> None:
+    s = Settings(
+        scheme=("nominal",),
+        quiet=True,
+        stages={"detect": {"mode": "fixed", "threshold": 0.03}, "observer": {"T_fd": 0.002}},
+    )
+    res = analyze_log(exp1_ideal, s)
+    h = res.outcomes[0].detection.threshold_fault
+    assert h is not None and np.allclose(h, 0.03)
+    assert res.effective["observer"]["T_fd"] == 0.002
+
+
+def test_unknown_stage_key_is_named(exp1_ideal: Path) -> None:
+    s = Settings(scheme=("nominal",), quiet=True, stages={"detect": {"windw_s": 0.1}})
+    with pytest.raises(ConfigError, match=r"\[detect\]: unknown setting\(s\) windw_s"):
+        analyze_log(exp1_ideal, s)
+
+
+def test_per_joint_values_must_match_the_robot(exp1_ideal: Path) -> None:
+    with pytest.raises(UsageError, match="3 values given but the robot has 2 joints"):
+        analyze_log(exp1_ideal, Settings(K=(1.0, 2.0, 3.0), quiet=True))
+
+
+def test_explicit_truth_must_exist(exp1_ideal: Path, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="--truth"):
+        analyze_log(exp1_ideal, Settings(truth=str(tmp_path / "missing.json"), quiet=True))
+
+
+def test_start_and_end_select_a_window(exp1_ideal: Path) -> None:
+    res = analyze_log(exp1_ideal, Settings(scheme=("nominal",), start=1.0, end=3.5, quiet=True))
+    t = res.signals.t_s
+    assert t[-1] - t[0] == pytest.approx(2.5, abs=0.002)
+    assert res.effective["signals"]["start_s"] == 1.0
+    # the residual restarts at r(0) = 0 at the window's first sample, as in (4)
+    assert res.outcomes[0].result.r[0] == pytest.approx([0.0, 0.0])
+
+
+def test_gamma_takes_one_value(exp1_ideal: Path) -> None:
+    with pytest.raises(UsageError, match="--gamma takes one value"):
+        analyze_log(exp1_ideal, Settings(gamma=(0.01, 0.02), quiet=True))
+    res = analyze_log(exp1_ideal, Settings(scheme=("adaptive",), gamma=(0.0,), quiet=True))
+    # Γ = 0: (9)/(12) leave the estimates at θ̂(0)
+    for name, values in res.outcomes[0].result.theta.items():
+        assert np.all(values == res.outcomes[0].result.theta0[name])

@@ -1,0 +1,353 @@
+"""Detection on synthetic residuals built from (5): ṙ = −K r + K u_f (K = 50)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
+from fdi_replay.detect.filters import moving_average
+from fdi_replay.errors import UsageError
+from fdi_replay.results import ResidualResult, TrueFault, Truth
+
+K = 50.0
+DT = 1e-3
+JOINTS = ("joint1", "joint2")
+
+
+def lag(t: np.ndarray, f: np.ndarray, k: float = K) -> np.ndarray:
+    """Exact first-order lag of (5) for f held over each sample interval."""
+    r = np.zeros_like(f)
+    a = 1.0 - math.exp(-k * DT)
+    for i in range(1, len(f)):
+        r[i] = r[i - 1] + a * (f[i - 1] - r[i - 1])
+    return r
+
+
+def make(
+    u_f: np.ndarray, u: np.ndarray, *, noise: float = 0.002, seed: int = 0
+) -> tuple[ResidualResult, np.ndarray, np.ndarray]:
+    t = np.arange(u.shape[0]) * DT
+    rng = np.random.default_rng(seed)
+    r = np.column_stack([lag(t, u_f[:, j]) for j in range(u.shape[1])])
+    r += noise * rng.standard_normal(r.shape)
+    res = ResidualResult(
+        scheme="nominal", t_s=t, r=r, joint_names=JOINTS[: u.shape[1]], settings={"K": K}
+    )
+    t_ns = (1_700_000_000_000_000_000 + np.round(t * 1e9)).astype(np.int64)
+    return res, u, t_ns
+
+
+FIXED = DetectSettings(mode="fixed", threshold=0.025, window_s=0.01, blank_s=0.1)
+
+
+def window(t: np.ndarray, a: float, b: float) -> np.ndarray:
+    return (t >= a) & (t < b)
+
+
+def test_bias_step_is_one_event_with_delay_from_the_lag() -> None:
+    t = np.arange(3000) * DT
+    u = np.column_stack([0.1 * np.sin(2 * np.pi * 0.5 * t), np.zeros_like(t)])
+    u_f = np.zeros_like(u)
+    u_f[window(t, 1.0, 2.0), 0] = 0.05
+    res, u, t_ns = make(u_f, u)
+    det = detect(res, u, t_ns, FIXED)
+    ev = [e for e in det.events if e.level == "fault"]
+    assert len(ev) == 1 and ev[0].joint == "joint1"
+    # (5): r = b(1 − e^{−Kt}) reaches h_w = 0.0125 after ln(4/3)/K ≈ 5.8 ms, plus the
+    # moving-average group delay of 5 ms; allow a few samples of noise either way
+    expected = math.log(1 / (1 - 0.0125 / 0.05)) / K + 0.005
+    assert ev[0].start_s - 1.0 == pytest.approx(expected, abs=0.006)
+    assert ev[0].kind == "bias"
+    assert ev[0].fit["b"] == pytest.approx(0.05, rel=0.05)
+    assert ev[0].sign == 1 and ev[0].peak > 0.045
+    # the event ends after the fault, once r decayed below the release level
+    assert 2.0 < ev[0].end_s < 2.1
+    assert ev[0].start_ns == t_ns[np.searchsorted(t, ev[0].start_s)]
+
+
+def test_arrays_are_time_varying_shapes_even_when_fixed() -> None:
+    t = np.arange(1000) * DT
+    u = np.zeros((1000, 2))
+    res, u, t_ns = make(np.zeros_like(u), u)
+    det = detect(res, u, t_ns, FIXED)
+    assert det.threshold_fault.shape == det.threshold_warning.shape == (1000, 2)
+    assert np.allclose(det.threshold_warning, 0.5 * det.threshold_fault)
+    assert det.r_filtered.shape == (1000, 2)
+    assert det.events == []
+    assert det.settings["thresholds"]["joint1"]["mode"] == "fixed"
+    assert t.shape == (1000,)
+
+
+def test_partial_loss_estimates_c() -> None:
+    t = np.arange(2500) * DT
+    u1 = 0.2 + 0.1 * np.sin(2 * np.pi * 1.0 * t)
+    u = np.column_stack([u1, np.zeros_like(t)])
+    u_f = np.zeros_like(u)
+    on = window(t, 0.5, 2.0)
+    u_f[on, 0] = 0.5 * u1[on]
+    res, u, t_ns = make(u_f, u)
+    ev = [e for e in detect(res, u, t_ns, FIXED).events if e.level == "fault"]
+    assert len(ev) == 1
+    assert ev[0].kind == "partial"
+    assert ev[0].fit["c"] == pytest.approx(0.5, abs=0.03)
+    assert ev[0].fit["r2"] > 0.95
+
+
+def test_total_failure_on_actuated_and_passive_joints() -> None:
+    t = np.arange(2500) * DT
+    u1 = 0.1 * np.sin(2 * np.pi * 1.0 * t) + 0.05
+    u2 = np.where(window(t, 1.0, 2.0), -0.05, 0.0)
+    u = np.column_stack([u1, u2])
+    u_f = np.zeros_like(u)
+    on = window(t, 0.5, 2.2)
+    u_f[on, 0] = u1[on]
+    u_f[:, 1] = u2  # passive joint: the commanded torque is never delivered
+    res, u, t_ns = make(u_f, u)
+    det = detect(res, u, t_ns, FIXED, actuated=(True, False))
+    by = {e.joint: e for e in det.events if e.level == "fault"}
+    assert by["joint1"].kind == "total"
+    assert by["joint1"].fit["c"] == pytest.approx(1.0, abs=0.05)
+    assert by["joint2"].kind == "total"
+    assert by["joint2"].sign == -1
+
+
+def test_constant_command_makes_bias_and_loss_indistinguishable() -> None:
+    t = np.arange(2000) * DT
+    u = np.column_stack([np.full_like(t, 0.2)])
+    u_f = np.zeros_like(u)
+    u_f[window(t, 0.5, 1.5), 0] = 0.1  # 50 % of a constant command
+    res, u, t_ns = make(u_f, u)
+    ev = [e for e in detect(res, u, t_ns, FIXED).events if e.level == "fault"]
+    assert len(ev) == 1
+    assert ev[0].kind == "bias"  # parsimony
+    assert ev[0].fit["ambiguous"] == 1.0
+    assert ev[0].fit["c"] == pytest.approx(0.5, abs=0.03)  # c is still reported
+
+
+def test_saturation_is_recognised() -> None:
+    t = np.arange(3000) * DT
+    u1 = 0.3 * np.sin(2 * np.pi * 1.0 * t)
+    u = u1[:, None]
+    u_f = np.zeros_like(u)
+    on = window(t, 0.5, 2.5)
+    u_f[on, 0] = u1[on] - np.clip(u1[on], -0.2, 0.2)
+    res, u, _ = make(u_f, u, noise=0.001)
+    kind, fit = classify(t, res.r[:, 0], u1, int(0.5 / DT), int(2.5 / DT), actuated=True, K=K)
+    assert kind == "saturation"
+    assert fit["saturation"] == pytest.approx(0.2, abs=0.03)
+
+
+def test_window_starting_before_the_fault_finds_the_onset() -> None:
+    t = np.arange(2500) * DT
+    u1 = 0.2 + 0.1 * np.sin(2 * np.pi * 1.0 * t)
+    u_f = np.where(window(t, 1.0, 2.0), 0.5 * u1, 0.0)[:, None]
+    res, _, _ = make(u_f, u1[:, None])
+    kind, fit = classify(t, res.r[:, 0], u1, int(0.7 / DT), int(2.0 / DT), actuated=True, K=K)
+    assert kind == "partial"
+    assert fit["onset_s"] == pytest.approx(1.0, abs=0.015)
+    assert fit["c"] == pytest.approx(0.5, abs=0.03)
+
+
+def test_spike_shorter_than_min_duration_is_not_an_event() -> None:
+    t = np.arange(1000) * DT
+    u = np.zeros((1000, 1))
+    res, u, t_ns = make(np.zeros_like(u), u, noise=0.0)
+    res.r[500:503, 0] = 0.2  # 3 ms spike, far above threshold
+    s = FIXED.with_changes(window_s=0.0, min_duration_s=0.005)
+    assert detect(res, u, t_ns, s).events == []
+    # the same spike lasting 10 ms is an event
+    res.r[500:510, 0] = 0.2
+    assert len(detect(res, u, t_ns, s).events) == 1
+    assert t.shape[0] == 1000
+
+
+def test_hysteresis_keeps_one_event_while_above_release() -> None:
+    t = np.arange(2000) * DT
+    u = np.zeros((2000, 1))
+    res, u, t_ns = make(np.zeros_like(u), u, noise=0.0)
+    on = window(t, 0.5, 1.5)
+    # oscillates between 0.8·h_w and 1.6·h_w: crosses h_w many times, never < 0.5·h_w
+    res.r[on, 0] = 0.0125 * (1.2 + 0.4 * np.sin(2 * np.pi * 20 * t[on]))
+    s = FIXED.with_changes(window_s=0.0, merge_gap_s=0.0)
+    ev = detect(res, u, t_ns, s).events
+    assert len(ev) == 1 and ev[0].level == "warning"
+    no_hyst = detect(res, u, t_ns, s.with_changes(release_fraction=1.0)).events
+    assert len(no_hyst) > 5
+    # merging excursions closer than merge_gap_s (gaps here are < 25 ms) also gives one
+    merged = detect(res, u, t_ns, s.with_changes(release_fraction=1.0, merge_gap_s=0.03))
+    assert len(merged.events) == 1
+    assert merged.events[0].start_s == pytest.approx(ev[0].start_s, abs=0.002)
+
+
+def test_concurrent_faults_are_separate_events() -> None:
+    t = np.arange(3000) * DT
+    u = np.column_stack([0.1 * np.sin(t), np.where(window(t, 1.5, 2.5), -0.05, 0.0)])
+    u_f = np.zeros_like(u)
+    u_f[window(t, 1.0, 2.0), 0] = 0.05
+    u_f[:, 1] = u[:, 1]
+    res, u, t_ns = make(u_f, u)
+    det = detect(res, u, t_ns, FIXED, actuated={"joint1": True, "joint2": False})
+    ev = [e for e in det.events if e.level == "fault"]
+    assert [e.joint for e in ev] == ["joint1", "joint2"]  # sorted by start
+    assert ev[0].start_s < ev[1].start_s
+    truth = Truth(
+        faults=(
+            TrueFault("joint1", "bias", 1.0, 2.0, {"b": 0.05}),
+            TrueFault("joint2", "total", 1.5, 2.5),
+        ),
+        raw={},
+    )
+    sc = score(det.events, truth, joint_names=JOINTS, duration_s=3.0)
+    assert sc["summary"] == {
+        **sc["summary"],
+        "faults": 2,
+        "detected": 2,
+        "isolated": 2,
+        "type_correct": 2,
+        "false_alarms": 0,
+    }
+    for f in sc["faults"]:
+        assert 0.0 < f["delay_s"] < 0.03
+        assert f["confirm_delay_s"] >= f["delay_s"]
+
+
+def test_score_counts_false_alarms_and_wrong_joint() -> None:
+    t = np.arange(3000) * DT
+    u = np.zeros((3000, 2))
+    u_f = np.zeros_like(u)
+    u_f[window(t, 1.0, 1.5), 1] = 0.05  # a fault on joint2 that truth says is on joint1
+    u_f[window(t, 2.5, 2.7), 0] = 0.05  # a fault truth does not know
+    res, u, t_ns = make(u_f, u)
+    det = detect(res, u, t_ns, FIXED)
+    truth = Truth(faults=(TrueFault("joint1", "bias", 1.0, 1.5),), raw={})
+    sc = score(det.events, truth, joint_names=JOINTS, duration_s=3.0)
+    assert sc["faults"][0]["detected"] is False
+    assert sc["false_alarms"]["count"] == 2
+    assert 0.6 < sc["false_alarms"]["total_s"] < 0.9
+    late = score(det.events, truth, joint_names=JOINTS, duration_s=3.0, after_s=2.0)
+    assert late["false_alarms"]["count"] == 1
+
+
+def test_blanking_hides_the_start() -> None:
+    t = np.arange(1000) * DT
+    u = np.zeros((1000, 1))
+    u_f = np.where(t < 0.05, 0.1, 0.0)[:, None]
+    res, u, t_ns = make(u_f, u, noise=0.0)
+    assert detect(res, u, t_ns, FIXED.with_changes(blank_s=0.2)).events == []
+    assert len(detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0)).events) == 1
+
+
+def test_calibrated_threshold_is_margin_over_envelope() -> None:
+    t = np.arange(3000) * DT
+    u = np.zeros((3000, 2))
+    res, u, t_ns = make(np.zeros_like(u), u, noise=0.004, seed=3)
+    s = DetectSettings(mode="calibrated", calibrate=(0.0, 2.0), margin=3.0, floor=0.0)
+    det = detect(res, u, t_ns, s)
+    env = envelope(res, s, window=(0.0, 2.0))
+    for j, name in enumerate(JOINTS):
+        assert det.threshold_fault[:, j] == pytest.approx(3.0 * env[name])
+        assert env[name] == pytest.approx(np.abs(det.r_filtered[(t >= 0.1) & (t <= 2.0), j]).max())
+    ext = detect(
+        res, u, t_ns, DetectSettings(mode="calibrated", envelope=env, margin=3.0, floor=0.0)
+    )
+    assert np.allclose(ext.threshold_fault, det.threshold_fault)
+    with pytest.raises(UsageError, match="joint1 uses calibrated thresholds"):
+        detect(res, u, t_ns, DetectSettings(mode="calibrated"))
+    with pytest.raises(UsageError, match="calibration window 5:6 s"):
+        detect(res, u, t_ns, s.with_changes(calibrate=(5.0, 6.0)))
+
+
+def test_adaptive_threshold_tightens_exponentially() -> None:
+    u = np.zeros((3000, 1))
+    res, u, t_ns = make(np.zeros_like(u), u)
+    s = DetectSettings(
+        mode="adaptive", threshold=0.02, adapt_gain=3.0, adapt_tau_s=0.5, uncertainty=0.0
+    )
+    h = detect(res, u, t_ns, s).threshold_fault[:, 0]
+    tb = s.blank_s
+    assert h[0] == pytest.approx(0.06)
+    k = round((tb + 0.5) / DT)
+    assert h[k] == pytest.approx(0.02 * (1 + 2 * math.exp(-1)), rel=1e-3)
+    assert np.all(np.diff(h) <= 1e-15)
+    assert h[-1] == pytest.approx(0.02, rel=0.01)
+
+
+def test_uncertainty_term_scales_with_applied_torque_not_on_passive_joints() -> None:
+    t = np.arange(2000) * DT
+    u = np.column_stack([np.full_like(t, 0.2), np.full_like(t, -0.05)])
+    res, u, t_ns = make(np.zeros_like(u), u, noise=0.0)
+    s = DetectSettings(mode="adaptive", threshold=0.02, adapt_gain=1.0, uncertainty=0.1)
+    h = detect(res, u, t_ns, s, actuated=(True, False)).threshold_fault
+    # fault-free r ≈ ε·(applied torque) with estimates off by ε: h = h_∞ + ε |ū − r̄|
+    assert h[-1, 0] == pytest.approx(0.02 + 0.1 * 0.2)
+    assert h[-1, 1] == pytest.approx(0.02)  # a passive joint applies no torque
+    decaying = detect(res, u, t_ns, s.with_changes(uncertainty_tau_s=0.2), actuated=(True, False))
+    assert decaying.threshold_fault[-1, 0] == pytest.approx(0.02, abs=1e-4)
+
+
+def test_moving_average_telescopes_backward_differences() -> None:
+    rng = np.random.default_rng(1)
+    step = 2 * np.pi / 8192
+    q_true = np.cumsum(rng.normal(0.0, 1e-3, 500))
+    q = np.round(q_true / step) * step
+    qd = np.diff(q, prepend=q[0]) / DT
+    m = 20
+    got = moving_average(qd[:, None], m)[m:, 0]
+    assert np.allclose(got, (q[m:] - q[:-m]) / (m * DT))
+    # each end is off by at most half a count: the velocity error is ≤ step/(m·dt)
+    err = got - (q_true[m:] - q_true[:-m]) / (m * DT)
+    assert np.abs(err).max() <= step / (m * DT) + 1e-12
+    assert np.abs(qd[1:] - np.diff(q_true) / DT).max() > 5 * step / (m * DT)
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"threshold": -0.01}, "threshold must be > 0"),
+        ({"threshold": {"joint1": 0.0}}, "threshold of joint joint1 must be > 0"),
+        ({"mode": "magic"}, "threshold mode 'magic'"),
+        ({"warning_fraction": 0.0}, "warning_fraction"),
+        ({"release_fraction": 1.5}, "release_fraction"),
+        ({"min_duration_s": -1.0}, "min_duration_s"),
+        ({"calibrate": (2.0, 1.0)}, "calibration window 2.0:1.0"),
+        ({"adapt_gain": 0.5}, "adapt_gain"),
+        ({"envelope": {"joint1": -1.0}}, "envelope of joint joint1"),
+        ({"nonsense": 1}, "unknown setting"),
+    ],
+)
+def test_bad_settings_raise_usage_error(change: dict[str, object], match: str) -> None:
+    with pytest.raises(UsageError, match=match):
+        FIXED.with_changes(**change)
+
+
+def test_shape_mismatch_is_a_clear_error() -> None:
+    from fdi_replay.errors import SignalError
+
+    u = np.zeros((100, 2))
+    res, u, t_ns = make(np.zeros_like(u), u)
+    with pytest.raises(SignalError, match="commanded torques have shape"):
+        detect(res, u[:, :1], t_ns, FIXED)
+    res.r[5, 0] = np.nan
+    with pytest.raises(SignalError, match=r"residual of joint joint1 is NaN or inf at t = 0\.005"):
+        detect(res, u, t_ns, FIXED)
+    # outside every segment (a gap) the observers leave NaN: that is fine
+    det = detect(res, u, t_ns, FIXED, segments=[(0, 5), (6, 100)])
+    assert det.blanked[5]
+
+
+def test_segments_restart_filters_and_blanking() -> None:
+    t = np.arange(2000) * DT
+    u = np.zeros((2000, 1))
+    u_f = np.where((t >= 0.5) & (t < 1.0), 0.05, 0.0)[:, None]
+    res, u, t_ns = make(u_f, u, noise=0.0)
+    s = FIXED.with_changes(blank_s=0.05)
+    whole = detect(res, u, t_ns, s).events
+    assert len(whole) == 1 and whole[0].end_s > 1.01  # r decays with 1/K after 1.0 s
+    # a gap at 1.0 s: the event stops at the segment end; the next segment is blanked
+    split = detect(res, u, t_ns, s, segments=[(0, 1000), (1000, 2000)])
+    assert len(split.events) == 1
+    assert split.events[0].end_s == pytest.approx(0.999)
+    assert split.blanked[1000:1050].all() and not split.blanked[1050]

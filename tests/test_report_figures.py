@@ -1,0 +1,105 @@
+"""Figures: min/max decimation keeps the envelope; long logs stay light; odd names draw."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from fdi_replay.report.decimate import minmax_decimate, minmax_indices
+from fdi_replay.report.figures import (
+    PIXELS,
+    fig_parameters,
+    fig_positions,
+    fig_residuals,
+    figure_png,
+    render_figures,
+)
+from fdi_replay.report.synthetic import synthetic_input
+
+
+def test_short_series_is_kept_whole() -> None:
+    y = np.arange(10.0)
+    assert np.array_equal(minmax_indices(y, 5), np.arange(10))
+
+
+def test_single_spike_survives_decimation() -> None:
+    y = np.zeros(1_000_000)
+    y[123_457] = 5.0
+    y[777_777] = -3.0
+    t, yy = minmax_decimate(np.arange(y.size) * 1e-3, y, 1000)
+    assert yy.size <= 2000
+    assert yy.max() == 5.0 and yy.min() == -3.0
+    assert t[np.argmax(yy)] == pytest.approx(123.457)
+    assert np.all(np.diff(t) > 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    y=arrays(np.float64, st.integers(1, 3000), elements=st.floats(-1e6, 1e6)),
+    width=st.integers(1, 400),
+)
+def test_each_bin_keeps_its_min_and_max(y: np.ndarray, width: int) -> None:
+    idx = minmax_indices(y, width)
+    assert np.all(np.diff(idx) > 0)
+    assert idx.size <= max(2 * width, y.size)
+    assert y[idx].max() == y.max() and y[idx].min() == y.min()
+    if y.size > 2 * width:
+        per_bin = -(-y.size // width)
+        for start in range(0, y.size, per_bin):
+            chunk = y[start : start + per_bin]
+            inside = y[idx[(idx >= start) & (idx < start + per_bin)]]
+            assert inside.max() == chunk.max() and inside.min() == chunk.min()
+
+
+def _points(fig) -> int:  # type: ignore[no-untyped-def]
+    return max(len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines())
+
+
+def test_long_log_figures_are_decimated() -> None:
+    data = synthetic_input(duration_s=200.0, rate_hz=1000.0)  # 200 001 samples
+    o = data.outcomes[0]
+    for fig in (fig_positions(data), fig_residuals(data, o), fig_parameters(data, o)):
+        assert fig is not None
+        # min and max per pixel column, one NaN separator per segment at most
+        assert _points(fig) <= 2 * PIXELS + 2
+
+
+def test_residual_figure_has_one_axes_per_joint_and_thresholds() -> None:
+    data = synthetic_input()
+    fig = fig_residuals(data, data.outcomes[0])
+    assert len(fig.axes) == 2
+    labels = {line.get_label() for line in fig.axes[0].get_lines()}
+    assert {"r1", "fault threshold", "warning threshold"} <= labels
+    # the shaded true-fault interval of joint1 is [3, 4] s
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "true fault" in legend and "detected (fault)" in legend
+
+
+def test_mathtext_and_control_characters_in_names_do_not_break_rendering() -> None:
+    data = synthetic_input(joints=("j$\\alpha_{$", "j\x00\n2"))
+    figs = render_figures(data)
+    assert set(figs) >= {"positions", "torques", "velocities", "residuals-adapt-detect"}
+    for _caption, png in figs.values():
+        assert png[:4] == b"\x89PNG"
+
+
+def test_png_size_matches_width() -> None:
+    import struct
+
+    png = figure_png(fig_positions(synthetic_input(duration_s=1.0)))
+    width, _height = struct.unpack(">II", png[16:24])
+    assert abs(width - PIXELS) <= 2
+
+
+def test_gaps_between_segments_are_not_bridged() -> None:
+    from fdi_replay.report.figures import _trace
+
+    t = np.arange(100, dtype=np.float64)
+    y = np.sin(t)
+    tt, yy = _trace(t, y, [(0, 40), (60, 100)])
+    gap = np.flatnonzero(np.isnan(yy))
+    assert gap.size == 1 and np.isnan(tt[gap[0]])
+    assert tt[gap[0] - 1] == 39 and tt[gap[0] + 1] == 60
