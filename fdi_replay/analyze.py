@@ -121,8 +121,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gamma",
         metavar="Γ",
         default=_S,
-        help="adaptation gain Γ (both Γ_α and Γ_p) of the adaptive schemes "
-        f"(default: {d['gamma']})",
+        help="adaptation gain of the adaptive schemes: Γ_α, and Γ_p too unless --gamma-p "
+        f"is given (default: Γ_α = {d['gamma']}, the paper's)",
+    )
+    ana.add_argument(
+        "--gamma-p",
+        dest="gamma_p",
+        metavar="Γ_p",
+        default=_S,
+        help="adaptation gain Γ_p of the momentum parameters, update (12)/(15) (default: "
+        f"{d['gamma_p']}: θ̂_p held, since its finite-difference update on differenced "
+        "encoder positions adds noise and post-fault drift to r; the paper uses 0.01)",
     )
     ana.add_argument(
         "--theta0-scale",
@@ -238,20 +247,22 @@ def _stage_defaults() -> dict[str, Any]:
     d: dict[str, Any] = {
         "K": 50.0,
         "gamma": 0.01,
+        "gamma_p": 0.0,
         "init_fraction": 0.9,
         "threshold": 0.025,
         "warning_fraction": 0.5,
         "mode": "adaptive",
     }
     try:
-        from fdi_replay.detect import DEFAULTS
+        from fdi_replay.detect import DEFAULTS, recommended_observer_settings
         from fdi_replay.observers import ObserverSettings
     except ImportError:  # pragma: no cover - a stage being rebuilt
         return d
-    obs = ObserverSettings()
+    obs = ObserverSettings(**recommended_observer_settings())
     d.update(
         K=obs.K,
         gamma=obs.gamma_alpha,
+        gamma_p=obs.gamma_p,
         init_fraction=obs.init_fraction,
         threshold=DEFAULTS.threshold,
         warning_fraction=DEFAULTS.warning_fraction,
@@ -264,6 +275,7 @@ def _stage_defaults() -> dict[str, Any]:
 _CONVERTERS: dict[str, Any] = {
     "K": lambda v: parse_floats("--K", v),
     "gamma": lambda v: parse_floats("--gamma", v),
+    "gamma_p": lambda v: _float("--gamma-p", v),
     "threshold": lambda v: parse_floats("--threshold", v),
     "theta0_scale": lambda v: _float("--theta0-scale", v),
     "calibrate": lambda v: parse_window("--calibrate", v),

@@ -7,7 +7,8 @@ straight to the stages' own settings objects::
     scheme = "adapt-detect"        # or ["nominal", "adaptive"], or "all"
     robot = "pendubot"
     K = 50.0                       # one value, or one per joint: [50.0, 40.0]
-    gamma = 0.01
+    gamma = 0.01                   # Γ_α (and Γ_p unless gamma_p is given)
+    gamma_p = 0.0                  # Γ_p alone
     calibrate = [0.0, 2.0]         # or "0:2"
     [signals]                      # → fdi_replay.io.SignalOptions
     [velocity]                     # → fdi_replay.differentiate (window, order, cutoff_hz)
@@ -61,6 +62,7 @@ class Settings:
     robot: str = "pendubot"
     K: tuple[float, ...] | None = None
     gamma: tuple[float, ...] | None = None
+    gamma_p: float | None = None
     theta0_scale: float | None = None
     threshold: tuple[float, ...] | None = None
     calibrate: tuple[float, float] | None = None
@@ -95,6 +97,8 @@ class Settings:
             raise UsageError(f"--scheme: no scheme given; choose from {_scheme_choices()}")
         _positive("--K", self.K, strict=True)
         _positive("--gamma", self.gamma, strict=False)
+        if self.gamma_p is not None and not (math.isfinite(self.gamma_p) and self.gamma_p >= 0):
+            raise UsageError(f"--gamma-p must be ≥ 0, got {self.gamma_p}")
         _positive("--threshold", self.threshold, strict=True)
         if self.theta0_scale is not None and not (
             math.isfinite(self.theta0_scale) and self.theta0_scale > 0
@@ -259,6 +263,7 @@ _CONVERT: dict[str, Any] = {
     "robot": lambda v: _as_str("--robot", v),
     "K": lambda v: parse_floats("--K", v),
     "gamma": lambda v: parse_floats("--gamma", v),
+    "gamma_p": lambda v: _as_float("--gamma-p", v),
     "theta0_scale": lambda v: _as_float("--theta0-scale", v),
     "threshold": lambda v: parse_floats("--threshold", v),
     "calibrate": lambda v: parse_window("--calibrate", v),

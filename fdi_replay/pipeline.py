@@ -208,7 +208,7 @@ def analyze_log(
         {
             "K": _per_joint(settings.K, joints, "--K"),
             "gamma_alpha": gamma,
-            "gamma_p": gamma,
+            "gamma_p": settings.gamma_p if settings.gamma_p is not None else gamma,
             "init_fraction": settings.theta0_scale,
         },
         stages.get("observer", {}),

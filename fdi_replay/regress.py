@@ -19,9 +19,20 @@ Tolerances (:data:`TOLERANCES`), each from the residual dynamics (5),
   true end: after the fault the residual decays with time constant 1/K and the
   detector's filter lag and hysteresis add a few tens of ms; adaptation during
   the fault can end it earlier.
-* a saturation acts only while the command exceeds its limit, so its event may
-  end anywhere inside the window.
-* a bias smaller than ``detectable_factor`` × the fault threshold cannot be
+* a partial loss (u_f = c·u), a total failure (u_f = u) and a saturation
+  (u_f = u − clip(u)) follow the command: r settles at u_f (5), which falls below
+  the threshold wherever |u| is small (a saturation acts only while |u| exceeds its
+  limit), so their events may end anywhere inside the window.
+* a saturation's fault torque at onset is only the excess of |u| over the limit,
+  smaller than the command, so r needs longer to reach the threshold
+  (t = −ln(1 − h/|u_f|)/K): 100 ms for every scheme. Under adaptation, θ̂_α absorbs
+  part of it during the window, and over a window where |u| stays near the limit
+  u − s·sign(u) differs from c·u by less than that drift: the adaptive schemes
+  also accept ``partial`` for it.
+* the delay counts to the event's confirmation (``fit["confirm_s"]``: the residual
+  held its level for the detector's minimum duration), the moment the tool knows.
+* a bias smaller than ``detectable_factor`` × the fault threshold (the
+  expectation's ``threshold`` setting, else the default 0.025 N·m) cannot be
   required: r settles at b (5), so with the threshold above or near b the fault
   is below what the detector can promise. Such faults are listed as
   ``"required": false`` — their window is not a false alarm either way.
@@ -61,11 +72,16 @@ FORMAT_VERSION = 1
 TOLERANCES: dict[str, Any] = {
     "max_delay_s": {"nominal": 0.05, "adaptive": 0.1, "adapt-detect": 0.1},
     "false_alarm_after_s": {"nominal": 1.0, "adaptive": 2.0, "adapt-detect": 2.0},
+    "saturation_max_delay_s": 0.1,
     "early_s": 0.005,
     "end_window_s": [-0.3, 0.3],
     "fault_threshold": 0.025,
     "detectable_factor": 1.5,
 }
+
+#: kinds whose fault torque is a function of the command (c·u, u, u − clip(u)): the
+#: residual (5) follows it and drops below the threshold wherever |u| is small
+U_DEPENDENT_KINDS = ("partial", "total", "saturation")
 
 #: Schemes replayed for a sample log derived from truth.
 DEFAULT_SCHEMES = ("nominal", "adapt-detect")
@@ -82,12 +98,14 @@ class ExpectedEvent:
     start_window: tuple[float, float]
     end_window: tuple[float, float]
     required: bool = True
+    also_accepted: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
         return {
             "joint": self.joint,
             "type": self.type,
+            "also_accepted": list(self.also_accepted),
             "start_s": self.start_s,
             "end_s": self.end_s,
             "start_window": list(self.start_window),
@@ -130,18 +148,38 @@ def expectation_from_truth(
 ) -> dict[str, Any]:
     """The expectation document for a log, from its ground truth and :data:`TOLERANCES`."""
     tol = TOLERANCES
+    settings = dict(settings or {"robot": truth.raw.get("robot", {}).get("name", "pendubot")})
+    given = settings.get("threshold")
+    if isinstance(given, list | tuple) and given:
+        threshold = max(float(x) for x in given)
+    elif isinstance(given, int | float):
+        threshold = float(given)
+    else:
+        threshold = float(tol["fault_threshold"])
     runs = []
     for scheme in schemes:
-        delay = float(tol["max_delay_s"][scheme])
         events = []
         for f in truth.faults:
+            delay = float(tol["max_delay_s"][scheme])
+            also: tuple[str, ...] = ()
+            if f.kind == "saturation":
+                delay = max(delay, float(tol["saturation_max_delay_s"]))
+                if scheme != "nominal":
+                    also = ("partial",)
             size = f.params.get("b")
             required = True
             if f.kind == "bias" and size is not None:
-                required = abs(size) >= tol["detectable_factor"] * tol["fault_threshold"]
+                required = abs(size) >= tol["detectable_factor"] * threshold
+            note = ""
+            if not required:
+                note = (
+                    f"bias {size:g} N·m is below {tol['detectable_factor']:g} × the fault "
+                    f"threshold {threshold:g} N·m: r settles at b (5), so a threshold detector "
+                    "cannot promise it; only the absence of false alarms is required"
+                )
             lo_end, hi_end = tol["end_window_s"]
             end_window = (f.end_s + lo_end, f.end_s + hi_end)
-            if f.kind == "saturation":
+            if f.kind in U_DEPENDENT_KINDS:
                 end_window = (f.start_s, f.end_s + hi_end)
             events.append(
                 ExpectedEvent(
@@ -152,7 +190,9 @@ def expectation_from_truth(
                     start_window=(_r(f.start_s - tol["early_s"]), _r(f.start_s + delay)),
                     end_window=(_r(end_window[0]), _r(end_window[1])),
                     required=required,
+                    also_accepted=also,
                 ).to_dict()
+                | ({"note": note} if note else {})
             )
         runs.append(
             {
@@ -170,7 +210,7 @@ def expectation_from_truth(
         "source": "truth",
         "truth": _truth_name(log_name),
         "tolerances": tol,
-        "settings": dict(settings or {"robot": truth.raw.get("robot", {}).get("name", "pendubot")}),
+        "settings": settings,
         "runs": runs,
     }
     if requires:
@@ -215,6 +255,7 @@ def load_expectation(path: str | Path) -> Expectation:
                     start_window=_pair(e.get("start_window"), path, f"runs[{i}].start_window"),
                     end_window=_pair(e.get("end_window"), path, f"runs[{i}].end_window"),
                     required=bool(e.get("required", True)),
+                    also_accepted=tuple(str(x) for x in e.get("also_accepted", ())),
                 )
                 for e in rdoc.get("events", [])
             )
@@ -290,7 +331,12 @@ def check_run(log: str, run: ExpectedRun, events: Iterable[Event]) -> RunOutcome
     for exp in run.events:
         on_joint = [e for e in found if e.joint == exp.joint]
         hit = next(
-            (e for e in on_joint if exp.start_window[0] <= e.start_s <= exp.start_window[1]),
+            (
+                e
+                for e in on_joint
+                if exp.start_window[0] <= e.start_s
+                and float(e.fit.get("confirm_s", e.start_s)) <= exp.start_window[1]
+            ),
             None,
         )
         where = f"{exp.joint} {exp.type or 'fault'} at {exp.start_s:g}–{exp.end_s:g} s"
@@ -299,14 +345,15 @@ def check_run(log: str, run: ExpectedRun, events: Iterable[Event]) -> RunOutcome
             if exp.required:
                 near = [f"{e.start_s:.3f}" for e in on_joint]
                 problems.append(
-                    f"missed {where} (no event starting in "
+                    f"missed {where} (no event confirmed in "
                     f"[{exp.start_window[0]:g}, {exp.start_window[1]:g}] s"
                     + (f"; events on {exp.joint} start at {', '.join(near)} s)" if near else ")")
                 )
             continue
-        delays.append(round(hit.start_s - exp.start_s, 6))
-        if exp.required and exp.type is not None and hit.kind != exp.type:
-            problems.append(f"{where}: classified as {hit.kind}, expected {exp.type}")
+        delays.append(round(float(hit.fit.get("confirm_s", hit.start_s)) - exp.start_s, 6))
+        accepted = tuple(k for k in (exp.type, *exp.also_accepted) if k is not None)
+        if exp.required and accepted and hit.kind not in accepted:
+            problems.append(f"{where}: classified as {hit.kind}, expected {' or '.join(accepted)}")
         overlapping = [e for e in on_joint if e.start_s <= exp.end_s and e.end_s >= exp.start_s]
         last_end = max(e.end_s for e in overlapping)
         if exp.required and not exp.end_window[0] <= last_end <= exp.end_window[1]:
@@ -367,7 +414,12 @@ def find_cases(paths: Sequence[str | Path]) -> list[Path]:
 
 
 def _is_bag_folder(p: Path) -> bool:
-    return (p / "metadata.yaml").is_file() or any(p.glob("*.db3")) or any(p.glob("*.mcap"))
+    """A ROS 2 bag folder is one log; a folder holding expectations or truths is a set."""
+    if (p / "metadata.yaml").is_file():
+        return True
+    if any(p.glob("*.expected.json")) or any(p.glob("*.truth.json")):
+        return False
+    return any(p.glob("*.db3*")) or any(p.glob("*.mcap"))
 
 
 def _missing_requirements(exp: Expectation) -> list[str]:
@@ -412,40 +464,78 @@ def replay(exp: Expectation, *, quiet: bool = True) -> list[RunOutcome]:
     return outcomes
 
 
-def update(cases: Sequence[Path], *, stream: Any) -> int:
-    """Rewrite truth-derived expectations from their truth files, printing the diff."""
-    changed = 0
-    for path in cases:
-        old_text = path.read_text(encoding="utf-8")
-        try:
-            old = json.loads(old_text)
-        except ValueError as err:
-            raise ConfigError(f"{path}: not valid JSON: {err}") from None
-        if old.get("source") != "truth":
-            print(f"{path.name}: written by hand, left as it is", file=stream)
-            continue
-        truth_path = path.parent / str(old.get("truth", _truth_name(str(old["log"]))))
-        truth = load_truth(truth_path)
+def derive(expected_path: Path, truth_path: Path, log_name: str) -> dict[str, Any]:
+    """The expectation for ``log_name`` from its truth, keeping the settings, schemes and
+    requirements of an existing truth-derived ``expected_path`` (those are the user's
+    choice; only the events and tolerances come from the truth)."""
+    truth = load_truth(truth_path)
+    schemes: Sequence[str] = DEFAULT_SCHEMES
+    settings: dict[str, Any] | None = None
+    requires: Sequence[str] = ()
+    if expected_path.is_file():
+        old = json.loads(expected_path.read_text(encoding="utf-8"))
         schemes = [r["scheme"] for r in old.get("runs", [])] or list(DEFAULT_SCHEMES)
-        new = expectation_from_truth(
-            truth,
-            str(old["log"]),
-            schemes=schemes,
-            settings=old.get("settings"),
-            requires=old.get("requires", ()),
-        )
-        new_text = dump(new)
+        settings = old.get("settings")
+        requires = old.get("requires", ())
+    return expectation_from_truth(
+        truth, log_name, schemes=schemes, settings=settings, requires=requires
+    )
+
+
+def truth_cases(paths: Sequence[str | Path]) -> list[tuple[Path, Path, str]]:
+    """``(expected_path, truth_path, log_name)`` for every truth file under ``paths``
+    whose log exists beside it."""
+    out = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir() and not _is_bag_folder(p):
+            truths = sorted(p.glob("*.truth.json"))
+        elif p.name.endswith(".expected.json"):
+            truths = [p.parent / p.name.replace(".expected.json", ".truth.json")]
+        else:
+            truths = [p.parent / f"{_stem(p.name)}.truth.json"]
+        for t in truths:
+            if not t.is_file():
+                raise UsageError(f"{t}: no truth file to derive an expectation from")
+            try:
+                log_name = str(json.loads(t.read_text(encoding="utf-8"))["log"])
+            except (OSError, ValueError, KeyError, TypeError) as err:
+                raise ConfigError(f"{t}: not a valid truth file: {err}") from None
+            if Path(log_name).name != log_name.rstrip("/") or not (t.parent / log_name).exists():
+                continue
+            stem = t.name[: -len(".truth.json")]
+            out.append((t.parent / f"{stem}.expected.json", t, log_name))
+    return out
+
+
+def update(paths: Sequence[str | Path], *, stream: Any) -> int:
+    """Write expectations derived from truth (new or changed ones), printing each diff.
+
+    Hand-written expectations (``"source": "hand"``) are never touched."""
+    changed = 0
+    for exp_path, truth_path, log_name in truth_cases(paths):
+        old_text = exp_path.read_text(encoding="utf-8") if exp_path.is_file() else ""
+        if old_text:
+            try:
+                source = json.loads(old_text).get("source")
+            except ValueError as err:
+                raise ConfigError(f"{exp_path}: not valid JSON: {err}") from None
+            if source != "truth":
+                print(f"{exp_path.name}: written by hand, left as it is", file=stream)
+                continue
+        new_text = dump(derive(exp_path, truth_path, log_name))
         if new_text != old_text:
             changed += 1
-            diff = difflib.unified_diff(
-                old_text.splitlines(keepends=True),
-                new_text.splitlines(keepends=True),
-                fromfile=f"{path.name} (old)",
-                tofile=f"{path.name} (from {truth_path.name})",
+            stream.writelines(
+                difflib.unified_diff(
+                    old_text.splitlines(keepends=True),
+                    new_text.splitlines(keepends=True),
+                    fromfile=f"{exp_path.name} (old)" if old_text else "/dev/null",
+                    tofile=f"{exp_path.name} (from {truth_path.name})",
+                )
             )
-            stream.writelines(diff)
-            atomic_write_text(path, new_text)
-    print(f"{changed} expectation file(s) rewritten from truth", file=stream)
+            atomic_write_text(exp_path, new_text)
+    print(f"{changed} expectation file(s) written from truth", file=stream)
     return 0
 
 
@@ -469,8 +559,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--update",
         action="store_true",
-        help="rewrite truth-derived expectations from their .truth.json "
-        "(never from the tool's output) and show the diff",
+        help="write expectations derived from each log's .truth.json (new ones, and "
+        "truth-derived ones that changed; never from the tool's output) and show the diff",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -481,9 +571,9 @@ def run(args: argparse.Namespace) -> int:
 
     from fdi_replay.progress import Progress
 
-    cases = find_cases(args.paths)
     if args.update:
-        return update(cases, stream=sys.stdout)
+        return update(args.paths, stream=sys.stdout)
+    cases = find_cases(args.paths)
     expectations = [load_expectation(p) for p in cases]
     outcomes: list[RunOutcome] = []
     with Progress(len(expectations), "regress", quiet=args.quiet) as bar:

@@ -116,7 +116,12 @@ def test_fault_free_logs_have_no_fault_events_after_2s(name: str, scheme: str) -
 
 
 def test_nominal_defaults_differ_only_in_window_and_threshold() -> None:
-    assert NOMINAL_DEFAULTS.window_s < DEFAULTS.window_s
+    adaptive = defaults_for("adapt-detect")
+    assert NOMINAL_DEFAULTS.window_s is not None and adaptive.window_s is not None
+    assert NOMINAL_DEFAULTS.window_s < adaptive.window_s
+    # the default leaves the window to the scheme; detect() resolves it the same way
+    assert DEFAULTS.window_s is None
+    assert DEFAULTS.for_scheme("nominal") == NOMINAL_DEFAULTS
     assert (
         NOMINAL_DEFAULTS.with_changes(window_s=DEFAULTS.window_s, threshold=DEFAULTS.threshold)
         == DEFAULTS

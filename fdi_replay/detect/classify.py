@@ -216,10 +216,14 @@ def classify(
     fit["mixed"] = float(min(f_b, f_cu) > _SIGNIFICANT)
 
     # saturation: u_f = u − clip(u, ±s), s searched over the |u| levels in the window
+    # and below them (a limit under every |u| of the window: u_f = u − s·sign u there)
     au = np.abs(uu)
     best_sat: tuple[float, float] | None = None
-    for qnt in np.linspace(0.05, 0.95, 19):
-        s = float(np.quantile(au, qnt))
+    levels = np.concatenate(
+        [np.quantile(au, np.linspace(0.05, 0.95, 19)), float(au.min()) * np.linspace(0.2, 1, 17)]
+    )
+    for level in levels:
+        s = float(level)
         if s <= 0:
             continue
         Ls = smooth(_lag(t, (uu - np.clip(uu, -s, s)) * H_on, K))

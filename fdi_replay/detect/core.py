@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from fdi_replay.detect.classify import classify
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, window_samples
-from fdi_replay.detect.settings import DEFAULTS, DetectSettings
+from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_thresholds
 from fdi_replay.errors import SignalError, UsageError
 from fdi_replay.results import Event, ResidualResult
@@ -131,12 +131,17 @@ def _check_finite(
                 )
 
 
+def _win(s: DetectSettings) -> float:
+    """The moving-average window (``for_scheme`` has resolved a ``None``)."""
+    return s.window_s if s.window_s is not None else ADAPTIVE_WINDOW_S
+
+
 def _filter_info(t_s: FloatArray, s: DetectSettings) -> dict[str, Any]:
-    m = window_samples(t_s, s.window_s)
+    m = window_samples(t_s, _win(s))
     dt = float(np.median(np.diff(t_s))) if t_s.shape[0] > 1 else 0.0
     return {
         "window_samples": m,
-        "window_s": m * dt if s.window_s > 0 else 0.0,
+        "window_s": m * dt if _win(s) > 0 else 0.0,
         "lowpass_tau_s": s.lowpass_tau_s,
         # group delay of the causal moving average, (m − 1)/2 samples, plus τ of the low-pass
         "lag_s": 0.5 * (m - 1) * dt + s.lowpass_tau_s,
@@ -155,12 +160,13 @@ def envelope(
     Pass the result as ``DetectSettings(envelope=...)`` to calibrate another log's
     thresholds. ``window`` limits it to part of the log; the blanking is excluded.
     """
+    settings = settings.for_scheme(result.scheme)
     t_s = np.asarray(result.t_s, dtype=np.float64)
     segs = _segments(segments, t_s.shape[0])
     rf = filter_signal(
         t_s,
         np.asarray(result.r, dtype=np.float64),
-        window_s=settings.window_s,
+        window_s=_win(settings),
         lowpass_tau_s=settings.lowpass_tau_s,
         segments=segs,
     )
@@ -184,6 +190,7 @@ def detect(
     blanking applies at each). ``actuated``: per joint (sequence in joint order or
     mapping by name); default ``result.settings["actuated"]`` or all actuated.
     """
+    settings = settings.for_scheme(result.scheme)
     u = np.asarray(u, dtype=np.float64)
     t_ns = np.asarray(t_ns, dtype=np.int64)
     _check(result, u, t_ns)
@@ -197,10 +204,10 @@ def detect(
     gains = observer_gains(result)
 
     rf = filter_signal(
-        t_s, r, window_s=settings.window_s, lowpass_tau_s=settings.lowpass_tau_s, segments=segs
+        t_s, r, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs
     )
     uf = filter_signal(
-        t_s, u, window_s=settings.window_s, lowpass_tau_s=settings.lowpass_tau_s, segments=segs
+        t_s, u, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs
     )
     # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
     applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
@@ -217,7 +224,7 @@ def detect(
             if s1 - s0 < 1:
                 continue
             ts = t_s[s0:s1]
-            m = window_samples(ts, settings.window_s)
+            m = window_samples(ts, _win(settings))
             for iv in intervals(
                 ts,
                 a[s0:s1, i],

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal, get_args
 
 from fdi_replay.errors import UsageError
@@ -66,7 +66,8 @@ class DetectSettings:
     quantization noise in K·p̂ shrinks as 1/window; lag: group delay ``window_s/2``,
     a step is fully through after ``window_s``), then a first-order low-pass with
     time constant ``lowpass_tau_s`` (lag ≈ ``lowpass_tau_s``). Both restart at each
-    segment. Default 40 ms → 20 ms group delay (:data:`NOMINAL_DEFAULTS`: 20 ms → 10 ms).
+    segment. Default ``None``: 40 ms (20 ms group delay) for the adaptive schemes and
+    20 ms (10 ms) for the nominal one, resolved by :meth:`for_scheme`.
 
     Blanking: no event starts within ``blank_s`` of the start of each segment, while
     the observer (r(0) = 0, integral started at p̂(0)) and the filters start up.
@@ -78,7 +79,7 @@ class DetectSettings:
     release_fraction: float = 0.5
     min_duration_s: float = 0.005
     merge_gap_s: float = 0.02
-    window_s: float = 0.04
+    window_s: float | None = None
     lowpass_tau_s: float = 0.0
     blank_s: float = 0.1
     calibrate: tuple[float, float] | None = None
@@ -108,7 +109,8 @@ class DetectSettings:
         _check_range("warning_fraction", self.warning_fraction, 0.0, 1.0, lo_open=True)
         _check_range("release_fraction", self.release_fraction, 0.0, 1.0)
         for name in ("min_duration_s", "merge_gap_s", "window_s", "lowpass_tau_s", "blank_s"):
-            _check_nonneg(name, getattr(self, name))
+            if getattr(self, name) is not None:
+                _check_nonneg(name, getattr(self, name))
         _check_nonneg("uncertainty", self.uncertainty)
         if not (self.uncertainty_tau_s > 0):
             raise UsageError(
@@ -155,6 +157,16 @@ class DetectSettings:
         if d["calibrate"] is not None:
             d["calibrate"] = [float(x) for x in d["calibrate"]]
         return d
+
+    def for_scheme(self, scheme: str) -> DetectSettings:
+        """These settings with ``window_s=None`` resolved for ``scheme``: 20 ms for the
+        nominal scheme (exact model, the residual is only quantization noise), 40 ms for
+        the adaptive ones (the adaptation adds its own ripple)."""
+        if self.window_s is not None:
+            return self
+        return replace(
+            self, window_s=NOMINAL_WINDOW_S if scheme == "nominal" else ADAPTIVE_WINDOW_S
+        )
 
     def with_changes(self, **changes: Any) -> DetectSettings:
         """A copy with some settings changed (validated)."""
@@ -207,14 +219,18 @@ def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open: bool
 #: The tool's defaults (see :class:`DetectSettings` for the rules and their lags),
 #: tuned on the simulated Pendubot experiments (2^13-count encoder, backward
 #: differences at 1 kHz) with the adaptive schemes run at T_fd = 0.2 s.
+#: moving-average windows of ``window_s=None`` (the default), by scheme
+NOMINAL_WINDOW_S = 0.02
+ADAPTIVE_WINDOW_S = 0.04
+
 DEFAULTS = DetectSettings()
 
 #: For the nominal scheme (exact model, no adaptation): the residual holds only the
 #: differenced quantization noise, so a shorter window (lag 10 ms) and a lower
 #: threshold keep delays within 50 ms.
-NOMINAL_DEFAULTS = DetectSettings(threshold=0.025, window_s=0.02)
+NOMINAL_DEFAULTS = DetectSettings(threshold=0.025, window_s=NOMINAL_WINDOW_S)
 
 
 def defaults_for(scheme: str) -> DetectSettings:
     """Default settings for a scheme: :data:`NOMINAL_DEFAULTS` or :data:`DEFAULTS`."""
-    return NOMINAL_DEFAULTS if scheme == "nominal" else DEFAULTS
+    return NOMINAL_DEFAULTS if scheme == "nominal" else DEFAULTS.for_scheme(scheme)
