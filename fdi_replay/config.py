@@ -34,6 +34,7 @@ from typing import Any
 
 from fdi_replay.errors import ConfigError, UsageError
 from fdi_replay.results import SCHEMES
+from fdi_replay.tomlw import toml_key, toml_value
 
 __all__ = [
     "STAGE_TABLES",
@@ -437,52 +438,6 @@ def settings_from(config: Mapping[str, Any], given: Mapping[str, Any]) -> Settin
     return Settings(**values).validate()
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _toml_str(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):
-        if not v:
-            return "{}"
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    return _toml_str(str(v))
-
-
-def _toml_str(s: str) -> str:
-    out = ['"']
-    for c in s:
-        if c == '"':
-            out.append('\\"')
-        elif c == "\\":
-            out.append("\\\\")
-        elif c == "\n":
-            out.append("\\n")
-        elif c == "\t":
-            out.append("\\t")
-        elif ord(c) < 0x20 or ord(c) == 0x7F:
-            out.append(f"\\u{ord(c):04x}")
-        else:
-            out.append(c)
-    out.append('"')
-    return "".join(out)
-
-
-def _toml_key(k: object) -> str:
-    s = str(k)
-    return s if re.fullmatch(r"[A-Za-z0-9_\-]+", s) else _toml_str(s)
-
-
 def to_toml(settings: Mapping[str, Any], *, header: str = "") -> str:
     """Settings as a TOML snippet that :func:`load_config` reads back.
 
@@ -497,15 +452,15 @@ def to_toml(settings: Mapping[str, Any], *, header: str = "") -> str:
         if isinstance(v, Mapping) and k != "joint_map":
             tables.append((str(k), v))
             continue
-        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        lines.append(f"{toml_key(k)} = {toml_value(v)}")
     for name, table in tables:
         lines.append("")
-        lines.append(f"[{_toml_key(name)}]")
+        lines.append(f"[{toml_key(name)}]")
         for k, v in table.items():
             if v is None:
                 continue
             if isinstance(v, Mapping):
-                lines.append(f"{_toml_key(k)} = {_toml_value(dict(v))}")
+                lines.append(f"{toml_key(k)} = {toml_value(dict(v))}")
             else:
-                lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+                lines.append(f"{toml_key(k)} = {toml_value(v)}")
     return "\n".join(lines) + "\n"

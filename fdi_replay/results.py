@@ -112,6 +112,16 @@ class TrueFault:
     end_s: float
     params: dict[str, float] = field(default_factory=dict)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The ``faults`` entry of a truth file."""
+        return {
+            "joint": self.joint,
+            "kind": self.kind,
+            "start_s": self.start_s,
+            "end_s": self.end_s,
+            "params": dict(self.params),
+        }
+
 
 @dataclass(frozen=True)
 class Truth:

@@ -12,11 +12,12 @@ from fdi_replay.errors import ModelError
 from fdi_replay.identify import identified_model, identify_arrays, write_robot_file
 from fdi_replay.identify.core import Identification
 from fdi_replay.identify.report import figures, render_html, write_report
-from fdi_replay.identify.robotfile import robot_toml, toml_string
+from fdi_replay.identify.robotfile import robot_toml
 from fdi_replay.robots import pendubot
 from fdi_replay.robots.loader import load_robot
 from fdi_replay.sim.scenario import parse_scenario
 from fdi_replay.sim.simulate import simulate
+from fdi_replay.tomlw import toml_string
 
 
 @pytest.fixture(scope="module")

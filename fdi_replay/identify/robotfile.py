@@ -11,7 +11,6 @@ The text is checked by parsing it back with the loader before it is written.
 from __future__ import annotations
 
 import dataclasses
-import math
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -21,8 +20,9 @@ from fdi_replay.errors import ConfigError, ModelError
 from fdi_replay.identify.core import Identification
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.robots.planar2r import PlanarTwoR
+from fdi_replay.tomlw import toml_key, toml_string, toml_value
 
-__all__ = ["identified_model", "robot_toml", "toml_string", "write_robot_file"]
+__all__ = ["identified_model", "robot_toml", "write_robot_file"]
 
 
 def identified_model(prior: RobotModel, result: Identification, *, label: str = "") -> PlanarTwoR:
@@ -41,49 +41,6 @@ def identified_model(prior: RobotModel, result: Identification, *, label: str = 
     )  # fmt: skip
 
 
-def toml_string(s: str) -> str:
-    """A TOML basic string with everything escaped (log paths are untrusted)."""
-    out = ['"']
-    for ch in s:
-        o = ord(ch)
-        if ch == '"':
-            out.append('\\"')
-        elif ch == "\\":
-            out.append("\\\\")
-        elif o < 0x20 or o == 0x7F or 0xD800 <= o <= 0xDFFF:
-            out.append(f"\\u{o:04X}" if o < 0x10000 else "\\uFFFD")
-        else:
-            out.append(ch)
-    out.append('"')
-    return "".join(out)
-
-
-def _key(k: str) -> str:
-    if k and all(c.isalnum() or c in "-_" for c in k):
-        return k
-    return toml_string(k)
-
-
-def _val(v: object) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return toml_string(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_val(x) for x in v) + "]"
-    if v is None:
-        return toml_string("")
-    return toml_string(str(v))
-
-
 def robot_toml(model: PlanarTwoR, result: Identification) -> str:
     """The robot file text: the model's coefficients plus ``[identification]``."""
     lines = [
@@ -93,18 +50,18 @@ def robot_toml(model: PlanarTwoR, result: Identification) -> str:
         "[robot]",
         'kind = "planar2r"',
         f"name = {toml_string(model.name)}",
-        f"joints = {_val(list(model.joint_names))}",
-        f"actuated = {_val(list(model.actuated))}",
+        f"joints = {toml_value(list(model.joint_names))}",
+        f"actuated = {toml_value(list(model.actuated))}",
         "",
         "[coefficients]",
     ]
     coeffs = model.coefficients()
-    lines += [f"{k} = {_val(float(coeffs[k]))}" for k in ("a1", "a2", "a3", "a4", "a5", "a6")]
+    lines += [f"{k} = {toml_value(float(coeffs[k]))}" for k in ("a1", "a2", "a3", "a4", "a5", "a6")]
     lines += [
         "",
         "[friction]",
-        f"viscous = {_val([float(coeffs['Fv1']), float(coeffs['Fv2'])])}",
-        f"coulomb = {_val([float(coeffs['Fc1']), float(coeffs['Fc2'])])}",
+        f"viscous = {toml_value([float(coeffs['Fv1']), float(coeffs['Fv2'])])}",
+        f"coulomb = {toml_value([float(coeffs['Fc1']), float(coeffs['Fc2'])])}",
     ]
     s = result.settings
     prov = dict(result.provenance)
@@ -117,48 +74,49 @@ def robot_toml(model: PlanarTwoR, result: Identification) -> str:
         f"written_by = {toml_string(f'fdi-replay {__version__} identify')}",
         f"method = {toml_string('window least squares on the momentum form (2)-(3), (6)')}",
         f"created = {toml_string(datetime.now(UTC).strftime('%Y-%m-%dT%H:%M:%SZ'))}",
-        f"identified = {_val(kept)}",
-        f"not_identified = {_val(fixed)}",
+        f"identified = {toml_value(kept)}",
+        f"not_identified = {toml_value(fixed)}",
         f"n_windows = {result.n_windows}",
         "# the adaptive schemes may start at these values: fdi-replay LOG --theta0-scale 1",
         "suggested_theta0_scale = 1.0",
-        f"condition_number = {_val(float(result.condition))}",
+        f"condition_number = {toml_value(float(result.condition))}",
         "",
         "[meta.prior]",
     ]  # fmt: skip
     lines += [
-        f"{_key(n)} = {_val(float(v))}" for n, v in zip(result.names, result.prior, strict=True)
+        f"{toml_key(n)} = {toml_value(float(v))}"
+        for n, v in zip(result.names, result.prior, strict=True)
     ]
     lines += ["", "[meta.standard_error]"]
     lines += [
-        f"{_key(n)} = {_val(float(v))}"
+        f"{toml_key(n)} = {toml_value(float(v))}"
         for n, v, ok in zip(result.names, result.se, result.identified, strict=True)
         if ok
     ]
     lines += ["", "[meta.status]"]
-    lines += [f"{_key(n)} = {toml_string(result.status[n])}" for n in result.names]
+    lines += [f"{toml_key(n)} = {toml_string(result.status[n])}" for n in result.names]
     lines += ["", "[meta.fit]"]
     lines += ["# torque-equivalent RMS error of the window-mean torques [N·m]"]
     for j, name in enumerate(result.joint_names):
-        lines.append(f"rms_Nm.{_key(name)} = {_val(float(result.rms[j]))}")
+        lines.append(f"rms_Nm.{toml_key(name)} = {toml_value(float(result.rms[j]))}")
     for j, name in enumerate(result.joint_names):
-        lines.append(f"rms_prior_Nm.{_key(name)} = {_val(float(result.rms_prior[j]))}")
+        lines.append(f"rms_prior_Nm.{toml_key(name)} = {toml_value(float(result.rms_prior[j]))}")
     lines += [
         "",
         "[meta.settings]",
-        f"window_s = {_val(float(s.window_s))}",
-        f"smooth_s = {_val(float(s.smooth_s))}",
+        f"window_s = {toml_value(float(s.window_s))}",
+        f"smooth_s = {toml_value(float(s.smooth_s))}",
         f"velocity = {toml_string(s.velocity)}",
-        f"max_rel_se = {_val(float(s.max_rel_se))}",
-        f"bounds = {_val(bool(s.bounds))}",
+        f"max_rel_se = {toml_value(float(s.max_rel_se))}",
+        f"bounds = {toml_value(bool(s.bounds))}",
     ]
     if s.t_start_s is not None:
-        lines.append(f"t_start_s = {_val(float(s.t_start_s))}")
+        lines.append(f"t_start_s = {toml_value(float(s.t_start_s))}")
     if s.t_stop_s is not None:
-        lines.append(f"t_stop_s = {_val(float(s.t_stop_s))}")
+        lines.append(f"t_stop_s = {toml_value(float(s.t_stop_s))}")
     lines += ["", "[meta.provenance]"]
     for k, v in prov.items():
-        lines.append(f"{_key(k)} = {_val(v)}")
+        lines.append(f"{toml_key(k)} = {toml_value(v)}")
     return "\n".join(lines) + "\n"
 
 

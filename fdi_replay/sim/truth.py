@@ -46,16 +46,7 @@ def truth_record(result: SimResult, log_name: str) -> dict[str, Any]:
         "t0_ns": int(result.t_ns[0]),
         "n_samples": int(result.t_ns.shape[0]),
         "topics": {"positions": "/joint_states", "commands": "/joint_commands"},
-        "faults": [
-            {
-                "joint": f.joint,
-                "kind": f.kind,
-                "start_s": f.start_s,
-                "end_s": f.end_s,
-                "params": dict(f.params),
-            }
-            for f in result.faults
-        ],
+        "faults": [f.to_dict() for f in result.faults],
     }
 
 

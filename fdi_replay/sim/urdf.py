@@ -133,16 +133,7 @@ class UrdfRun:
             "t0_ns": int(self.t_ns[0]),
             "n_samples": int(self.t_ns.shape[0]),
             "topics": {"positions": "/joint_states", "commands": "/joint_commands"},
-            "faults": [
-                {
-                    "joint": f.joint,
-                    "kind": f.kind,
-                    "start_s": f.start_s,
-                    "end_s": f.end_s,
-                    "params": dict(f.params),
-                }
-                for f in self.faults
-            ],
+            "faults": [f.to_dict() for f in self.faults],
         }
 
 
