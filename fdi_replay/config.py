@@ -99,7 +99,7 @@ class Settings:
         _positive("--K", self.K, strict=True)
         _positive("--gamma", self.gamma, strict=False)
         if self.gamma_p is not None and not (math.isfinite(self.gamma_p) and self.gamma_p >= 0):
-            raise UsageError(f"--gamma-p must be ≥ 0, got {self.gamma_p}")
+            raise UsageError(f"--gamma-p must be >= 0, got {self.gamma_p}")
         _positive("--threshold", self.threshold, strict=True)
         if self.theta0_scale is not None and not (
             math.isfinite(self.theta0_scale) and self.theta0_scale > 0
@@ -353,7 +353,22 @@ def load_config(path: str | Path) -> dict[str, Any]:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise _decode_error(path, text, err) from None
-    return config_from_mapping(raw, source=str(path), text=text)
+    out = config_from_mapping(raw, source=str(path), text=text)
+    try:  # ranges too (negative K, start after end): named by the file's line and key
+        settings_from(out, {})
+    except UsageError as err:
+        raise _range_error(path, text, str(err)) from None
+    return out
+
+
+def _range_error(path: Path, text: str, message: str) -> ConfigError:
+    """A settings error located at the key it names (``--K must be ...`` → line of ``K``)."""
+    m = re.match(r"--([A-Za-z0-9\-]+)", message)
+    key = _key(m.group(1)) if m else ""
+    line = _line_of(text, key) if key else 0
+    if not line:
+        return ConfigError(f"{path}: {message}")
+    return ConfigError(f"{path}: line {line}, key {key!r}: {message}")
 
 
 def config_from_mapping(

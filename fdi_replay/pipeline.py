@@ -228,6 +228,7 @@ def analyze_log(
 
     signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
     _check_joints(signals, joints, log_path)
+    _check_span(signals, obs, det_settings, log_path)
     vel_kw = dict(stages.get("velocity", {}))
     _check_keys(vel_kw, ("method", "window", "order", "cutoff_hz"), "velocity")
     velocity = settings.velocity or str(vel_kw.pop("method", "backward"))
@@ -330,6 +331,57 @@ def _check_keys(given: Mapping[str, Any], known: tuple[str, ...], table: str) ->
     if unknown:
         raise ConfigError(
             f"[{table}]: unknown setting(s) {', '.join(unknown)}; known: {', '.join(known)}"
+        )
+
+
+#: quality findings that drop samples (named when too few samples are left)
+_DROPS = ("before_first_command", "stale_command", "nan", "duplicate", "joint_missing", "gap")
+
+
+def _min_gain(K: Any) -> float:
+    values = list(K.values()) if isinstance(K, Mapping) else np.ravel(K).tolist()
+    return min(float(v) for v in values)
+
+
+def _check_span(signals: Signals, obs: Any, det: Any, log_path: Path) -> None:
+    """Refuse a log too short to detect anything; report segments that are.
+
+    No event starts within ``blank_s`` of a segment start, the residual needs 3/K
+    to reach 95 % of a step fault (ṙ = K (u_f − r), from (4)-(5)), and an event
+    needs ``min_duration_s`` above threshold: a segment shorter than
+    max(blank_s, 3/K) + min_duration_s can only ever say "no fault".
+    """
+    need = max(float(det.blank_s), 3.0 / _min_gain(obs.K)) + float(det.min_duration_s)
+    t = signals.t_s
+    spans = [float(t[b - 1] - t[a]) for a, b in signals.segments if b > a]
+    longest = max(spans, default=0.0)
+    why = (
+        f"the residual generators and detection need more than {need:.3f} s of one "
+        f"segment (start-up blanking {float(det.blank_s):g} s or 3/K, plus the minimum "
+        f"event duration {float(det.min_duration_s):g} s)"
+    )
+    if longest <= need:
+        where = " (longest segment between gaps)" if len(spans) > 1 else ""
+        dropped = [f.message for f in signals.quality if f.kind in _DROPS]
+        also = f" ({dropped[0]})" if dropped else ""
+        raise SignalError(
+            f"{log_path}: only {signals.n_samples} usable samples spanning {longest:.3f} s"
+            f"{where}{also}; {why}; analyse a longer log"
+        )
+    short = [k for k, span in enumerate(spans) if span <= need]
+    if short:
+        from fdi_replay.signals import QualityFinding
+
+        a, b = signals.segments[short[0]]
+        signals.quality.append(
+            QualityFinding(
+                "short_segment",
+                f"{len(short)} of {len(spans)} segments are too short to show a fault; "
+                f"{why}; no events can be found there",
+                float(t[a]),
+                float(t[b - 1]),
+                len(short),
+            )
         )
 
 

@@ -156,8 +156,13 @@ def test_huge_array_count_in_a_message(tmp_path: Path) -> None:
     at = i + 7 + ((-(i + 7)) % 4)
     struct.pack_into("<I", data, at, 0x7FFFFFFF)
     p.write_bytes(bytes(data))
-    with pytest.raises(FdiReplayError):
-        load_signals(p, quiet=True)
+    # the one corrupt message is skipped and reported; --strict refuses the log
+    sig = load_signals(p, quiet=True)
+    (skipped,) = [f for f in sig.quality if f.kind == "undecodable"]
+    assert skipped.count == 1 and "/joint_states" in skipped.message
+    assert sig.n_samples == 49
+    with pytest.raises(FdiReplayError, match="cannot be decoded"):
+        load_signals(p, SignalOptions(strict=True), quiet=True)
 
 
 def unindex(path: Path) -> bytes:

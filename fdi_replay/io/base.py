@@ -113,6 +113,9 @@ class JointStateArrays:
     n_generic: int = 0
     n_layouts: int = 0
     n_malformed: int = 0
+    #: messages the decoder rejected (skipped; ``first_undecodable`` says why)
+    n_undecodable: int = 0
+    first_undecodable: str = ""
 
     @property
     def n(self) -> int:
@@ -255,7 +258,12 @@ class BaseReader:
     def decode(self, topic: str, data: bytes) -> Any:
         """Decode one raw message of ``topic`` with the generic decoder."""
         info = self._topics[topic]
-        return self.decoder.decode(info.encoding, info.msgtype, data, self._msgdefs.get(topic, ""))
+        try:
+            return self.decoder.decode(
+                info.encoding, info.msgtype, data, self._msgdefs.get(topic, "")
+            )
+        except LogReadError as err:  # name the log and the topic
+            raise LogReadError(f"{self.path}: topic {topic!r}: {err}") from None
 
     # -- bulk JointState ------------------------------------------------------------------------
     def load_joint_states(
@@ -272,6 +280,8 @@ class BaseReader:
         layouts: dict[str, dict[int, list[Layout]]] = {t: {} for t in wanted}
         seq_base = dict.fromkeys(wanted, 0)
         malformed = dict.fromkeys(wanted, 0)
+        undecodable = dict.fromkeys(wanted, 0)
+        why: dict[str, str] = {}
         for b in self._batches(wanted):
             m = int(b.log_ns.shape[0])
             if m == 0:
@@ -284,7 +294,14 @@ class BaseReader:
                 rest = self._fast_batch(b, kind, seq, layouts[b.topic], parts[b.topic])
             for k in rest:
                 off, ln = int(b.offsets[k]), int(b.lengths[k])
-                part, bad = self._generic_one(b.topic, b.buf[off : off + ln].tobytes())
+                try:
+                    part, bad = self._generic_one(b.topic, b.buf[off : off + ln].tobytes())
+                except LogReadError as err:
+                    if self.strict:  # --strict refuses damaged logs
+                        raise
+                    undecodable[b.topic] += 1  # one corrupt message: skip it and report it
+                    why.setdefault(b.topic, str(err).removeprefix(f"{self.path}: "))
+                    continue
                 malformed[b.topic] += bad
                 parts[b.topic].append(_Part(seq[k : k + 1], b.log_ns[k : k + 1], *part, fast=False))
         out = {}
@@ -292,6 +309,8 @@ class BaseReader:
             arr = _assemble(t, parts[t])
             arr.n_layouts = sum(len(v) for v in layouts[t].values())
             arr.n_malformed = malformed[t]
+            arr.n_undecodable = undecodable[t]
+            arr.first_undecodable = why.get(t, "")
             out[t] = arr
         return out
 

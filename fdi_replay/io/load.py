@@ -296,8 +296,38 @@ def load_signals(
     """Read positions and commands of ``path`` and align them (see the module docstring)."""
     options = options or SignalOptions()
     options.validate()
+    try:
+        return _load(path, options, quiet)
+    except SignalError as err:
+        # name the log in every signal problem (the stages below name topic and joint)
+        text = str(err)
+        if str(path) in text:
+            raise
+        raise type(err)(f"{path}: {text}") from None
+
+
+def _load(path: str | Path, options: SignalOptions, quiet: bool) -> Signals:
+    quality: list[QualityFinding] = []
+    try:
+        return _load_into(path, options, quiet, quality)
+    except SignalError as err:
+        # too little left to analyse: say when the log was damaged, the likely reason
+        damage = [f.message for f in quality if f.kind in _DAMAGE]
+        if not damage:
+            raise
+        raise type(err)(f"{err}; the log is damaged: {damage[0]}") from None
+
+
+#: reader findings that mean bytes of the log were lost
+_DAMAGE = ("truncated", "undecodable")
+
+
+def _load_into(
+    path: str | Path, options: SignalOptions, quiet: bool, quality: list[QualityFinding]
+) -> Signals:
     with open_log(path, msg_dir=options.msg_dir, strict=options.strict) as reader:
-        quality: list[QualityFinding] = list(reader.quality)
+        quality.extend(reader.quality)
+        n_open = len(quality)
         meta: dict[str, object] = {
             "path": str(path),
             "format": reader.format,
@@ -312,6 +342,8 @@ def load_signals(
             joints, t_p, q, has_q, cmd, pos_name, cmd_name = _log_streams(
                 reader, options, quality, meta, quiet
             )
+        # damage found while reading (after opening) belongs with the reader's findings
+        quality[n_open:n_open] = [f for f in reader.quality if f not in quality]
         origin = reader.start_ns if options.time_base == "log" and reader.start_ns else None
     meta["position_topic"] = pos_name
     meta["command_topic"] = cmd_name
@@ -353,6 +385,15 @@ def _log_streams(
     meta["decoded_fast"] = sum(a.n_fast for a in arrays.values())
     meta["decoded_generic"] = sum(a.n_generic for a in arrays.values())
     for a in arrays.values():
+        if a.n_undecodable:
+            quality.append(
+                QualityFinding(
+                    "undecodable",
+                    f"{a.topic}: {a.n_undecodable} messages cannot be decoded and were skipped "
+                    f"(first: {a.first_undecodable})",
+                    count=a.n_undecodable,
+                )
+            )
         if a.n_malformed:
             quality.append(
                 QualityFinding(
@@ -555,12 +596,16 @@ def _align(  # noqa: PLR0917
     n_back = int((d < 0).sum())
     order = np.argsort(t_raw, kind="stable")
     if n_back:
+        steps = np.flatnonzero(d < 0)
+        largest = int(-d[steps].min())
         findings.append(
             (
                 "non_monotonic",
-                f"time stamps go backwards {n_back} times; samples sorted by time",
-                None,
-                None,
+                f"time stamps go backwards {n_back} times (clock steps back by up to "
+                f"{largest * 1e-9:.4f} s, first at {_rel(int(t_raw[steps[0]]), base0):.3f} s "
+                "from the start); samples sorted by time",
+                int(t_raw[steps[0] + 1]),
+                int(t_raw[steps[-1] + 1]),
                 n_back,
             )
         )
@@ -625,11 +670,26 @@ def _align(  # noqa: PLR0917
         keep &= t >= base0 + round(options.start_s * 1e9)
     if options.end_s is not None:
         keep &= t <= base0 + round(options.end_s * 1e9)
+    n_usable = int((~dup & ~missing & ~bad).sum())
     t, q = t[keep], q[keep]
     if t.shape[0] < 2:
+        span = f"positions span 0 to {_rel(int(t_raw.max()), base0):.3f} s"
+        windowed = options.start_s is not None or options.end_s is not None
+        if windowed and n_usable >= 2:
+            lo = "start" if options.start_s is None else f"{options.start_s:g}"
+            hi = "end" if options.end_s is None else f"{options.end_s:g}"
+            raise SignalError(
+                f"only {t.shape[0]} position samples in the window {lo}..{hi} s, but the "
+                f"{span}; choose --start/--end inside that"
+            )
+        rest = (
+            " (the rest have NaN/Inf, missing joints or repeated stamps)"
+            if n_usable < t_raw.shape[0]
+            else ""
+        )
         raise SignalError(
-            f"only {t.shape[0]} usable position samples (after the time window and dropping "
-            "bad samples); need at least 2"
+            f"only {n_usable} usable position samples of {t_raw.shape[0]}{rest}; need at "
+            f"least 2; {span}"
         )
     # gaps in the measured positions
     dt = np.diff(t)

@@ -249,6 +249,11 @@ class McapReader(BaseReader):
                 raw = np.frombuffer(block, np.uint8)
                 recs = scan_records(raw)
                 limit = int(recs.other[0, 1]) - 9 if recs.other.shape[0] else recs.stop
+                if limit <= 0:  # the message record here is malformed: nothing to step over
+                    raise LogReadError(
+                        f"{self.path} (record at byte {pos}): a message record is malformed "
+                        f"(declares {length} bytes); the log is corrupt"
+                    )
                 keep = recs.data_off < limit
                 yield (
                     raw,
@@ -291,15 +296,19 @@ class McapReader(BaseReader):
                 self.on_progress(pos / self.size)
         if not ended and report:
             lost = self.size - pos
+            if self.has_summary:  # the end is there: a record in the middle is damaged
+                what = f"a record at byte {pos} runs past the end of the file (corrupt length)"
+            else:
+                what = f"the MCAP file is cut off at byte {pos} of {self.size} (no summary/footer)"
             if self.strict:
                 raise LogReadError(
-                    f"{self.path}: the MCAP file is cut off at byte {pos} of {self.size} "
-                    "(no summary/footer); run without --strict to analyse the complete chunks"
+                    f"{self.path}: {what}; run without --strict to analyse the complete chunks"
                 )
+            cause = "file cut off" if not self.has_summary else what
             self.quality.append(
                 QualityFinding(
                     "truncated",
-                    f"{self.path.name}: file cut off; recovered {pos} of {self.size} bytes "
+                    f"{self.path.name}: {cause}; recovered {pos} of {self.size} bytes "
                     f"(all complete chunks), lost {lost} bytes after byte {pos}",
                     count=lost,
                 )

@@ -14,6 +14,8 @@ __all__ = ["detect_format", "open_log"]
 _ROSBAG = b"#ROSBAG V"
 _SQLITE = b"SQLite format 3\x00"
 _PARQUET = b"PAR1"
+#: rosbag2 storage files, plain or zstd-compressed ("file" compression mode)
+_STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -24,7 +26,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     if p.is_dir():
         if (p / "metadata.yaml").is_file():
             return "ros2-folder"
-        storage = [f.name for f in p.iterdir() if f.suffix in (".db3", ".mcap")]
+        storage = [f.name for f in p.iterdir() if f.name.endswith(_STORAGE_SUFFIXES)]
         if storage:
             return "ros2-folder"  # the folder reader explains the missing metadata.yaml
         raise LogFormatError(

@@ -12,10 +12,12 @@ the file before anything is read or decompressed.
 
 from __future__ import annotations
 
+import io
+import os
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO, cast
 
 import numpy as np
 
@@ -68,7 +70,9 @@ class Ros1Reader(BaseReader):
         super().__init__(path, msg_dir=msg_dir, strict=strict)
         from rosbags.rosbag1 import Reader, ReaderError
 
-        self._reader: Reader | None = Reader(self.path)
+        # rosbags reads declared sizes with plain read(n), which allocates n bytes first:
+        # hand it a file whose reads never ask for more than remains, and cap its chunks
+        self._reader: Reader | None = Reader(cast(Any, _BoundedPath(self.path)))
         self._conns: dict[str, list[object]] = {}
         self._scan_conns: dict[int, str] = {}
         try:
@@ -81,7 +85,8 @@ class Ros1Reader(BaseReader):
             self._open_by_scan()
             return
         except Exception as err:  # rosbags may raise struct/Index/Unicode errors on damage
-            raise LogReadError(f"{self.path}: cannot read the ROS 1 bag: {err}") from None
+            raise LogReadError(f"{self.path}: cannot read the ROS 1 bag: {_what(err)}") from None
+        self._cap_chunks()
         for conn in self._reader.connections:
             times = [e.time for e in self._reader.indexes.get(conn.id, [])]
             self._add(
@@ -94,6 +99,29 @@ class Ros1Reader(BaseReader):
             self._conns.setdefault(conn.topic, []).append(conn)
             if conn.msgdef.data:
                 self._msgdefs.setdefault(conn.topic, conn.msgdef.data)
+
+    def _cap_chunks(self) -> None:
+        """Decompress the indexed reader's chunks to their declared size, at most _MAX_CHUNK."""
+        from rosbags.rosbag1 import reader as rb
+
+        assert self._reader is not None
+        names = {id(fn): name for name, fn in rb.decompressors.items()}
+        size = self.path.stat().st_size
+        with open(self.path, "rb") as fh:
+            for pos, chunk in list(self._reader.chunks.items()):
+                rec = _read_header(fh, pos, size)
+                where = f"{self.path} (chunk at byte {pos})"
+                if rec is None:
+                    raise LogReadError(f"{where}: the chunk header runs past the end of the file")
+                fields = _fields(rec, where)
+                compression = names.get(id(chunk.decompressor), "?")
+
+                def capped(
+                    data: bytes, f: dict[str, bytes] = fields, w: str = where, c: str = compression
+                ) -> bytes:
+                    return self._decompress({**f, "compression": c.encode()}, data, w)
+
+                self._reader.chunks[pos] = chunk._replace(decompressor=capped)
 
     def _add(self, topic: str, msgtype: str, n: int, lo: int | None, hi: int | None) -> None:
         old = self._topics.get(topic)
@@ -263,11 +291,68 @@ class Ros1Reader(BaseReader):
                     pending[conn.topic] = ([], [])
         except ReaderError as err:
             raise LogReadError(f"{self.path}: the ROS 1 bag is damaged: {err}") from None
+        except LogReadError:
+            raise
         except Exception as err:  # damaged chunks: bz2/lz4/struct errors from the library
-            raise LogReadError(f"{self.path}: the ROS 1 bag is damaged ({err})") from None
+            raise LogReadError(f"{self.path}: the ROS 1 bag is damaged ({_what(err)})") from None
         for topic, (times, datas) in pending.items():
             if times:
                 yield _batch(topic, times, datas)
+
+
+def _what(err: Exception) -> str:
+    """A readable cause for an error the bag library raised on damaged data."""
+    if isinstance(err, AssertionError):
+        return "a record does not match the bag's index"
+    if isinstance(err, KeyError):
+        return f"a record names connection {err}, which the bag does not define"
+    return str(err) or type(err).__name__
+
+
+class _BoundedFile(io.BufferedReader):
+    """A binary file whose ``read(n)`` never asks for more bytes than remain."""
+
+    def __init__(self, raw: io.FileIO) -> None:
+        super().__init__(raw)
+        self._end = os.fstat(raw.fileno()).st_size
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        """Read at most ``size`` bytes, and never more than the rest of the file."""
+        if size is not None and size > 0:
+            size = min(size, max(self._end - self.tell(), 0))
+        return super().read(size)
+
+
+class _BoundedPath:
+    """The bag's path for rosbags' reader: ``open`` gives a :class:`_BoundedFile`."""
+
+    def __init__(self, path: Path) -> None:
+        self._path = path
+
+    def exists(self) -> bool:
+        return self._path.exists()
+
+    def open(self, mode: str = "rb") -> BinaryIO:
+        if mode != "rb":
+            raise LogReadError(f"{self._path}: logs are opened read-only")
+        return _BoundedFile(io.FileIO(self._path, "r"))
+
+    def __str__(self) -> str:
+        return str(self._path)
+
+    def __fspath__(self) -> str:
+        return str(self._path)
+
+
+def _read_header(fh: BinaryIO, pos: int, size: int) -> bytes | None:
+    """The header bytes of the record at ``pos``; None when it runs past the file."""
+    if pos + 4 > size:
+        return None
+    fh.seek(pos)
+    (hlen,) = struct.unpack("<I", fh.read(4))
+    if hlen > size - pos - 8:
+        return None
+    return fh.read(hlen)
 
 
 def _read_record(fh: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], bytes, int] | None:

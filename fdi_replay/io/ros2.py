@@ -46,6 +46,11 @@ class SqliteReader(BaseReader):
             raise LogReadError(
                 f"{self.path}: not a readable rosbag2 sqlite3 file ({err})"
             ) from None
+        except (TypeError, ValueError, OverflowError):  # NULL or text where numbers belong
+            raise LogReadError(
+                f"{self.path}: the sqlite3 bag's messages table holds non-numeric "
+                "timestamps or topic ids; the bag is damaged"
+            ) from None
         self._ids: dict[str, list[int]] = {}
         for tid, name, msgtype, fmt in rows:
             n, lo, hi = stats.get(int(tid), (0, 0, 0))
@@ -75,9 +80,17 @@ class SqliteReader(BaseReader):
             while rows := cur.fetchmany(_BATCH):
                 per: dict[str, tuple[list[int], list[bytes]]] = {}
                 for tid, stamp, data in rows:
-                    times, datas = per.setdefault(names[int(tid)], ([], []))
-                    times.append(int(stamp))
-                    datas.append(bytes(data))
+                    # a damaged row may hold NULL or text; bytes(int) would allocate int bytes
+                    topic = names.get(tid) if isinstance(tid, int) else None
+                    if topic is None or not isinstance(stamp, int) or not isinstance(data, bytes):
+                        raise LogReadError(
+                            f"{self.path}: a message row (topic id {tid!r}) has a "
+                            f"{type(stamp).__name__} timestamp and {type(data).__name__} data "
+                            "(need an integer and a blob); the bag is damaged"
+                        )
+                    times, datas = per.setdefault(topic, ([], []))
+                    times.append(stamp)
+                    datas.append(data)
                 for topic, (times, datas) in per.items():
                     lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
                     offsets = np.zeros(len(datas), np.int64)
@@ -97,21 +110,31 @@ class Ros2Reader(BaseReader):
         super().__init__(path, msg_dir=msg_dir, strict=strict)
         meta_path = self.path / "metadata.yaml"
         if not meta_path.is_file():
+            packed = sorted(f.name for f in self.path.glob("*.zstd"))
+            hint = (
+                f"; {packed[0]} is zstd-compressed: decompress a copy (zstd -d) and pass that"
+                if packed
+                else ""
+            )
             raise LogFormatError(
                 f"{self.path}: folder has no metadata.yaml; run 'ros2 bag reindex' on a copy, "
-                "or pass one .db3/.mcap storage file instead of the folder"
+                f"or pass one .db3/.mcap storage file instead of the folder{hint}"
             )
         import yaml  # type: ignore[import-untyped]
 
         try:
             meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
             info = meta["rosbag2_bagfile_information"]
-            storage = str(info.get("storage_identifier", ""))
-            files = [str(f) for f in info.get("relative_file_paths", [])]
+            storage = _text(info.get("storage_identifier", ""), "storage_identifier")
+            files = info.get("relative_file_paths", [])
+            if not isinstance(files, list):
+                raise TypeError("relative_file_paths is not a list")
+            files = [_text(f, "relative_file_paths") for f in files]
+            compression = _text(info.get("compression_format") or "", "compression_format")
+            mode = _text(info.get("compression_mode") or "", "compression_mode")
         except (yaml.YAMLError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as err:
             raise LogReadError(f"{meta_path}: not a valid rosbag2 metadata.yaml ({err})") from None
-        compression = str(info.get("compression_format") or "")
-        self._mode = str(info.get("compression_mode") or "").lower() if compression else ""
+        self._mode = mode.lower() if compression else ""
         if compression and (compression != "zstd" or self._mode not in ("file", "message")):
             raise LogReadError(
                 f"{self.path}: rosbag2 compression {compression!r} (mode {self._mode!r}) is not "
@@ -201,6 +224,13 @@ class Ros2Reader(BaseReader):
                 continue
             for b in part._batches(have):
                 yield _decompress_messages(b) if self._mode == "message" else b
+
+
+def _text(value: object, key: str) -> str:
+    """A metadata value that must be a string (never ``str()`` of a nested, aliased YAML node)."""
+    if not isinstance(value, str):
+        raise TypeError(f"{key} must be text, not {type(value).__name__}")
+    return value
 
 
 def _decompress_messages(b: Batch) -> Batch:

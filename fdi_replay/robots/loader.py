@@ -98,6 +98,18 @@ def load_robot(spec: str | Path) -> RobotModel:
     return parse_robot(text, source=str(path), default_name=path.stem)
 
 
+def _key_at(text: str, line: int) -> str:
+    """The key assigned on ``line`` (1-based) of a TOML text, or on the nearest line above."""
+    lines = text.splitlines()
+    for k in range(min(line, len(lines)), 0, -1):
+        km = re.match(r"^\s*[\"']?([A-Za-z0-9_\-.]+)[\"']?\s*=", lines[k - 1])
+        if km:
+            return km.group(1)
+        if re.match(r"^\s*\[", lines[k - 1]):
+            break
+    return ""
+
+
 def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robot") -> PlanarTwoR:
     """Parse robot-file text (see the module docstring for the keys)."""
     try:
@@ -106,7 +118,9 @@ def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robo
         msg = str(err)
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
         where = f"{source}:{m.group(1)}" if m else source
-        raise ConfigError(f"{where}: not valid TOML: {msg}") from err
+        key = _key_at(text, int(m.group(1))) if m else ""
+        keytxt = f"; key {key!r}" if key else ""
+        raise ConfigError(f"{where}: not valid TOML: {msg}{keytxt}") from err
     ctx = _Context(source, text)
     ctx.check_keys("", data, _TOP)
     robot = ctx.table(data, "robot")
