@@ -5,9 +5,11 @@
 
 Times (wall clock, this machine): the regressors Y_p, Y_α over the whole log in
 blocks (as the observers evaluate them), the nominal residual (4) over the whole
-log, and adapt-and-detect (14)–(15) over a slice (``--adapt-seconds``; its θ̂
-history for ~300 per-joint parameters would take ~8.6 GB for the full hour),
-extrapolated linearly to the whole log and marked as such.
+log, and adapt-and-detect (14)–(15) over the whole log too (its θ̂ history for
+~300 per-joint parameters is kept at a stride that fits the observers' memory
+budget, ``fdi_replay.observers.core.THETA_BUDGET``; the residuals at every sample).
+``--adapt-seconds`` limits adapt-and-detect to a slice and extrapolates, marked so.
+Peak memory of the process is printed at the end.
 """
 
 from __future__ import annotations
@@ -57,10 +59,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3600.0)
     ap.add_argument("--rate", type=float, default=1000.0)
-    ap.add_argument("--adapt-seconds", type=float, default=300.0)
+    ap.add_argument("--adapt-seconds", type=float, default=None)
     args = ap.parse_args()
     N = round(args.seconds * args.rate)
-    Na = min(N, round(args.adapt_seconds * args.rate))
+    Na = N if args.adapt_seconds is None else min(N, round(args.adapt_seconds * args.rate))
     arm, pb = panda_arm(), pendubot()
     rows = []
     for name, model in (("pendubot (2 joints)", pb), ("panda (7 joints, URDF)", arm)):
@@ -90,6 +92,10 @@ def main() -> None:
         f"panda / pendubot: regressors ×{r[1] / base[1]:.1f}, nominal ×{r[2] / base[2]:.1f}, "
         f"adapt-detect ×{r[3] / base[3]:.1f}"
     )
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory: {peak:.0f} MB")
 
 
 if __name__ == "__main__":

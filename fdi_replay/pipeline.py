@@ -209,7 +209,10 @@ def analyze_log(
             "K": _per_joint(settings.K, joints, "--K"),
             "gamma_alpha": gamma,
             "gamma_p": settings.gamma_p if settings.gamma_p is not None else gamma,
-            "init_fraction": settings.theta0_scale,
+            "init_fraction": settings.theta0_scale
+            if settings.theta0_scale is not None
+            # a robot file may say where its estimates start (an identified model: 1.0)
+            else getattr(model, "extras", {}).get("theta0_scale"),
         },
         stages.get("observer", {}),
         "observer",

@@ -49,7 +49,9 @@ class ResidualResult:
     ``theta``: parameter estimates over time by name, each (N,). Names are
     ``"<param>"`` for the shared vector of the adaptive scheme and
     ``"<joint>.<param>"`` for the per-joint copies of adapt-and-detect
-    (e.g. ``"joint1.a4"``); ``theta0`` holds the initial values θ̂(0).
+    (e.g. ``"joint1.a4"``); ``theta0`` holds the initial values θ̂(0). The
+    estimates are sampled at ``theta_times`` (every sample, unless the observer
+    kept every k-th one to bound memory; then ``theta_t_s`` holds those times).
     """
 
     scheme: Scheme
@@ -59,16 +61,32 @@ class ResidualResult:
     theta: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     theta0: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
+    theta_t_s: NDArray[np.float64] | None = None
+
+    @property
+    def theta_times(self) -> NDArray[np.float64]:
+        """Times of the ``theta`` samples (``t_s`` unless strided)."""
+        return self.t_s if self.theta_t_s is None else self.theta_t_s
+
+    def theta_on_samples(self, name: str) -> NDArray[np.float64]:
+        """θ̂ ``name`` at every residual sample (held from its last stored value)."""
+        values = np.asarray(self.theta[name], dtype=np.float64)
+        if self.theta_t_s is None:
+            return values
+        idx = np.searchsorted(self.theta_t_s, self.t_s, side="right") - 1
+        out: NDArray[np.float64] = values[np.clip(idx, 0, values.shape[0] - 1)]
+        return out
 
     def to_pandas(self) -> pd.DataFrame:
-        """Columns ``t_s``, ``r_<joint>`` and ``theta_<name>`` (dots become underscores)."""
+        """Columns ``t_s``, ``r_<joint>`` and ``theta_<name>`` (dots become underscores);
+        strided estimates are held between their samples."""
         import pandas as pd
 
         cols: dict[str, NDArray[np.float64]] = {"t_s": self.t_s}
         for j, name in enumerate(self.joint_names):
             cols[f"r_{name}"] = self.r[:, j]
-        for name, values in self.theta.items():
-            cols[f"theta_{name.replace('.', '_')}"] = values
+        for name in self.theta:
+            cols[f"theta_{name.replace('.', '_')}"] = self.theta_on_samples(name)
         return pd.DataFrame(cols)
 
 

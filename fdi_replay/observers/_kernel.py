@@ -50,12 +50,16 @@ def observer_kernel(  # noqa: PLR0917
     r_out: np.ndarray,
     th_out: np.ndarray,
     store_theta: bool,
+    k0: int,
+    stride: int,
 ) -> None:
     """Run samples ``0..L-1`` of one piece, updating the state arrays in place.
 
     State: ``integ`` (n,) the integral I, ``r`` (n,) residual, ``g`` (n,) = u − ½ α̂ at the
     previous sample with the current θ̂, ``theta`` (P,), ``tprev`` (1,) last time.
     ``restart`` starts a segment at sample 0: r = 0 and integ = p̂ = Y_p θ̂_p.
+    ``th_out`` (P, ⌈N/stride⌉) gets θ̂ at every global sample index ``k0 + k`` that is
+    a multiple of ``stride``.
     """
     L = t.shape[0]
     n = u.shape[1]
@@ -73,9 +77,9 @@ def observer_kernel(  # noqa: PLR0917
             r[i] = 0.0
             g[i] = u[0, i] - 0.5 * ah
             r_out[0, i] = 0.0
-        if store_theta:
+        if store_theta and k0 % stride == 0:
             for j in range(P):
-                th_out[j, 0] = theta[j]
+                th_out[j, k0 // stride] = theta[j]
         tprev[0] = t[0]
         start = 1
     for k in range(start, L):
@@ -116,7 +120,7 @@ def observer_kernel(  # noqa: PLR0917
             for m in range(a_ptr[i], a_ptr[i + 1]):
                 ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
             g[i] = u[k, i] - 0.5 * ah
-        if store_theta:
+        if store_theta and (k0 + k) % stride == 0:
             for j in range(P):
-                th_out[j, k] = theta[j]
+                th_out[j, (k0 + k) // stride] = theta[j]
         tprev[0] = t[k]

@@ -29,6 +29,10 @@ __all__ = [
 Backend = Literal["numba", "reference"]
 #: samples per block: one block's regressors (~2 MB) stay in cache for the loop
 DEFAULT_BLOCK = 1 << 13
+#: with ``theta_stride=None``, θ̂ is stored every k-th sample so that the stored
+#: estimates hold at most this many values (160 MB): every sample for the Pendubot
+#: up to ~25 minutes at 1 kHz, every 58th for a 7-joint arm over an hour
+THETA_BUDGET = 20_000_000
 
 
 class ProgressLike(Protocol):
@@ -51,6 +55,7 @@ def run_observer(
     block_size: int = DEFAULT_BLOCK,
     backend: Backend = "numba",
     progress: ProgressLike | None = None,
+    theta_stride: int | None = None,
 ) -> ResidualResult:
     """Run one residual generator over a log; see :mod:`fdi_replay.observers`.
 
@@ -58,7 +63,9 @@ def run_observer(
     non-decreasing within each segment. ``segments``: ``(start, stop)`` sample
     ranges; the observer restarts at each start (r = 0, integral at p̂(start)),
     parameter estimates carry over. Samples outside every segment get r = NaN
-    and the estimates held.
+    and the estimates held. θ̂ is kept at every ``theta_stride``-th sample
+    (``result.theta_t_s``); ``None`` picks the smallest stride whose history fits
+    :data:`THETA_BUDGET` values. The residuals are always kept at every sample.
     """
     settings = settings if settings is not None else ObserverSettings()
     if scheme not in SCHEMES:
@@ -71,6 +78,7 @@ def run_observer(
     segs = check_segments(segments, t.shape[0])
     _check_monotonic(t, segs)
     layout = build_layout(model, scheme, settings)
+    stride = _theta_stride(theta_stride, t.shape[0], layout.theta0.shape[0])
     K = settings.K_vector(model.joint_names)
     T = settings.T_fd if settings.T_fd is not None else sample_period(t)
 
@@ -79,11 +87,13 @@ def run_observer(
 
         r, th = reference_run(model, t=t, q=q, qd=qd, u=u, layout=layout, K=K, T=T,
                               segments=segs)  # fmt: skip
+        th = np.ascontiguousarray(th[:, ::stride])
         if progress is not None:
             progress.update(float(t.shape[0]))
     else:
         r, th = _compiled_run(model, t=t, q=q, qd=qd, u=u, layout=layout, K=K, T=T,
-                              segs=segs, block_size=block_size, progress=progress)  # fmt: skip
+                              segs=segs, block_size=block_size, progress=progress,
+                              stride=stride)  # fmt: skip
 
     record = settings.to_dict()
     record.update(
@@ -95,6 +105,7 @@ def run_observer(
         integration="trapezoid; r implicit; parameter update explicit Euler",
         parameters=layout.describe(),
         segments=[list(s) for s in segs],
+        theta_stride=stride,
     )
     theta = {} if scheme == "nominal" else {name: th[j] for j, name in enumerate(layout.names)}
     theta0 = (
@@ -110,7 +121,16 @@ def run_observer(
         theta=theta,
         theta0=theta0,
         settings=record,
+        theta_t_s=None if stride == 1 or scheme == "nominal" else t[::stride].copy(),
     )
+
+
+def _theta_stride(given: int | None, N: int, P: int) -> int:
+    if given is None:
+        return max(1, -(-N * P // THETA_BUDGET))
+    if isinstance(given, bool) or not isinstance(given, int) or given < 1:
+        raise UsageError(f"theta_stride must be a positive integer, not {given!r}")
+    return given
 
 
 def _compiled_run(
@@ -126,12 +146,14 @@ def _compiled_run(
     segs: list[tuple[int, int]],
     block_size: int,
     progress: ProgressLike | None,
+    stride: int = 1,
 ) -> tuple[FloatArray, FloatArray]:
     N, n = q.shape
     P = layout.theta0.shape[0]
     store = layout.adapt
     r_out = np.full((N, n), np.nan)
-    th_out = np.empty((P, N)) if store else np.empty((P, 0))
+    M = -(-N // stride)  # stored θ̂ samples: global indices 0, stride, 2·stride, ...
+    th_out = np.empty((P, M)) if store else np.empty((P, 0))
     theta = layout.theta0.copy()
     integ = np.zeros(n)
     r = np.zeros(n)
@@ -140,7 +162,7 @@ def _compiled_run(
     held = 0  # samples before `held` have their θ̂ written
     for s0, s1 in segs:
         if store and held < s0:
-            th_out[:, held:s0] = theta[:, None]
+            th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
         for a in range(s0, s1, block_size):
             b = min(a + block_size, s1)
             Ya = model.Y_alpha(q[a:b], qd[a:b])
@@ -158,13 +180,13 @@ def _compiled_run(
                 layout.a_ptr, layout.a_col, layout.a_par,
                 layout.p_ptr, layout.p_col, layout.p_par,
                 layout.adapt, a == s0, integ, r, g, theta, tprev,
-                r_out[a:b], th_out[:, a:b] if store else th_out, store,
+                r_out[a:b], th_out, store, a, stride,
             )  # fmt: skip
             if progress is not None:
                 progress.update(float(b - a))
         held = s1
     if store and held < N:
-        th_out[:, held:] = theta[:, None]
+        th_out[:, -(-held // stride) :] = theta[:, None]
     return r_out, th_out
 
 

@@ -71,9 +71,9 @@ def _scheme_columns(
             cols[f"{prefix}h_{name}"] = _on_grid(t_ref, res.t_s, det.threshold_fault[:, j])
         if det.threshold_warning is not None:
             cols[f"{prefix}hw_{name}"] = _on_grid(t_ref, res.t_s, det.threshold_warning[:, j])
-    for pname, values in res.theta.items():
+    for pname in res.theta:
         cols[f"{prefix}theta_{pname.replace('.', '_')}"] = _on_grid(
-            t_ref, res.t_s, np.asarray(values, dtype=np.float64)
+            t_ref, res.t_s, res.theta_on_samples(pname)
         )
     return cols
 
@@ -212,7 +212,7 @@ def _write_mcap(data: ReportInput, target: Path) -> None:
             }
             pnames = list(res.theta)
             theta = (
-                np.column_stack([_on_grid(t, res.t_s, np.asarray(res.theta[p])) for p in pnames])
+                np.column_stack([_on_grid(t, res.t_s, res.theta_on_samples(p)) for p in pnames])
                 if pnames
                 else None
             )

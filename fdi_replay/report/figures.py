@@ -374,7 +374,7 @@ def fig_parameters(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
         return None
     groups = _theta_groups(outcome, data.joint_names)
     fig, axes = _new(len(groups), height=2.6)
-    t = res.t_s
+    t = res.theta_times
     segs = [(0, t.shape[0])]
     for ax, (group, names) in zip(axes, groups.items(), strict=True):
         for k, name in enumerate(names):

@@ -33,7 +33,9 @@ down), either by physical parameters or by its dynamic coefficients::
     viscous = [5.753e-4, 0.28e-4]   # F_v [N m s/rad]
     coulomb = [0.0052, 0.0001]      # F_c [N m]
 
-    [meta]                          # optional, free-form (provenance), not interpreted
+    [meta]                          # optional, free-form (provenance); only
+    suggested_theta0_scale = 1.0    # is read: θ̂(0) of the adaptive schemes, as a
+                                    # fraction of these values (when no --theta0-scale)
 
 Errors name the file, the line and the key (:class:`~fdi_replay.errors.ConfigError`).
 """
@@ -173,7 +175,21 @@ def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robo
         )
         model = PlanarTwoR(a1=a1, a2=a2, a3=a3, a4=a4, a5=a5, a6=a6, **common)
     _check_inertia(ctx, model, "physical" if has_phys else "coefficients")
+    scale = _theta0_scale(ctx, data.get("meta"))
+    if scale is not None:
+        model.extras["theta0_scale"] = scale
     return model
+
+
+def _theta0_scale(ctx: _Context, meta: object) -> float | None:
+    """``[meta] suggested_theta0_scale``: where the adaptive schemes should start θ̂(0)
+    (an identified model says 1.0: start at the identified values)."""
+    if not isinstance(meta, dict) or "suggested_theta0_scale" not in meta:
+        return None
+    v = meta["suggested_theta0_scale"]
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < float(v) < 10):
+        raise ctx.error("meta", "suggested_theta0_scale", "must be a number in (0, 10)")
+    return float(v)
 
 
 def _physical(ctx: _Context, phys: dict[str, Any], common: dict[str, Any]) -> PlanarTwoR:
