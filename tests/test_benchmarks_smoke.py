@@ -1,0 +1,37 @@
+"""The benchmark scripts still run against the current APIs (tiny sizes, no timing checked).
+
+Speed itself is measured by running the scripts in ``benchmarks/`` at full size; this
+only guards them against API drift. bench_io also checks that its bulk loader and the
+generic decoder give identical arrays (its exit code).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+CASES = {
+    "bench_observers.py": (["--seconds", "3", "--reference-samples", "300"], None),
+    "bench_io.py": (["--minutes", "0.05"], None),
+    "bench_urdf.py": (["--seconds", "2"], "pinocchio"),
+}
+
+
+@pytest.mark.parametrize("script", sorted(CASES))
+def test_benchmark_script_runs(script: str) -> None:
+    args, needs = CASES[script]
+    if needs is not None and importlib.util.find_spec(needs) is None:
+        pytest.skip(f"{script} needs {needs}")
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / script), *args],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout.strip()
