@@ -251,3 +251,22 @@ def test_theta0_overrides_and_per_joint_K_by_name() -> None:
     assert res.theta0["joint1.a2_p"] == 1e-3 and res.theta0["joint2.a2"] == 1e-3
     assert res.theta0["joint1.a4"] == 0.3
     assert res.theta0["joint1.a5"] == pytest.approx(0.9 * m.a5)
+
+
+@pytest.mark.parametrize("log", ["experiment1.mcap", "experiment2_ros1.bag"])
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_compiled_matches_reference_on_the_sample_logs(log: str, scheme: Scheme) -> None:
+    """The stored sample logs as read from disk: quantized positions, backward differences."""
+    from pathlib import Path
+
+    from fdi_replay.differentiate import differentiate_signals
+    from fdi_replay.io import SignalOptions, load_signals
+
+    path = Path(__file__).resolve().parents[1] / "sample_logs" / log
+    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")), quiet=True)
+    differentiate_signals(sig, "backward")
+    assert sig.qd is not None
+    kw = dict(scheme=scheme, segments=sig.segments)
+    fast = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, **kw)  # type: ignore[arg-type]
+    ref = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, backend="reference", **kw)  # type: ignore[arg-type]
+    _assert_same(fast, ref, 1e-9)
