@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io._scan import ChunkRecords, scan_records
 from fdi_replay.io.base import BaseReader, Batch, TopicInfo
+from fdi_replay.io.chunks import decompress_chunk
 from fdi_replay.signals import QualityFinding
 
 __all__ = ["MAGIC", "McapReader"]
@@ -32,7 +33,6 @@ MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
 #: largest chunk the reader will decompress (declared size checked before allocation)
-MAX_CHUNK_BYTES = 1 << 28
 _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
 
@@ -323,32 +323,7 @@ class McapReader(BaseReader):
         compression = b.string()
         clen = b.u64()
         data = b.take(clen)
-        if usize > MAX_CHUNK_BYTES:
-            raise LogReadError(f"{where}: chunk declares {usize} bytes, beyond the reader's limit")
-        try:
-            if compression == "":
-                out = data
-            elif compression == "zstd":
-                import zstandard
-
-                declared = zstandard.frame_content_size(data)
-                if declared not in (-1, usize):
-                    raise LogReadError(f"{where}: chunk sizes disagree; the log is corrupt")
-                out = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
-            elif compression == "lz4":
-                import lz4.frame  # type: ignore[import-untyped]
-
-                out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize)
-            else:
-                raise LogReadError(f"{where}: unsupported chunk compression {compression!r}")
-        except LogReadError:
-            raise
-        except Exception as err:  # zstd/lz4 raise their own error types
-            raise LogReadError(
-                f"{where}: chunk does not decompress ({err}); the log is corrupt"
-            ) from None
-        if len(out) != usize:
-            raise LogReadError(f"{where}: chunk decompresses to {len(out)} bytes, not {usize}")
+        out = decompress_chunk(data, compression, usize, where)
         if crc and zlib.crc32(out) != crc:
             raise LogReadError(f"{where}: chunk fails its CRC check; the log is corrupt")
         return np.frombuffer(out, np.uint8)

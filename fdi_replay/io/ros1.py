@@ -23,6 +23,7 @@ import numpy as np
 
 from fdi_replay.errors import LogReadError
 from fdi_replay.io.base import BaseReader, Batch, TopicInfo
+from fdi_replay.io.chunks import decompress_chunk
 from fdi_replay.io.typesys import short_msgtype
 from fdi_replay.signals import QualityFinding
 
@@ -32,7 +33,6 @@ _BATCH = 20_000
 _MAGIC = b"#ROSBAG V2.0\n"
 _OP_MSG, _OP_BAG_HEADER, _OP_CHUNK, _OP_CONN = 0x02, 0x03, 0x05, 0x07
 #: largest chunk the scan will decompress
-_MAX_CHUNK = 1 << 28
 
 
 def _fields(raw: bytes, where: str) -> dict[str, bytes]:
@@ -101,7 +101,7 @@ class Ros1Reader(BaseReader):
                 self._msgdefs.setdefault(conn.topic, conn.msgdef.data)
 
     def _cap_chunks(self) -> None:
-        """Decompress the indexed reader's chunks to their declared size, at most _MAX_CHUNK."""
+        """Decompress the indexed reader's chunks to their declared size (bounded)."""
         from rosbags.rosbag1 import reader as rb
 
         assert self._reader is not None
@@ -204,28 +204,7 @@ class Ros1Reader(BaseReader):
     def _decompress(self, fields: dict[str, bytes], data: bytes, where: str) -> bytes:
         compression = fields.get("compression", b"none").decode("ascii", errors="replace")
         usize = _u32(fields, "size", where)
-        if usize > _MAX_CHUNK:
-            raise LogReadError(f"{where}: chunk declares {usize} bytes, beyond the reader's limit")
-        try:
-            if compression == "none":
-                out = data
-            elif compression == "bz2":
-                import bz2
-
-                out = bz2.BZ2Decompressor().decompress(data, max_length=usize)
-            elif compression == "lz4":
-                import lz4.frame  # type: ignore[import-untyped]
-
-                out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize)
-            else:
-                raise LogReadError(f"{where}: unsupported chunk compression {compression!r}")
-        except LogReadError:
-            raise
-        except Exception as err:  # bz2/lz4 raise their own error types
-            raise LogReadError(f"{where}: chunk does not decompress ({err})") from None
-        if len(out) != usize:
-            raise LogReadError(f"{where}: chunk decompresses to {len(out)} bytes, not {usize}")
-        return bytes(out)
+        return decompress_chunk(data, compression, usize, where)
 
     def _records(
         self, buf: bytes, where: str, pending: dict[str, tuple[list[int], list[bytes]]]
