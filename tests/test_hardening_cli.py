@@ -607,3 +607,34 @@ def test_recovered_log_as_a_subprocess(tmp_path: Path) -> None:
     assert f"recovered {chunk_at} of {len(data)} bytes" in proc.stdout  # the summary line
     doc = json.loads((tmp_path / "out" / "cut.events.json").read_text(encoding="utf-8"))
     assert findings(doc)["truncated"]["count"] == len(data) - chunk_at
+
+
+def test_one_corrupt_float64multiarray_command_is_skipped_and_reported(
+    tmp_path: Path, base: Signals, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A numeric command topic (``/topic.field``) skips a corrupt message like JointState."""
+    topics = js_topics(base)
+    marker = 12345.678
+    cmds: list[JS | F64Array] = []
+    for k, m in enumerate(topics.pop("/joint_commands")):
+        assert isinstance(m, JS)
+        cmds.append(F64Array(m.log_ns, (marker, marker) if k == N_SHORT // 2 else m.effort))
+    topics["/arm/cmd"] = cmds
+    src = write_mcap(tmp_path / "src.mcap", topics, compression="none", crcs=False)
+    data = bytearray(src.read_bytes())
+    at = data.index(struct.pack("<d", marker))
+    count_at = next(
+        p for p in range(at - 4, at - 12, -1) if struct.unpack_from("<I", data, p)[0] == 2
+    )
+    struct.pack_into("<I", data, count_at, 0x7FFFFFF0)  # the data count: 2 → 2^31 − 16
+    log = tmp_path / "f64bad.mcap"
+    log.write_bytes(bytes(data))
+    out = tmp_path / "out"
+    argv = [str(log), "--command-topic", "/arm/cmd.data", *FMT, "--out", str(out)]
+    run_ok(argv, capsys)
+    doc, page = outputs(out, "f64bad")
+    assert_reported_in_both(doc, page, ["undecodable"])
+    assert findings(doc)["undecodable"]["count"] == 1
+    rc = main([*argv[:3], "--strict", "-q"])
+    cap = capsys.readouterr()
+    assert_one_error_line(rc, cap.out, cap.err, ("f64bad.mcap", "/arm/cmd"))

@@ -133,6 +133,9 @@ class FieldArrays:
     header_ns: NDArray[np.int64]
     values: NDArray[np.float64]  # (N, k), NaN-padded where a message is shorter
     lengths: NDArray[np.int64]
+    #: messages the decoder rejected (skipped; ``first_undecodable`` says why)
+    n_undecodable: int = 0
+    first_undecodable: str = ""
 
 
 @runtime_checkable
@@ -404,6 +407,7 @@ class BaseReader:
         rows: list[_FieldPart] = []
         seq = 0
         layouts: dict[int, Layout] = {}
+        undecodable, why = 0, ""
         for b in self._batches({topic}):
             m = int(b.log_ns.shape[0])
             seqs = np.arange(seq, seq + m, dtype=np.int64)
@@ -413,7 +417,14 @@ class BaseReader:
                 rest = self._fast_f64(b, info.encoding, seqs, layouts, rows)
             for k in rest.tolist():
                 off, ln = int(b.offsets[k]), int(b.lengths[k])
-                msg = self.decode(topic, b.buf[off : off + ln].tobytes())
+                try:
+                    msg = self.decode(topic, b.buf[off : off + ln].tobytes())
+                except LogReadError as err:
+                    if self.strict:  # --strict refuses damaged logs
+                        raise
+                    undecodable += 1  # one corrupt message: skip it and report it
+                    why = why or str(err).removeprefix(f"{self.path}: ")
+                    continue
                 val = self._field_value(msg, topic, field_path, path)
                 try:
                     stamp = _stamp_ns(msg)
@@ -436,8 +447,9 @@ class BaseReader:
             at += m
         order = np.lexsort((seq_all, log_ns))
         return FieldArrays(
-            topic, field_path, log_ns[order], stamps[order], values[order], lengths[order]
-        )
+            topic, field_path, log_ns[order], stamps[order], values[order], lengths[order],
+            n_undecodable=undecodable, first_undecodable=why,
+        )  # fmt: skip
 
     def _fast_f64(
         self,

@@ -424,6 +424,15 @@ def _log_streams(
             streams.append(_Stream(t_c[ok], c.values["effort"][ok, col]))
     else:
         fa = reader.load_field(cmd_t, choice.command_field)
+        if fa.n_undecodable:
+            quality.append(
+                QualityFinding(
+                    "undecodable",
+                    f"{cmd_t}: {fa.n_undecodable} messages cannot be decoded and were skipped "
+                    f"(first: {fa.first_undecodable})",
+                    count=fa.n_undecodable,
+                )
+            )
         if fa.header_ns.any() and options.time_base == "header":
             t_c = _pick_times(fa.log_ns, fa.header_ns, "header", cmd_t, quality)
         else:
