@@ -25,6 +25,7 @@ __all__ = [
     "SCHEMES",
     "Event",
     "FaultKind",
+    "JointMismatch",
     "ResidualResult",
     "Scheme",
     "TrueFault",
@@ -112,12 +113,35 @@ class Event:
     kind: FaultKind = "unknown"
     fit: dict[str, float] = field(default_factory=dict)
     scheme: str = ""
+    #: the best-fitting candidate type when ``kind`` is ``"unknown"`` (its R² in
+    #: ``fit["r2"]`` was below the evidence bar), else ``""``
+    candidate: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the ``events.json`` entry)."""
         d = asdict(self)
         d["type"] = d.pop("kind")
         return d
+
+
+@dataclass(frozen=True)
+class JointMismatch:
+    """A joint whose residual is off from the first sample: the model, not a fault.
+
+    ``size`` [N·m] is the typical (median) filtered residual over the log, ``fraction``
+    the share of the analysed time the residual was beyond the warning threshold, and
+    ``advice`` what to do (e.g. identify the robot from a healthy log).
+    """
+
+    joint: str
+    size: float
+    fraction: float
+    advice: str
+    scheme: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (the ``model_mismatch`` entry of ``events.json``)."""
+        return asdict(self)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from fdi_replay.detect.filters import filter_signal, window_samples
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_thresholds
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.results import Event, ResidualResult
+from fdi_replay.results import Event, JointMismatch, ResidualResult
 
 __all__ = ["Detection", "detect", "envelope", "observer_gains"]
 
@@ -42,6 +42,8 @@ class Detection:
     joint_names: tuple[str, ...] = ()
     scheme: str = ""
     blanked: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: joints whose residual is off from the first sample (model mismatch, not a fault)
+    mismatch: list[JointMismatch] = field(default_factory=list)
 
     def events_of(self, joint: str) -> list[Event]:
         """Events of one joint, by name."""

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.results import Event, ResidualResult, Truth
+from fdi_replay.results import Event, JointMismatch, ResidualResult, Truth
 from fdi_replay.signals import Signals
 
 __all__ = ["DetectionView", "ReportInput", "SchemeOutcome"]
@@ -36,6 +36,7 @@ class DetectionView:
     threshold_warning: FloatArray | None = None
     threshold_fault: FloatArray | None = None
     r_filtered: FloatArray | None = None
+    mismatch: list[JointMismatch] = field(default_factory=list)
 
     @classmethod
     def from_detection(cls, detection: Any, shape: tuple[int, int]) -> DetectionView:
@@ -52,6 +53,7 @@ class DetectionView:
             threshold_warning=_as_grid(getattr(detection, "threshold_warning", None), shape),
             threshold_fault=_as_grid(getattr(detection, "threshold_fault", None), shape),
             r_filtered=_as_grid(getattr(detection, "r_filtered", None), shape),
+            mismatch=list(getattr(detection, "mismatch", []) or []),
         )
 
 
@@ -99,6 +101,9 @@ class ReportInput:
     truth: Truth | None = None
     truth_path: Path | None = None
     robot: str = ""
+    #: warnings about the analysis as a whole, e.g. a robot model that does not fit
+    #: the log's joints (names, count or torque scale); shown at the top of the report
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def stem(self) -> str:
