@@ -249,7 +249,7 @@ def _stage_defaults() -> dict[str, Any]:
         "gamma": 0.01,
         "gamma_p": 0.0,
         "init_fraction": 0.9,
-        "threshold": 0.025,
+        "threshold": "from the log",
         "warning_fraction": 0.5,
         "mode": "adaptive",
     }
@@ -264,7 +264,9 @@ def _stage_defaults() -> dict[str, Any]:
         gamma=obs.gamma_alpha,
         gamma_p=obs.gamma_p,
         init_fraction=obs.init_fraction,
-        threshold=DEFAULTS.threshold,
+        threshold=DEFAULTS.threshold
+        if DEFAULTS.threshold is not None
+        else "the robot file's threshold model, else 6 σ̂ of the log's own residual",
         warning_fraction=DEFAULTS.warning_fraction,
         mode=DEFAULTS.mode,
     )

@@ -203,10 +203,15 @@ def analyze_log(
             "gamma_alpha / gamma_p in the [observer] table of a --config file"
         )
     gamma = None if settings.gamma is None else float(settings.gamma[0])
+    profile = getattr(model, "profile", None)
+    analysis = dict(profile.analysis) if profile is not None else {}
+    K_given = _per_joint(settings.K, joints, "--K")
+    if K_given is None and "K" not in stages.get("observer", {}) and "K" in analysis:
+        K_given = float(analysis["K"])  # the K the robot's threshold model was fitted with
     obs = _build(
         ObserverSettings,
         {
-            "K": _per_joint(settings.K, joints, "--K"),
+            "K": K_given,
             "gamma_alpha": gamma,
             "gamma_p": settings.gamma_p if settings.gamma_p is not None else gamma,
             "init_fraction": settings.theta0_scale
@@ -219,6 +224,11 @@ def analyze_log(
         # the detection defaults assume these (e.g. a finite-difference interval T)
         defaults=recommended_observer_settings(),
     )
+    det_defaults: dict[str, Any] = {}
+    if profile is not None and profile.threshold_model:
+        det_defaults["profile"] = {j: dict(c) for j, c in profile.threshold_model.items()}
+    if "window_s" in analysis:
+        det_defaults["window_s"] = float(analysis["window_s"])
     det_settings = _build(
         DetectSettings,
         {
@@ -227,6 +237,7 @@ def analyze_log(
         },
         stages.get("detect", {}),
         "detect",
+        defaults=det_defaults,
     )
 
     signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
@@ -234,7 +245,7 @@ def analyze_log(
     _check_span(signals, obs, det_settings, log_path)
     vel_kw = dict(stages.get("velocity", {}))
     _check_keys(vel_kw, ("method", "window", "order", "cutoff_hz"), "velocity")
-    velocity = settings.velocity or str(vel_kw.pop("method", "backward"))
+    velocity = settings.velocity or str(vel_kw.pop("method", analysis.get("velocity", "backward")))
     if signals.qd is None:
         differentiate_signals(signals, velocity, **vel_kw)
     t_s = signals.t_s
@@ -246,6 +257,13 @@ def analyze_log(
     qd = signals.qd
     if qd is None:  # pragma: no cover - differentiate_signals always fills it
         raise SignalError(f"{log_path}: no velocities could be estimated")
+    # the torque the joints receive in a healthy run: the robot file's actuator model
+    # (dead time, lag, offset) applied to the logged command; u_f stays u − applied
+    u_used = signals.u
+    if profile is not None and profile.actuator is not None:
+        from fdi_replay.robots.profile import apply_actuator
+
+        u_used = apply_actuator(t_s, signals.u, profile.actuator, signals.segments)
     with Progress(total, progress_label, quiet=settings.quiet) as bar:
         for scheme in settings.scheme:
             scheme_name: Scheme = scheme  # type: ignore[assignment]
@@ -254,7 +272,7 @@ def analyze_log(
                 t_s,
                 signals.q,
                 qd,
-                signals.u,
+                u_used,
                 scheme=scheme_name,
                 settings=obs,
                 segments=signals.segments,
@@ -262,11 +280,12 @@ def analyze_log(
             )
             det = detect(
                 result,
-                signals.u,
+                u_used,
                 signals.t_ns,
                 det_settings,
                 segments=signals.segments,
                 actuated=tuple(model.actuated),
+                qd=qd,
             )
             detections[scheme] = det
             view = DetectionView.from_detection(det, (n, len(joints)))
@@ -293,6 +312,8 @@ def analyze_log(
     effective["observer"] = _settings_dict(obs)
     effective["detect"] = _settings_dict(det_settings)
     effective["velocity"] = {"method": velocity, **vel_kw}
+    if profile is not None and profile.actuator is not None:
+        effective["actuator"] = profile.actuator.to_dict()
     if truth_path is not None:
         effective["truth"] = str(truth_path)
     return AnalysisResult(

@@ -44,13 +44,16 @@ from numpy.typing import NDArray
 from fdi_replay.detect.filters import lowpass, moving_average
 from fdi_replay.results import FaultKind
 
-__all__ = ["classify"]
+__all__ = ["MIN_R2", "classify"]
 
 FloatArray = NDArray[np.float64]
 
 _SMOOTH_S = 0.05  # the fit's moving average [s] (at least the detection's)
 _SIGNIFICANT = 4.0  # excess over the best fit, in noise variances per independent sample
-_MIN_R2 = 0.5
+#: the evidence bar: a type is given only when its fit explains at least half of the
+#: (filtered) residual's energy, R² ≥ 0.5; below it the event is "unknown" with its
+#: best candidate named
+MIN_R2 = 0.5
 _ONSET_S = 0.3  # onset searched over the first 0.3 s (at most a third) of the window
 _ONSET_STEPS = 31
 _MAX_FIT_S = 60.0  # a long event is classified on its first minute
@@ -203,7 +206,7 @@ def classify(
     if not actuated:
         # passive joint: the commanded torque is never delivered, u_f = u
         fit.update(rms=rms_t, r2=r2(rms_t))
-        return "total", fit
+        return ("total" if fit["r2"] >= MIN_R2 else "unknown"), fit
 
     kind: FaultKind
     if cu_kind == "unknown" or (f_b < _SIGNIFICANT and f_cu < _SIGNIFICANT) or f_b <= f_cu:
@@ -238,6 +241,6 @@ def classify(
             kind, rms = "saturation", best_sat[1]
 
     fit.update(rms=rms, r2=r2(rms))
-    if fit["r2"] < _MIN_R2:
+    if fit["r2"] < MIN_R2:
         kind = "unknown"
     return kind, fit

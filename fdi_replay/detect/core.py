@@ -10,13 +10,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.classify import classify
+from fdi_replay.detect.classify import MIN_R2, classify
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, window_samples
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_thresholds
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.results import Event, JointMismatch, ResidualResult
+from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult
 
 __all__ = ["Detection", "detect", "envelope", "observer_gains"]
 
@@ -176,6 +176,32 @@ def envelope(
     return envelope_of(t_s, rf, result.joint_names, window, blanked)
 
 
+def threshold_features(
+    t_s: FloatArray,
+    qd: FloatArray,
+    u: FloatArray,
+    window_s: float,
+    segments: Sequence[tuple[int, int]],
+) -> list[dict[str, FloatArray]]:
+    """Per joint the signals a threshold model scales with, smoothed like r̄:
+    ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
+    command's mean absolute deviation from its moving average: chatter, which an
+    actuator lag turns into torque error)."""
+    qdf = filter_signal(t_s, qd, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
+    uf = filter_signal(t_s, u, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
+    duf = filter_signal(
+        t_s, np.abs(u - uf), window_s=window_s, lowpass_tau_s=0.0, segments=segments
+    )
+    qdd = np.zeros_like(qdf)
+    for a, b in segments:
+        if b - a > 2:
+            qdd[a:b] = np.gradient(qdf[a:b], t_s[a:b], axis=0)
+    return [
+        {"qd": qdf[:, i], "qdd": qdd[:, i], "u": uf[:, i], "du": duf[:, i]}
+        for i in range(qd.shape[1])
+    ]
+
+
 def detect(
     result: ResidualResult,
     u: FloatArray,
@@ -184,6 +210,7 @@ def detect(
     *,
     segments: Sequence[tuple[int, int]] | None = None,
     actuated: Sequence[bool] | Mapping[str, bool] | None = None,
+    qd: FloatArray | None = None,
 ) -> Detection:
     """Threshold, isolate (per joint) and classify events in ``result``.
 
@@ -191,6 +218,11 @@ def detect(
     absolute stamps. ``segments``: sample ranges run separately (filters restart and
     blanking applies at each). ``actuated``: per joint (sequence in joint order or
     mapping by name); default ``result.settings["actuated"]`` or all actuated.
+    ``qd``: (N, n) velocities, needed by a threshold model (``settings.profile``).
+
+    A joint whose residual is beyond its warning threshold from its first analysed
+    sample on (no onset), or for more than half of the analysed time, is reported in
+    ``Detection.mismatch`` (the model does not fit that joint), not as fault events.
     """
     settings = settings.for_scheme(result.scheme)
     u = np.asarray(u, dtype=np.float64)
@@ -214,19 +246,43 @@ def detect(
     # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
     applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
     blanked = blank_mask(t_s, segs, settings.blank_s)
+    features = None
+    if settings.profile is not None:
+        if qd is None:
+            raise UsageError("detection: a threshold model (profile) needs the velocities q̇")
+        features = threshold_features(
+            t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs
+        )
     h_f, info = fault_thresholds(
-        t_s, rf, applied, joints, settings=settings, segments=segs, blanked=blanked
+        t_s,
+        rf,
+        applied,
+        joints,
+        settings=settings,
+        segments=segs,
+        blanked=blanked,
+        u=u,
+        features=features,
+        init_fraction=_init_fraction(result),
+        scheme=result.scheme,
+        window_samples=window_samples(t_s, _win(settings)),
     )
     h_w = settings.warning_fraction * h_f
     a = np.abs(rf)
 
     events: list[Event] = []
+    mismatch: list[JointMismatch] = []
     for i, joint in enumerate(joints):
+        found: list[_Found] = []
+        first_idx: list[int] = []
         for s0, s1 in segs:
             if s1 - s0 < 1:
                 continue
             ts = t_s[s0:s1]
             m = window_samples(ts, _win(settings))
+            live = np.flatnonzero(~blanked[s0:s1])
+            if live.size:
+                first_idx.append(s0 + int(live[0]))
             for iv in intervals(
                 ts,
                 a[s0:s1, i],
@@ -238,42 +294,45 @@ def detect(
                 merge_gap_s=settings.merge_gap_s,
             ):
                 start, stop = s0 + iv.start, s0 + iv.stop
-                seg_r = rf[start:stop, i]
-                k_peak = int(np.argmax(np.abs(seg_r)))
-                mean = float(np.mean(seg_r))
-                peak = float(seg_r[k_peak])
-                level = "fault" if iv.fault_confirm >= 0 else "warning"
                 confirm = s0 + (iv.fault_confirm if iv.fault_confirm >= 0 else iv.confirm)
-                # classify on the segment's raw residual from the event start, with the
-                # detection filter repeated inside the fit
-                kind, fit = classify(
-                    t_s,
-                    r[:, i],
-                    u[:, i],
-                    start,
-                    stop,
-                    actuated=act[i],
-                    K=gains[i],
-                    window_samples=m,
-                    lowpass_tau_s=settings.lowpass_tau_s,
+                found.append(_Found(start, stop, iv.fault_confirm >= 0, confirm, m, s0))
+        ctx = _JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
+        fits = [ctx.classify(f) for f in found]
+        found, fits = _merge_fragments(found, fits, ctx)
+        live_all = ~blanked
+        frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0
+        # an event that is already on at the first analysed sample has no onset
+        from_start = [k for k, f in enumerate(found) if any(f.start <= j + f.m for j in first_idx)]
+        if from_start or frac > 0.5:
+            drop = set(range(len(found))) if frac > 0.5 else set(from_start)
+            mismatch.append(
+                _mismatch(joint, rf[live_all, i], frac, len(drop), result.scheme, whole=frac > 0.5)
+            )
+            found = [f for k, f in enumerate(found) if k not in drop]
+            fits = [x for k, x in enumerate(fits) if k not in drop]
+        for f, (kind, fit) in zip(found, fits, strict=True):
+            seg_r = rf[f.start : f.stop, i]
+            k_peak = int(np.argmax(np.abs(seg_r)))
+            mean = float(np.mean(seg_r))
+            peak = float(seg_r[k_peak])
+            fit["confirm_s"] = float(t_s[f.confirm])
+            events.append(
+                Event(
+                    joint=joint,
+                    start_s=float(t_s[f.start]),
+                    end_s=float(t_s[f.stop - 1]),
+                    start_ns=int(t_ns[f.start]),
+                    end_ns=int(t_ns[f.stop - 1]),
+                    peak=peak,
+                    mean=mean,
+                    sign=1 if (mean if mean != 0 else peak) >= 0 else -1,
+                    level="fault" if f.fault else "warning",
+                    kind=kind,
+                    fit=fit,
+                    scheme=result.scheme,
+                    candidate=_candidate(fit) if kind == "unknown" else "",
                 )
-                fit["confirm_s"] = float(t_s[confirm])
-                events.append(
-                    Event(
-                        joint=joint,
-                        start_s=float(t_s[start]),
-                        end_s=float(t_s[stop - 1]),
-                        start_ns=int(t_ns[start]),
-                        end_ns=int(t_ns[stop - 1]),
-                        peak=peak,
-                        mean=mean,
-                        sign=1 if (mean if mean != 0 else peak) >= 0 else -1,
-                        level=level,
-                        kind=kind,
-                        fit=fit,
-                        scheme=result.scheme,
-                    )
-                )
+            )
     events.sort(key=lambda e: (e.start_s, joints.index(e.joint)))
 
     eff = settings.to_dict()
@@ -290,4 +349,113 @@ def detect(
         joint_names=joints,
         scheme=result.scheme,
         blanked=blanked,
+        mismatch=mismatch,
     )
+
+
+@dataclass
+class _Found:
+    """One threshold interval of one joint before it becomes an :class:`Event`."""
+
+    start: int
+    stop: int
+    fault: bool
+    confirm: int
+    m: int  # moving-average window [samples] of its segment
+    seg_start: int
+
+
+def _init_fraction(result: ResidualResult) -> float:
+    raw = result.settings.get("init_fraction", 1.0)
+    try:
+        f = float(raw)
+    except (TypeError, ValueError):
+        return 1.0
+    return f if math.isfinite(f) and f > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class _JointFit:
+    """What classifying an interval of one joint needs."""
+
+    t_s: FloatArray
+    r: FloatArray
+    u: FloatArray
+    actuated: bool
+    K: float
+    settings: DetectSettings
+
+    def classify(self, f: _Found) -> tuple[FaultKind, dict[str, float]]:
+        """Type and fit of ``f`` on the raw residual from its start, with the detection
+        filter repeated inside the fit."""
+        return classify(
+            self.t_s,
+            self.r,
+            self.u,
+            f.start,
+            f.stop,
+            actuated=self.actuated,
+            K=self.K,
+            window_samples=f.m,
+            lowpass_tau_s=self.settings.lowpass_tau_s,
+        )
+
+
+def _merge_fragments(
+    found: list[_Found],
+    fits: list[tuple[FaultKind, dict[str, float]]],
+    ctx: _JointFit,
+) -> tuple[list[_Found], list[tuple[FaultKind, dict[str, float]]]]:
+    """One fault, one event: join an event and the next one on the same joint when they
+    are at most ``fragment_gap_s`` apart (same segment), both reached the fault level
+    and one fault explains both — the union's fit keeps the first one's type with
+    R² ≥ 0.5. A fault that scales
+    with u (partial, total, saturation) leaves its threshold wherever u crosses zero."""
+    t_s, settings = ctx.t_s, ctx.settings
+    if len(found) < 2 or settings.fragment_gap_s <= 0:
+        return found, fits
+    out_f, out_k = [found[0]], [fits[0]]
+    for f, fit in zip(found[1:], fits[1:], strict=True):
+        p, pfit = out_f[-1], out_k[-1]
+        gap = float(t_s[f.start] - t_s[p.stop - 1])
+        typed = pfit[0] != "unknown"
+        same = f.seg_start == p.seg_start and gap <= settings.fragment_gap_s
+        if p.fault and f.fault and typed and same:
+            union = _Found(p.start, f.stop, True, p.confirm, p.m, p.seg_start)
+            kind, ufit = ctx.classify(union)
+            if kind == pfit[0] and ufit.get("r2", 0.0) >= MIN_R2:
+                out_f[-1], out_k[-1] = union, (kind, ufit)
+                continue
+        out_f.append(f)
+        out_k.append(fit)
+    return out_f, out_k
+
+
+def _candidate(fit: Mapping[str, float]) -> str:
+    """The best-fitting type of an event whose fit did not reach the evidence bar."""
+    rms = {
+        "bias": fit.get("rms_bias"),
+        "partial": fit.get("rms_partial"),
+        "total": fit.get("rms_total"),
+        "saturation": fit.get("rms_saturation"),
+    }
+    have = {k: float(v) for k, v in rms.items() if v is not None and math.isfinite(float(v))}
+    return min(have, key=lambda k: have[k]) if have else ""
+
+
+def _mismatch(
+    joint: str, rf: FloatArray, fraction: float, n_events: int, scheme: str, *, whole: bool
+) -> JointMismatch:
+    size = float(np.median(rf)) if rf.size else 0.0
+    what = (
+        f"beyond its warning threshold {fraction:.0%} of the time"
+        if whole
+        else "off from the first analysed sample (no fault onset)"
+    )
+    advice = (
+        f"the residual of {joint} is {what}, typically {size:+.3g} N·m: the robot model does"
+        " not fit this joint, so this is not reported as a fault"
+        f" ({n_events} event(s) set aside). Identify the robot from a healthy log"
+        " (fdi-replay identify HEALTHY_LOG -o robot.toml) and analyse with --robot robot.toml"
+    )
+    return JointMismatch(joint=joint, size=size, fraction=fraction, advice=advice, scheme=scheme)

@@ -35,6 +35,23 @@ class DetectSettings:
 
     Thresholds (per joint, ``h_f`` is the fault level, ``h_w = warning_fraction·h_f``):
 
+    * ``threshold = None`` (default) — thresholds that fit the robot and the log, in
+      this order of precedence: a calibration source (below); a threshold model from
+      identification (``profile``, per joint ``h = c0 + c_qd·|q̇| + c_qdd·|q̈| +
+      c_u·|u| + c_du·|Δu|``, fitted on healthy logs to a false-alarm target by
+      ``fdi-replay identify``); otherwise the log's own residual:
+      ``h_∞ = max(floor, noise_k·σ̂_fast, slow_k·σ̂)`` with robust scales (1.4826 ·
+      MAD) of the filtered residual r̄ over the unblanked samples — σ̂_fast of its
+      sample-to-sample noise (differences one filter window apart, /√2), σ̂ of r̄
+      itself, which holds the slow model error; a fault covering less than half of
+      the log inflates neither (:func:`fdi_replay.detect.thresholds.noise_scales`).
+      ``noise_k = 4.5``: a Gaussian noise exceeds it once in 3·10⁵ independent
+      samples (one filter window each), under one false alarm per hour for a 40 ms
+      window; ``slow_k = 2.5`` over the slow error's robust scale, whose
+      distribution is bounded rather than Gaussian (on the simulated fault-free
+      Pendubot logs the 99.9 % quantile of |r̄| is 2–3 σ̂). ``floor`` ``None`` (default) is
+      1 % of the joint's torque scale (RMS of its commanded torque; of the largest
+      joint's for a passive one), so a noiseless log does not get a zero threshold.
     * ``"fixed"``: ``h_f = threshold``.
     * ``"calibrated"``: ``h_f = max(floor, margin · E)``, with ``E`` the envelope
       (max |r̄|, r̄ the filtered residual) over the ``calibrate`` window of this log,
@@ -50,7 +67,11 @@ class DetectSettings:
       a relative ε, the fault-free residual at quasi-steady state is
       r ≈ −(Y_α θ̃_α + Ẏ_p θ̃_p) ≈ ε × the applied torque (from (8)); the applied torque
       is estimated as ū − r̄ (r estimates u_f by (5)) and is 0 on a passive joint.
-      It tightens with ``w_ε(t) = exp(−(t − t_b)/uncertainty_tau_s)``; the default
+      ``uncertainty`` ``None`` (default) is resolved from where the estimates start:
+      ε = 1.5·|1 − init_fraction| for the adaptive schemes (0.15 at the paper's
+      θ̂(0) = 0.9·θ; 0 when they start at an identified model), 0 for the nominal
+      scheme, which assumes its model exact (a real model's error is in σ̂ or the
+      profile instead). It tightens with ``w_ε(t) = exp(−(t − t_b)/uncertainty_tau_s)``; the default
       ``inf`` keeps it, since with Γ = 0.01 the estimates converge over minutes, not
       within a log of seconds. Set ``uncertainty=0`` for a pure schedule.
 
@@ -74,7 +95,7 @@ class DetectSettings:
     """
 
     mode: ThresholdMode | Mapping[str, ThresholdMode] = "adaptive"
-    threshold: PerJoint = 0.025
+    threshold: PerJoint | None = None
     warning_fraction: float = 0.5
     release_fraction: float = 0.5
     min_duration_s: float = 0.005
@@ -85,11 +106,15 @@ class DetectSettings:
     calibrate: tuple[float, float] | None = None
     envelope: Mapping[str, float] | None = None
     margin: float = 2.0
-    floor: PerJoint = 0.005
+    floor: PerJoint | None = None
     adapt_gain: float = 2.0
     adapt_tau_s: float = 1.0
-    uncertainty: float = 0.15
+    uncertainty: float | None = None
     uncertainty_tau_s: float = math.inf
+    noise_k: float = 4.5
+    slow_k: float = 2.5
+    profile: Mapping[str, Mapping[str, float]] | None = None
+    fragment_gap_s: float = 0.5
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -104,14 +129,30 @@ class DetectSettings:
                 raise UsageError(
                     f"detection: threshold mode {m!r} is not one of {', '.join(_MODES)}"
                 )
-        _check_per_joint("threshold", self.threshold, positive=True)
-        _check_per_joint("floor", self.floor, positive=False)
+        if self.threshold is not None:
+            _check_per_joint("threshold", self.threshold, positive=True)
+        if self.floor is not None:
+            _check_per_joint("floor", self.floor, positive=False)
         _check_range("warning_fraction", self.warning_fraction, 0.0, 1.0, lo_open=True)
         _check_range("release_fraction", self.release_fraction, 0.0, 1.0)
         for name in ("min_duration_s", "merge_gap_s", "window_s", "lowpass_tau_s", "blank_s"):
             if getattr(self, name) is not None:
                 _check_nonneg(name, getattr(self, name))
-        _check_nonneg("uncertainty", self.uncertainty)
+        if self.uncertainty is not None:
+            _check_nonneg("uncertainty", self.uncertainty)
+        for name in ("noise_k", "slow_k"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise UsageError(f"detection: {name} must be > 0, got {v}")
+        _check_nonneg("fragment_gap_s", self.fragment_gap_s)
+        if self.profile is not None:
+            for joint, coeffs in self.profile.items():
+                for key, v in dict(coeffs).items():
+                    if key not in PROFILE_TERMS or not (math.isfinite(float(v)) and float(v) >= 0):
+                        raise UsageError(
+                            f"detection: threshold model of joint {joint}: {key} = {v} must be"
+                            f" one of {', '.join(PROFILE_TERMS)} and >= 0"
+                        )
         if not (self.uncertainty_tau_s > 0):
             raise UsageError(
                 f"detection: uncertainty_tau_s must be > 0 s, got {self.uncertainty_tau_s}"
@@ -151,6 +192,8 @@ class DetectSettings:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (what the report records)."""
         d = asdict(self)
+        if d["profile"] is not None:
+            d["profile"] = {j: dict(v) for j, v in dict(d["profile"]).items()}
         for key in ("mode", "threshold", "floor", "envelope", "extra"):
             if isinstance(d[key], Mapping):
                 d[key] = dict(d[key])
@@ -228,7 +271,11 @@ DEFAULTS = DetectSettings()
 #: For the nominal scheme (exact model, no adaptation): the residual holds only the
 #: differenced quantization noise, so a shorter window (lag 10 ms) and a lower
 #: threshold keep delays within 50 ms.
-NOMINAL_DEFAULTS = DetectSettings(threshold=0.025, window_s=NOMINAL_WINDOW_S)
+NOMINAL_DEFAULTS = DetectSettings(window_s=NOMINAL_WINDOW_S)
+
+#: the terms of a threshold model (``profile``): a constant and what makes the model
+#: error grow — speed, acceleration, commanded torque and its change over the filter
+PROFILE_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du")
 
 
 def defaults_for(scheme: str) -> DetectSettings:

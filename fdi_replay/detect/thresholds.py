@@ -11,7 +11,17 @@ from numpy.typing import NDArray
 from fdi_replay.detect.settings import DetectSettings, per_joint
 from fdi_replay.errors import UsageError
 
-__all__ = ["blank_mask", "envelope_of", "fault_thresholds"]
+__all__ = [
+    "blank_mask",
+    "envelope_of",
+    "fault_thresholds",
+    "noise_scales",
+    "profile_threshold",
+    "robust_scale",
+]
+
+#: 1/Φ⁻¹(3/4): makes the median absolute deviation a consistent estimate of σ
+_MAD_TO_SIGMA = 1.4826
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -67,6 +77,54 @@ def _decay(
     return w
 
 
+def robust_scale(x: FloatArray) -> float:
+    """σ̂ = 1.4826 · median |x − median x|: the noise scale of ``x``, robust to a fault
+    (or any excursion) covering less than half of the samples."""
+    if x.size == 0:
+        return 0.0
+    med = float(np.median(x))
+    return _MAD_TO_SIGMA * float(np.median(np.abs(x - med)))
+
+
+def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, float]:
+    """(σ̂_fast, σ̂) of one joint's filtered residual r̄ over the ``live`` samples.
+
+    σ̂_fast is the robust scale of r̄_k − r̄_{k−m} (m = the filter window, so the
+    two are independent samples of white noise) divided by √2: the residual's noise,
+    which a fault — a slow signal next to it — enters only at its edges. σ̂ is the
+    robust scale of r̄ itself, which also holds the slow model error (adaptation
+    transients, unmodelled dynamics) and is not inflated by a fault covering less
+    than half of the log.
+    """
+    x = rf[live]
+    m = max(int(window), 1)
+    fast = robust_scale((x[m:] - x[:-m]) / np.sqrt(2.0)) if x.shape[0] > m else 0.0
+    return fast, robust_scale(x)
+
+
+def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray]) -> FloatArray:
+    """A threshold model's h(t) = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu| [N·m].
+
+    ``features`` holds the joint's ``qd``, ``qdd``, ``u`` and ``du`` (already smoothed
+    over the detection filter); missing ones count as 0.
+    """
+    n = next(iter(features.values())).shape[0]
+    h = np.full(n, float(coeffs.get("c0", 0.0)))
+    for key, name in (("c_qd", "qd"), ("c_qdd", "qdd"), ("c_u", "u"), ("c_du", "du")):
+        c = float(coeffs.get(key, 0.0))
+        if c and name in features:
+            h += c * np.abs(features[name])
+    return h
+
+
+def _torque_floor(u: FloatArray, sel: BoolArray) -> list[float]:
+    """1 % of each joint's torque scale (RMS of u; the largest joint's if u is 0)."""
+    x = u[sel] if sel.any() else u
+    rms = np.sqrt(np.mean(x * x, axis=0)) if x.size else np.zeros(u.shape[1])
+    top = float(rms.max()) if rms.size else 0.0
+    return [max(0.01 * (float(v) if v > 0 else top), 1e-9) for v in rms]
+
+
 def fault_thresholds(
     t_s: FloatArray,
     r_filtered: FloatArray,
@@ -76,15 +134,36 @@ def fault_thresholds(
     settings: DetectSettings,
     segments: Sequence[tuple[int, int]],
     blanked: BoolArray,
+    u: FloatArray | None = None,
+    features: Sequence[dict[str, FloatArray]] | None = None,
+    init_fraction: float = 1.0,
+    scheme: str = "",
+    window_samples: int = 1,
 ) -> tuple[FloatArray, dict[str, Any]]:
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
     ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive joints)
-    that the model-uncertainty term scales with.
+    that the model-uncertainty term scales with. ``u``: the commanded torques (for
+    the default floor); ``features``: per joint the smoothed q̇, q̈, u, Δu a threshold
+    model (``settings.profile``) needs; ``init_fraction``: where the adaptive
+    estimates started (θ̂(0) = f·θ), which sets the default uncertainty margin.
     """
     N, n = r_filtered.shape
-    fixed = per_joint(settings.threshold, joints, "threshold")
-    floor = per_joint(settings.floor, joints, "floor")
+    fixed = (
+        per_joint(settings.threshold, joints, "threshold")
+        if settings.threshold is not None
+        else None
+    )
+    if settings.floor is not None:
+        floor = per_joint(settings.floor, joints, "floor")
+    else:
+        floor = _torque_floor(u if u is not None else applied, ~blanked)
+    if settings.uncertainty is not None:
+        eps = float(settings.uncertainty)
+    elif scheme == "nominal":
+        eps = 0.0
+    else:
+        eps = 1.5 * abs(1.0 - float(init_fraction))
     env_window: dict[str, float] | None = None
     if settings.calibrate is not None:
         env_window = envelope_of(t_s, r_filtered, joints, settings.calibrate, blanked)
@@ -104,24 +183,48 @@ def fault_thresholds(
                 f"detection: joint {joint} uses calibrated thresholds but no calibration "
                 "window (--calibrate START:END) or fault-free envelope was given"
             )
-        # fixed, or no calibration source: the fixed value; otherwise (calibrated, or
-        # adaptive with a calibration source) a margin over the fault-free envelope
-        base = fixed[i] if mode == "fixed" or env is None else max(floor[i], settings.margin * env)
-        rec: dict[str, Any] = {"mode": mode, "h_inf": base}
-        if env is not None:
-            rec["envelope"] = env
+        profile = (
+            dict(settings.profile[joint])
+            if settings.profile is not None and joint in settings.profile
+            else None
+        )
+        rec: dict[str, Any] = {"mode": mode}
+        base_t: FloatArray | None = None
+        # precedence: calibration source > --threshold > threshold model > the log's noise
+        if env is not None and mode != "fixed":
+            base = max(floor[i], settings.margin * env)
+            rec.update(envelope=env, source="calibrated")
+        elif fixed is not None:
+            base = fixed[i]
+            rec["source"] = "fixed"
+        elif profile is not None and features is not None:
+            base_t = np.maximum(profile_threshold(profile, features[i]), floor[i])
+            base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
+            rec.update(source="profile", profile=profile)
+        else:
+            sigma, slow = noise_scales(r_filtered[:, i], ~blanked, window_samples)
+            base = max(floor[i], settings.noise_k * sigma, settings.slow_k * slow)
+            rec.update(
+                source="noise",
+                sigma=sigma,
+                sigma_slow=slow,
+                noise_k=settings.noise_k,
+                slow_k=settings.slow_k,
+            )
+        rec.update(h_inf=base, floor=floor[i])
+        level = base_t if base_t is not None else np.full(N, base)
         if mode == "adaptive":
             # h_f(t) = h_∞ (1 + (β − 1) w(t)) + ε w_ε(t) |ū(t)|, w = exp(−(t − t_b)/τ_a)
-            h[:, i] = base * (1.0 + (settings.adapt_gain - 1.0) * w)
-            if settings.uncertainty > 0:
-                h[:, i] += settings.uncertainty * w_eps * np.abs(applied[:, i])
+            h[:, i] = level * (1.0 + (settings.adapt_gain - 1.0) * w)
+            if eps > 0:
+                h[:, i] += eps * w_eps * np.abs(applied[:, i])
             rec.update(
                 adapt_gain=settings.adapt_gain,
                 adapt_tau_s=settings.adapt_tau_s,
-                uncertainty=settings.uncertainty,
+                uncertainty=eps,
                 uncertainty_tau_s=settings.uncertainty_tau_s,
             )
         else:
-            h[:, i] = base
+            h[:, i] = level
         info[joint] = rec
     return h, info

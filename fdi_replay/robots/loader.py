@@ -32,6 +32,20 @@ down), either by physical parameters or by its dynamic coefficients::
     [friction]                      # optional, default zero
     viscous = [5.753e-4, 0.28e-4]   # F_v [N m s/rad]
     coulomb = [0.0052, 0.0001]      # F_c [N m]
+    coulomb_velocity = 0.05         # optional: F_c·tanh(q̇/v_s) with v_s [rad/s]
+
+    [actuator]                      # optional (identify writes it), per joint:
+    delay_s = [0.005, 0.0]          # dead time from logged command to joint torque
+    lag_s = [0.0, 0.0]              # first-order lag after it
+    offset_Nm = [0.01, 0.0]         # static torque offset: applied = lag(delay(u)) − o
+
+    [threshold_model.shoulder]      # optional, per joint (fdi_replay.detect.thresholds):
+    c0 = 0.05                       # h = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu|
+
+    [analysis]                      # optional: what the threshold model was fitted with
+    K = 10.0                        # observer gain, velocity method, detection window
+    velocity = "savgol"
+    window_s = 0.04
 
     [meta]                          # optional, free-form (provenance); only
     suggested_theta0_scale = 1.0    # is read: θ̂(0) of the adaptive schemes, as a
@@ -42,6 +56,7 @@ Errors name the file, the line and the key (:class:`~fdi_replay.errors.ConfigErr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -51,13 +66,18 @@ from typing import Any
 
 import numpy as np
 
+from fdi_replay.detect.settings import PROFILE_TERMS
 from fdi_replay.errors import ConfigError
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.robots.planar2r import G, PlanarTwoR
+from fdi_replay.robots.profile import ActuatorModel, RobotProfile
 
 __all__ = ["builtin_robots", "load_robot", "parse_robot"]
 
-_TOP = {"robot", "physical", "coefficients", "friction", "meta"}
+_TOP = {
+    "robot", "physical", "coefficients", "friction", "meta",
+    "actuator", "threshold_model", "analysis",
+}  # fmt: skip
 _ROBOT = {"name", "kind", "joints", "actuated"}
 _PHYSICAL = {
     "m1", "m2", "l1", "d1", "d2", "I1", "I2", "inertia_about", "g",
@@ -65,7 +85,10 @@ _PHYSICAL = {
 }  # fmt: skip
 _PHYSICAL_REQUIRED = ("m1", "m2", "l1", "d1", "d2", "I1", "I2")
 _COEFFS = {"a1", "a2", "a3", "a4", "a5", "a6"}
-_FRICTION = {"viscous", "coulomb"}
+_FRICTION = {"viscous", "coulomb", "coulomb_velocity"}
+_ACTUATOR = {"delay_s", "lag_s", "offset_Nm"}
+_ANALYSIS = {"K", "velocity", "window_s"}
+_VELOCITY = ("backward", "central", "savgol", "lowpass")
 
 
 def builtin_robots() -> dict[str, Path]:
@@ -178,7 +201,56 @@ def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robo
     scale = _theta0_scale(ctx, data.get("meta"))
     if scale is not None:
         model.extras["theta0_scale"] = scale
+    vs = ctx.number("friction", friction, "coulomb_velocity", 0.0, minimum=0.0)
+    profile = _profile(ctx, data, model.joint_names)
+    if vs > 0 or profile is not None:
+        model = dataclasses.replace(model, coulomb_velocity=vs, profile=profile)
+        if scale is not None:
+            model.extras["theta0_scale"] = scale
     return model
+
+
+def _profile(ctx: _Context, data: dict[str, Any], joints: tuple[str, ...]) -> RobotProfile | None:
+    """``[actuator]``, ``[threshold_model.<joint>]`` and ``[analysis]``, if any."""
+    if not any(k in data for k in ("actuator", "threshold_model", "analysis")):
+        return None
+    actuator = None
+    if "actuator" in data:
+        act = ctx.table(data, "actuator")
+        ctx.check_keys("actuator", act, _ACTUATOR)
+        delay = ctx.pair("actuator", act, "delay_s", (0.0, 0.0))
+        lag = ctx.pair("actuator", act, "lag_s", (0.0, 0.0), minimum=0.0)
+        offset = ctx.pair("actuator", act, "offset_Nm", (0.0, 0.0))
+        for k, v in (("delay_s", delay), ("lag_s", lag)):
+            if any(abs(x) > 1.0 for x in v):
+                raise ctx.error("actuator", k, "must be within ±1 s")
+        actuator = ActuatorModel(delay_s=delay, lag_s=lag, offset=offset)
+    thresholds: dict[str, dict[str, float]] | None = None
+    if "threshold_model" in data:
+        tm = ctx.table(data, "threshold_model")
+        ctx.check_keys("threshold_model", tm, set(joints))
+        thresholds = {}
+        for joint, coeffs in tm.items():
+            table = f"threshold_model.{joint}"
+            if not isinstance(coeffs, dict):
+                raise ctx.error("threshold_model", joint, "must be a table of coefficients")
+            ctx.check_keys(table, coeffs, set(PROFILE_TERMS))
+            thresholds[joint] = {k: ctx.number(table, coeffs, k, minimum=0.0) for k in coeffs}
+            if thresholds[joint].get("c0", 0.0) <= 0:
+                raise ctx.error(table, "c0", "must be > 0 N·m (the threshold at rest)")
+    analysis: dict[str, Any] = {}
+    if "analysis" in data:
+        an = ctx.table(data, "analysis")
+        ctx.check_keys("analysis", an, _ANALYSIS)
+        if "K" in an:
+            analysis["K"] = ctx.number("analysis", an, "K", minimum=1e-6)
+        if "window_s" in an:
+            analysis["window_s"] = ctx.number("analysis", an, "window_s", minimum=0.0)
+        if "velocity" in an:
+            if an["velocity"] not in _VELOCITY:
+                raise ctx.error("analysis", "velocity", f"must be one of {', '.join(_VELOCITY)}")
+            analysis["velocity"] = str(an["velocity"])
+    return RobotProfile(actuator=actuator, threshold_model=thresholds, analysis=analysis)
 
 
 def _theta0_scale(ctx: _Context, meta: object) -> float | None:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fdi_replay.robots.base import FloatArray, RowColumns
+from fdi_replay.robots.profile import RobotProfile
 
 __all__ = ["G", "PlanarTwoR", "pendubot"]
 
@@ -55,6 +56,10 @@ class PlanarTwoR:
     actuation: tuple[bool, bool] = (True, False)
     label: str = "planar2r"
     extras: dict[str, float] = field(default_factory=dict, compare=False)
+    #: v_s [rad/s] of a smooth Coulomb friction F_c·tanh(q̇/v_s); 0: F_c·sign(q̇) (paper)
+    coulomb_velocity: float = 0.0
+    #: actuator model, threshold model and analysis settings from the robot file
+    profile: RobotProfile | None = field(default=None, compare=False)
 
     # --- identity -----------------------------------------------------------------
     @property
@@ -145,12 +150,19 @@ class PlanarTwoR:
         Y[:, 0, 1] = s1
         Y[:, 0, 2] = s12
         Y[:, 0, 3] = qd1
-        Y[:, 0, 4] = np.sign(qd1)
+        Y[:, 0, 4] = self.coulomb_shape(qd1)
         Y[:, 1, 0] = s2 * qd1 * (qd1 + qd2)
         Y[:, 1, 2] = s12
         Y[:, 1, 5] = qd2
-        Y[:, 1, 6] = np.sign(qd2)
+        Y[:, 1, 6] = self.coulomb_shape(qd2)
         return Y
+
+    def coulomb_shape(self, qd: FloatArray) -> FloatArray:
+        """sign(q̇), or tanh(q̇/v_s) when ``coulomb_velocity`` v_s > 0."""
+        if self.coulomb_velocity > 0:
+            out: FloatArray = np.tanh(np.asarray(qd) / self.coulomb_velocity)
+            return out
+        return np.sign(qd)
 
     def row_columns(self, i: int) -> RowColumns:
         """Paper Sec. VI: θ_α^1 = (a4, a5, Fv1, Fc1), θ_α^2 = (a2, a5, Fv2, Fc2),
@@ -196,7 +208,7 @@ class PlanarTwoR:
         q, qd = _as2(q), _as2(qd)
         s2 = np.sin(q[:, 1])
         qd1, qd2 = qd[:, 0], qd[:, 1]
-        out = self.gravity(q) + self.viscous * qd + self.coulomb * np.sign(qd)
+        out = self.gravity(q) + self.viscous * qd + self.coulomb * self.coulomb_shape(qd)
         out[:, 1] += self.a2 * s2 * qd1 * (qd1 + qd2)
         return out
 
