@@ -104,7 +104,33 @@ def identify_signals(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``fdi-replay identify``."""
-    parser.add_argument("log", help="a fault-free log (MCAP, ROS 1 .bag, ROS 2 bag folder, CSV)")
+    parser.add_argument(
+        "log",
+        nargs="+",
+        help="one or several fault-free logs of the robot (MCAP, ROS 1 .bag, ROS 2 bag folder,"
+        " CSV/Parquet); several give one profile",
+    )
+    parser.add_argument(
+        "--method",
+        choices=("profile", "window"),
+        default="profile",
+        help="profile (default): dynamics, actuator delay/lag/offset and a threshold model"
+        " fitted on the filtered residual of all logs; window: the older single-log window"
+        " least squares of the momentum form (coefficients only)",
+    )
+    parser.add_argument(
+        "--K",
+        type=float,
+        default=10.0,
+        help="observer gain the profile is fitted for and the analysis then uses [1/s]"
+        " (default: 10, a 0.1 s time constant)",
+    )
+    parser.add_argument(
+        "--margin",
+        type=float,
+        default=1.25,
+        help="fault threshold over the healthy residual's 99.9th percentile (default: 1.25)",
+    )
     parser.add_argument(
         "--robot",
         default="pendubot",
@@ -206,6 +232,11 @@ def run(args: argparse.Namespace) -> int:
     prior = load_prior(args.robot)
     from fdi_replay.io import load_signals
 
+    if args.method == "profile":
+        return _run_profile(args, prior, out)
+    if len(args.log) != 1:
+        raise UsageError("identify --method window takes one log; use --method profile for several")
+    args.log = args.log[0]
     signals = load_signals(args.log, _signal_options(args, prior))
     result = identify_signals(prior, signals, settings)
     result.provenance = {
@@ -222,6 +253,58 @@ def run(args: argparse.Namespace) -> int:
 
         page = write_report(result, args.report)
         print(f"report: {page}")
+    return 0
+
+
+def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
+    """``identify --method profile``: one profile from every log given."""
+    import sys
+
+    from fdi_replay.atomic import atomic_write_text
+    from fdi_replay.differentiate import differentiate_signals
+    from fdi_replay.identify.profile import (
+        LogData,
+        ProfileSettings,
+        identify_profile,
+        profile_toml,
+    )
+    from fdi_replay.io import load_signals
+    from fdi_replay.robots.loader import parse_robot
+    from fdi_replay.robots.planar2r import PlanarTwoR
+
+    if not isinstance(prior, PlanarTwoR):
+        raise ModelError(f"identify: a profile needs a planar 2R prior, not {prior.name}")
+    s = ProfileSettings(K=args.K, margin=args.margin)
+    s.check()
+    opts = _signal_options(args, prior)
+    logs = []
+    for path in args.log:
+        sig = load_signals(path, opts, quiet=bool(getattr(args, "quiet", False)))
+        differentiate_signals(sig, s.velocity)
+        if sig.qd is None:  # pragma: no cover - differentiate_signals fills it
+            raise ModelError(f"{path}: no velocities could be estimated")
+        logs.append(LogData(Path(path).name, sig.t_s, sig.q, sig.qd, sig.u, sig.segments))
+    p = identify_profile(logs, prior, s)
+    prov = {"prior": str(args.robot)}
+    for k, path in enumerate(args.log):
+        prov[f"log{k + 1}_sha256"] = _sha256(Path(path))
+    text = profile_toml(p, name=out.stem or "robot", provenance=prov)
+    parse_robot(text, source=str(out))  # what is written loads back
+    atomic_write_text(out, text)
+    lines = [f"identified from {len(logs)} healthy log(s):"]
+    for k, name in enumerate(p.names):
+        lines.append(f"  {name:<4} {p.theta[k]: .5g} ± {p.se[k]:.2g}  (prior {p.prior[k]:.5g})")
+    for i, joint in enumerate(prior.joint_names):
+        a = p.actuator
+        lines.append(
+            f"  {joint}: R² {p.r2[joint]:.2f}, residual RMS {p.rms[joint]:.3g} N·m;"
+            f" delay {1e3 * a.delay_s[i]:.1f} ms, lag {1e3 * a.lag_s[i]:.1f} ms,"
+            f" offset {a.offset[i]:+.3g} N·m; threshold model {p.threshold_model[joint]}"
+        )
+    lines.append(f"wrote {out}")
+    print("\n".join(lines))
+    for w in p.warnings:
+        print(f"fdi-replay: warning: identify: {w}", file=sys.stderr)
     return 0
 
 
