@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -361,6 +362,8 @@ def run(args: argparse.Namespace) -> int:
     from fdi_replay.pipeline import analyze_log
 
     result = analyze_log(log, settings)
+    for warning in result.warnings:
+        print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     formats = list(settings.formats)
     if settings.report and "html" not in formats:
         formats.insert(0, "html")

@@ -31,7 +31,11 @@ from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
 from fdi_replay.results import Event, Scheme, Truth, load_truth
 from fdi_replay.signals import Signals
 
-__all__ = ["AnalysisResult", "analyze_log", "find_truth"]
+__all__ = ["AnalysisResult", "analyze_log", "find_truth", "robot_fit_warnings"]
+
+#: a commanded torque this many times off the model's own torque scale (either way)
+#: says the robot model is not this log's robot
+TORQUE_SCALE_FACTOR = 10.0
 
 
 @dataclass
@@ -47,6 +51,8 @@ class AnalysisResult:
     truth_path: Path | None = None
     robot: str = ""
     detections: dict[str, Any] = field(default_factory=dict)
+    #: the analysis as a whole may be meaningless (e.g. the robot does not fit the log)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def events(self) -> list[Event]:
@@ -69,6 +75,7 @@ class AnalysisResult:
             truth=self.truth,
             truth_path=self.truth_path,
             robot=self.robot,
+            warnings=list(self.warnings),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -326,6 +333,7 @@ def analyze_log(
         truth_path=truth_path,
         robot=str(getattr(model, "name", settings.robot)),
         detections=detections,
+        warnings=robot_fit_warnings(model, signals, settings.robot, joint_map),
     )
 
 
@@ -420,3 +428,60 @@ def _check_joints(signals: Signals, joints: tuple[str, ...], log_path: Path) -> 
         raise UsageError(f"{log_path}: positions and commands have different shapes")
     if not np.all(np.isfinite(signals.t_ns)):
         raise UsageError(f"{log_path}: non-finite time stamps")
+
+
+def robot_fit_warnings(
+    model: Any, signals: Signals, robot: str, joint_map: Mapping[str, str]
+) -> list[str]:
+    """Why the robot model may not be this log's robot — names, torques, scale.
+
+    * a built-in robot (``pendubot``, …) run on log joints of other names (mapped with
+      ``--joints``/``--joint-map``): its parameters describe that robot only;
+    * every actuated joint's command is zero throughout: nothing could ever show;
+    * the commands' scale is more than :data:`TORQUE_SCALE_FACTOR` times off the
+      model's gravity torque scale over the log's own positions (either way).
+    """
+    from fdi_replay.robots.loader import builtin_robots
+
+    out: list[str] = []
+    name = str(getattr(model, "name", robot))
+    joints = tuple(getattr(model, "joint_names", ()))
+    actuated = tuple(getattr(model, "actuated", (True,) * len(joints)))
+    if robot in builtin_robots():
+        foreign = {m: j for m, j in joint_map.items() if j != m}
+        if foreign:
+            pairs = ", ".join(f"{m}={j}" for m, j in foreign.items())
+            out.append(
+                f"the built-in robot model {name!r} is analysing log joints that are not its"
+                f" own ({pairs}); its parameters describe that robot only, so the residuals"
+                " and events here say nothing about this one: give --robot FILE (a robot"
+                " TOML, a URDF, or a profile from fdi-replay identify)"
+            )
+    u = np.asarray(signals.u, dtype=np.float64)
+    act_idx = [i for i, a in enumerate(actuated) if a and i < u.shape[1]]
+    if act_idx and u.size and np.all(u[:, act_idx] == 0):
+        which = ", ".join(joints[i] for i in act_idx)
+        out.append(
+            f"the commanded torques of {which} are zero throughout the log: a residual can"
+            " only show a fault of a torque that was commanded; check --command-topic"
+        )
+    gravity = getattr(model, "gravity", None)
+    if callable(gravity) and act_idx and u.size:
+        try:
+            g = np.asarray(gravity(signals.q), dtype=np.float64)
+        except (ValueError, TypeError, IndexError):  # pragma: no cover - shape mismatch
+            g = np.zeros_like(u)
+        for i in act_idx:
+            g_scale = float(np.sqrt(np.mean(g[:, i] ** 2)))
+            u_scale = float(np.sqrt(np.mean(u[:, i] ** 2)))
+            if g_scale <= 0 or u_scale <= 0:
+                continue
+            ratio = u_scale / g_scale
+            if ratio > TORQUE_SCALE_FACTOR or ratio < 1.0 / TORQUE_SCALE_FACTOR:
+                out.append(
+                    f"joint {joints[i]}: the log's commanded torques (RMS {u_scale:.3g} N·m) are"
+                    f" {ratio:.3g} times the robot model's gravity torques over the same"
+                    f" positions (RMS {g_scale:.3g} N·m): the model {name!r} does not look like"
+                    " this robot; identify it from a healthy log (fdi-replay identify)"
+                )
+    return out

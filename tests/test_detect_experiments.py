@@ -22,6 +22,7 @@ from fdi_replay.detect import (
 from fdi_replay.differentiate import differentiate
 from fdi_replay.observers import ObserverSettings, run_observer
 from fdi_replay.results import Truth
+from fdi_replay.robots.loader import load_robot
 from fdi_replay.sim import simulate
 
 
@@ -30,11 +31,21 @@ def sim(name: str) -> Any:
     return simulate(name)
 
 
+def pendubot_threshold_model() -> dict[str, dict[str, float]]:
+    """The built-in Pendubot's threshold model: the tool's default thresholds for the
+    simulated robot, as ``fdi-replay LOG --robot pendubot`` applies them."""
+    profile = load_robot("pendubot").profile  # type: ignore[attr-defined]
+    assert profile is not None and profile.threshold_model is not None
+    return {j: dict(c) for j, c in profile.threshold_model.items()}
+
+
 def run(name: str, scheme: str, obs: ObserverSettings, settings: Any) -> tuple[Any, dict[str, Any]]:
     res = sim(name)
     qd = differentiate(res.t_s, res.q_meas, "backward")
     rr = run_observer(res.model, res.t_s, res.q_meas, qd, res.u_cmd, scheme=scheme, settings=obs)
-    det = detect(rr, res.u_cmd, res.t_ns, settings, actuated=res.model.actuated)
+    if settings.threshold is None and settings.profile is None:
+        settings = settings.with_changes(profile=pendubot_threshold_model())
+    det = detect(rr, res.u_cmd, res.t_ns, settings, actuated=res.model.actuated, qd=qd)
     truth = Truth(faults=tuple(res.faults), raw={})
     return det, {
         "truth": truth,
@@ -100,11 +111,13 @@ def test_momentum_adaptation_on_noisy_velocities_raises_false_alarms() -> None:
     move θ̂_p, and K·Y_p·θ̃_p enters r_1 directly (14) — joint 1 alarms after its fault."""
     paper_gp = ObserverSettings(**{**recommended_observer_settings(), "gamma_p": 0.01})
     det, _ = run("experiment2", "adapt-detect", paper_gp, DEFAULTS)
+    # the fault ends at 2.0 s; r decays to 5 % in 3/K = 60 ms plus the 40 ms filter, so
+    # joint 1 in alarm past 2.2 s (a new event, or the fault's event held on) is the drift
     late_j1 = [
         e for e in det.events
-        if e.level == "fault" and e.joint == "joint1" and e.start_s > 2.0 + 0.05
+        if e.level == "fault" and e.joint == "joint1" and e.end_s > 2.0 + 0.2
     ]  # fmt: skip
-    assert late_j1, "expected the paper's Γ_p to produce a joint-1 alarm after its fault"
+    assert late_j1, "expected the paper's Γ_p to keep joint 1 in alarm after its fault"
 
 
 @pytest.mark.parametrize("name", ["experiment1_nofault", "experiment2_nofault"])

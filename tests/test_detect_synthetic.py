@@ -237,7 +237,16 @@ def test_blanking_hides_the_start() -> None:
     u_f = np.where(t < 0.05, 0.1, 0.0)[:, None]
     res, u, t_ns = make(u_f, u, noise=0.0)
     assert detect(res, u, t_ns, FIXED.with_changes(blank_s=0.2)).events == []
-    assert len(detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0)).events) == 1
+    # without blanking the excursion is seen, but it is on from the residual's first
+    # samples (no onset): model mismatch, not a fault event
+    unblanked = detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0))
+    assert unblanked.events == []
+    assert [m.joint for m in unblanked.mismatch] == ["joint1"]
+    # the same excursion after the start-up (r settles within 3/K) is an event
+    late = np.where((t >= 0.3) & (t < 0.35), 0.1, 0.0)[:, None]
+    res, u, t_ns = make(late, u, noise=0.0)
+    det = detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0))
+    assert len(det.events) == 1 and det.mismatch == []
 
 
 def test_calibrated_threshold_is_margin_over_envelope() -> None:

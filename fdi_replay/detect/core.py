@@ -221,8 +221,9 @@ def detect(
     ``qd``: (N, n) velocities, needed by a threshold model (``settings.profile``).
 
     A joint whose residual is beyond its warning threshold from its first analysed
-    sample on (no onset), or for more than half of the analysed time, is reported in
-    ``Detection.mismatch`` (the model does not fit that joint), not as fault events.
+    sample on (no onset) is reported in ``Detection.mismatch`` (the model does not fit
+    that joint), not as a fault event; when it is beyond that level for more than half
+    of the analysed time too, its later events are set aside with it.
     """
     settings = settings.for_scheme(result.scheme)
     u = np.asarray(u, dtype=np.float64)
@@ -274,7 +275,10 @@ def detect(
     mismatch: list[JointMismatch] = []
     for i, joint in enumerate(joints):
         found: list[_Found] = []
-        first_idx: list[int] = []
+        # per segment: the first sample an event may start on, plus the start-up the
+        # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
+        # need before an offset present from the start shows
+        first_idx: dict[int, int] = {}
         for s0, s1 in segs:
             if s1 - s0 < 1:
                 continue
@@ -282,7 +286,10 @@ def detect(
             m = window_samples(ts, _win(settings))
             live = np.flatnonzero(~blanked[s0:s1])
             if live.size:
-                first_idx.append(s0 + int(live[0]))
+                dt = float(np.median(np.diff(ts))) if ts.shape[0] > 1 else 0.0
+                settle = max(0.0, 3.0 / gains[i] - settings.blank_s)
+                extra = math.ceil(settle / dt) if dt > 0 else 0
+                first_idx[s0] = s0 + int(live[0]) + m + extra
             for iv in intervals(
                 ts,
                 a[s0:s1, i],
@@ -302,11 +309,14 @@ def detect(
         live_all = ~blanked
         frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0
         # an event that is already on at the first analysed sample has no onset
-        from_start = [k for k, f in enumerate(found) if any(f.start <= j + f.m for j in first_idx)]
-        if from_start or frac > 0.5:
-            drop = set(range(len(found))) if frac > 0.5 else set(from_start)
+        from_start = [k for k, f in enumerate(found) if f.start <= first_idx.get(f.seg_start, -1)]
+        if from_start:
+            # off from the start and beyond the warning level most of the time: the
+            # joint's later events are the same mismatch, not faults
+            whole = frac > 0.5
+            drop = set(range(len(found))) if whole else set(from_start)
             mismatch.append(
-                _mismatch(joint, rf[live_all, i], frac, len(drop), result.scheme, whole=frac > 0.5)
+                _mismatch(joint, rf[live_all, i], frac, len(drop), result.scheme, whole=whole)
             )
             found = [f for k, f in enumerate(found) if k not in drop]
             fits = [x for k, x in enumerate(fits) if k not in drop]
@@ -447,10 +457,8 @@ def _mismatch(
     joint: str, rf: FloatArray, fraction: float, n_events: int, scheme: str, *, whole: bool
 ) -> JointMismatch:
     size = float(np.median(rf)) if rf.size else 0.0
-    what = (
-        f"beyond its warning threshold {fraction:.0%} of the time"
-        if whole
-        else "off from the first analysed sample (no fault onset)"
+    what = "off from the first analysed sample (no fault onset)" + (
+        f" and beyond its warning threshold {fraction:.0%} of the time" if whole else ""
     )
     advice = (
         f"the residual of {joint} is {what}, typically {size:+.3g} N·m: the robot model does"

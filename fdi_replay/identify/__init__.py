@@ -121,9 +121,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--K",
         type=float,
-        default=10.0,
+        default=None,
         help="observer gain the profile is fitted for and the analysis then uses [1/s]"
-        " (default: 10, a 0.1 s time constant)",
+        " (default: chosen from 5, 10, 20, 50 — the one that detects the smallest fault"
+        " within 0.15 s on these logs)",
     )
     parser.add_argument(
         "--margin",
@@ -296,11 +297,15 @@ def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
         lines.append(f"  {name:<4} {p.theta[k]: .5g} ± {p.se[k]:.2g}  (prior {p.prior[k]:.5g})")
     for i, joint in enumerate(prior.joint_names):
         a = p.actuator
+        r2 = f"{p.r2[joint]:.2f}" if p.r2[joint] != 0 else "— (no torque)"
         lines.append(
-            f"  {joint}: R² {p.r2[joint]:.2f}, residual RMS {p.rms[joint]:.3g} N·m;"
+            f"  {joint}: R² {r2}, residual RMS {p.rms[joint]:.3g} N·m;"
             f" delay {1e3 * a.delay_s[i]:.1f} ms, lag {1e3 * a.lag_s[i]:.1f} ms,"
             f" offset {a.offset[i]:+.3g} N·m; threshold model {p.threshold_model[joint]}"
         )
+    sens = ", ".join(f"{j} {v:.3g} N·m" for j, v in p.sensitivity.items())
+    lines.append(f"  observer gain K = {p.settings.K:g} 1/s; smallest step fault seen within"
+                 f" 0.15 s: {sens}")  # fmt: skip
     lines.append(f"wrote {out}")
     print("\n".join(lines))
     for w in p.warnings:

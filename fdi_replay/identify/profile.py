@@ -6,27 +6,33 @@ explain::
 
     r = L_K[u_a − α̂] − K (p̂ − L_K[p̂])            (4), with p̂ − p̂(0), r(0) = 0
 
-with u_a the torque the joint receives. Both p̂ = Y_p θ_p and α̂ = Y_α θ_α are linear
-in the coefficients, so r is linear in θ = (a1 … a6, Fv_i, Fc_i, offsets o_i): each
+with u_a the torque the joint receives (discretised as the observers do: u held over
+each sample, α̂ by the trapezoid rule, dp̂/dt = Δp̂/h over the sample). Both
+p̂ = Y_p θ_p and α̂ = Y_α θ_α are linear in the coefficients, so r is linear in
+θ = (a1 … a6, Fv_i, Fc_i, offsets o_i): each
 coefficient's column is its regressor passed through the same filters, and least
 squares over all healthy samples of all logs and joints (one shared θ, so a passive
 joint is fixed in scale by the driven one) minimises exactly the residual the
 detector will see, at the gain ``K`` it will run with. Coulomb friction is smooth,
 F_c tanh(q̇/v_s). Each joint has a static torque offset o_i (a column of ones).
 
-*Actuator.* u_a = L_τ[u](t − d) − o: a dead time d and a first-order lag τ between
+*Actuator.* u_a = k·L_τ[u](t − d) − o: a dead time d and a first-order lag τ between
 the logged command and the joint's torque, per joint, chosen on a grid by the
 residual they leave (the columns do not depend on them, so each candidate is one
-more least-squares solve).
+more least-squares solve); the simplest candidate whose residual is within
+:data:`SIGNIFICANT` noise variances of one effective sample of the best is kept,
+so a delay the logs cannot resolve stays 0. Joint 2's gain k₂ relative to joint 1's
+is one more column (its own filtered torque), since one shared θ fixes the scale
+by joint 1.
 
 *Prior.* A weak ridge pulls each coefficient toward the prior model's value, scaled by
 the prior's own size, so coefficients the logs do not excite stay near the prior
 instead of wandering; its weight is small against well-excited columns, so a prior
 far from the data (another lab's robot) does not hold the fit back.
 
-*Uncertainty.* Standard errors from s²(AᵀA)⁻¹, inflated for the residual's serial
-correlation by (1 + ρ)/(1 − ρ) (ρ its lag-1 autocorrelation): the filtered samples
-are far from independent.
+*Uncertainty.* The filtered residual is a first-order lag of bandwidth K, so it holds
+about one independent sample per 2/K seconds (n_eff = T·K/2); standard errors are
+s²(AᵀA)⁻¹ with s² and AᵀA counted per effective sample, not per logged one.
 
 *Fit quality.* Per joint R² = 1 − Σr²/Σ(L_K[u_a])² (uncentred): the share of the
 filtered torque the model explains. Below 0.5 the profile is written with a warning.
@@ -57,10 +63,19 @@ from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.planar2r import PlanarTwoR
 from fdi_replay.robots.profile import ActuatorModel, RobotProfile, delayed, lagged
 
-__all__ = ["LogData", "Profile", "ProfileSettings", "identify_profile"]
+__all__ = ["LogData", "Profile", "ProfileSettings", "identify_profile", "profile_toml"]
+
+#: observer gains [1/s] tried when none is given (time constants 0.2 s to 20 ms)
+K_GRID = (5.0, 10.0, 20.0, 50.0)
+#: the detection delay the choice of K optimises the smallest detectable fault for [s]
+DETECT_WITHIN_S = 0.15
+
+#: an actuator candidate must beat the simpler one by this many noise variances of one
+#: effective (independent) sample of the filtered residual (one per 2/K s) to be chosen
+SIGNIFICANT = 10.0
 
 #: coefficient order of θ (offsets o1, o2 last)
-NAMES = ("a1", "a2", "a3", "a4", "a5", "a6", "Fv1", "Fc1", "Fv2", "Fc2", "o1", "o2")
+NAMES = ("a1", "a2", "a3", "a4", "a5", "a6", "Fv1", "Fc1", "Fv2", "Fc2", "o1", "o2", "beta2")
 _TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du")
 
 
@@ -68,19 +83,20 @@ _TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du")
 class ProfileSettings:
     """Settings of :func:`identify_profile` (times in seconds)."""
 
-    K: float = 10.0
+    K: float | None = None
     velocity: str = "savgol"
     window_s: float = 0.04
     coulomb_velocity: float = 0.05
     delays_s: tuple[float, ...] = (0.0, 0.0025, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03)
-    lags_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02)
+    lags_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.04)
     prior_weight: float = 1e-3
     margin: float = 1.25
     skip_s: float = 0.3
+    fit_gain: bool = True
 
     def check(self) -> None:
         """Raise :class:`UsageError` for out-of-range settings."""
-        if not (math.isfinite(self.K) and self.K > 0):
+        if self.K is not None and not (math.isfinite(self.K) and self.K > 0):
             raise UsageError(f"identify: --K must be a positive gain [1/s], not {self.K}")
         if not (math.isfinite(self.coulomb_velocity) and self.coulomb_velocity > 0):
             raise UsageError("identify: the Coulomb smoothing velocity must be > 0 rad/s")
@@ -116,6 +132,8 @@ class Profile:
     settings: ProfileSettings
     warnings: list[str] = field(default_factory=list)
     curves: dict[str, dict[str, FloatArray]] = field(default_factory=dict)
+    #: per joint the smallest step fault detected within DETECT_WITHIN_S [N·m]
+    sensitivity: dict[str, float] = field(default_factory=dict)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -123,11 +141,20 @@ class Profile:
         return NAMES
 
 
-def _lag_K(t: FloatArray, x: FloatArray, K: float) -> FloatArray:
-    """L_K[x] from rest: ẏ = K(x − y), y(0) = 0 (the residual's own lag, (5))."""
-    y = lowpass(np.concatenate(([t[0]], t)), np.concatenate(([0.0], x)), 1.0 / K)
-    out: FloatArray = y[1:]
-    return out
+def _lag_K(t: FloatArray, x: FloatArray, K: float, hold: str = "zoh") -> FloatArray:
+    """L_K[x] from rest, ẏ = K(x − y), y(0) = 0 (the residual's own lag, (5)), exact
+    over each sample interval for the value held there, as the observers hold it:
+    ``"zoh"`` x_{k−1} (the command), ``"trapezoid"`` (x_{k−1} + x_k)/2 (α̂), or
+    ``"given"`` (x_k is already the interval's value)."""
+    xin = np.zeros_like(x, dtype=np.float64)
+    if hold == "zoh":
+        xin[1:] = x[:-1]
+    elif hold == "trapezoid":
+        xin[1:] = 0.5 * (x[:-1] + x[1:])
+    else:
+        xin[1:] = x[1:]
+    y = lowpass(t, xin, 1.0 / K)  # y_k = y_{k−1} + (1 − e^{−K h})(xin_k − y_{k−1}), y_0 = 0
+    return y
 
 
 def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]]:
@@ -137,7 +164,7 @@ def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]
     Yp = shape.Y_p(log.q, log.qd)  # columns a1 a2 a3 a6
     Ya = shape.Y_alpha(log.q, log.qd)  # columns a2 a4 a5 Fv1 Fc1 Fv2 Fc2
     N = log.t_s.shape[0]
-    P = len(NAMES)
+    P = len(NAMES) - 1  # the gain column is added per actuator candidate
     A = np.zeros((N, 2, P))
     p_idx = {0: 0, 1: 1, 2: 2, 3: 5}
     a_idx = {0: 1, 1: 3, 2: 4, 3: 6, 4: 7, 5: 8, 6: 9}
@@ -151,10 +178,13 @@ def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]
             for src, dst in a_idx.items():
                 cola[:, dst] += Ya[a:b, i, src]
             cola[:, 10 + i] = 1.0
+            h = np.diff(t)
             for j in range(P):
-                pj = colp[:, j] - colp[0, j]
-                # (4): r = L_K[u − α̂] − K(p̂ − L_K[p̂]); the α̂ and p̂ parts of θ_j
-                A[a:b, i, j] = _lag_K(t, cola[:, j], K) + K * (pj - _lag_K(t, pj, K))
+                # (4) over a sample as the observers discretise it: r = L_K[u − α̂ − dp̂/dt]
+                # with u held, α̂ by the trapezoid and dp̂/dt = Δp̂/h over the interval
+                dp = np.zeros(b - a)
+                dp[1:] = np.diff(colp[:, j]) / np.where(h > 0, h, np.inf)
+                A[a:b, i, j] = _lag_K(t, cola[:, j], K, "trapezoid") + _lag_K(t, dp, K, "given")
     return A, []
 
 
@@ -182,25 +212,33 @@ def _target(log: LogData, i: int, d: float, tau: float, K: float) -> FloatArray:
     return out
 
 
-def _scale(prior: FloatArray) -> FloatArray:
-    """Each coefficient's own size: |θ₀| (a small fraction of the largest if θ₀ = 0)."""
-    return np.abs(prior) + 1e-3 * max(float(np.abs(prior).max()), 1e-9)
+def _scale(prior: FloatArray, A: FloatArray, y: FloatArray) -> FloatArray:
+    """Each coefficient's own size: the larger of |θ₀| and the value that would explain
+    a tenth of the torque through its column alone (so a coefficient whose prior is 0 —
+    an offset, a6 — has a size too); the gain term β₂ = 1 − k₂ (last) is of size 1."""
+    y_rms = float(np.sqrt(np.mean(y * y))) if y.size else 0.0
+    col_rms = np.sqrt(np.mean(A * A, axis=0)) if A.size else np.zeros(prior.shape)
+    natural = np.where(col_rms > 0, 0.1 * y_rms / np.where(col_rms > 0, col_rms, 1.0), 0.0)
+    out = np.maximum(np.abs(prior), natural)
+    out = np.where(out > 0, out, 1.0)
+    out[-1] = 1.0
+    return out
 
 
 def _solve(
     A: FloatArray, y: FloatArray, prior: FloatArray, weight: float
-) -> tuple[FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Ridge toward the prior in scaled coefficients z = θ/s (s = :func:`_scale`):
     min |A s z − y|² + λ |z − θ₀/s|², λ = ``weight`` × the median squared column norm.
-    Returns θ and the stacked scaled design (for the covariance)."""
-    scale = _scale(prior)
+    Returns θ, the stacked scaled design (for the covariance) and s."""
+    scale = _scale(prior, A, y)
     As = A * scale
     col = np.sqrt(np.sum(As * As, axis=0))
     lam = weight * float(np.median(col)) ** 2
     Am = np.vstack([As, np.sqrt(lam) * np.eye(A.shape[1])])
     ym = np.concatenate([y, np.sqrt(lam) * prior / scale])
     z, *_ = np.linalg.lstsq(Am, ym, rcond=None)
-    return z * scale, Am
+    return z * scale, Am, scale
 
 
 def identify_profile(
@@ -208,14 +246,36 @@ def identify_profile(
     prior: PlanarTwoR,
     settings: ProfileSettings | None = None,
 ) -> Profile:
-    """Identify dynamics, actuator and threshold model from healthy ``logs``."""
+    """Identify dynamics, actuator and threshold model from healthy ``logs``.
+
+    With ``settings.K = None`` the observer gain is chosen from :data:`K_GRID`: the one
+    whose profile detects the smallest step fault within :data:`DETECT_WITHIN_S` (its
+    threshold, at the healthy logs' median, over 1 − e^{−K(t − w/2)} of (5), summed
+    over the joints relative to their torque scale).
+    """
     s = settings or ProfileSettings()
     s.check()
     if not logs:
         raise UsageError("identify: give at least one healthy log")
+    if s.K is not None:
+        return _identify_at(logs, prior, s)
+    import dataclasses
+
+    tries = [_identify_at(logs, prior, dataclasses.replace(s, K=K)) for K in K_GRID]
+    u_all = np.concatenate([log.u for log in logs])
+    scale = np.sqrt(np.mean(u_all * u_all, axis=0))
+    scale = np.where(scale > 0, scale, max(float(scale.max()), 1e-9))
+    scores = [sum(p.sensitivity[j] / scale[i] for i, j in enumerate(prior.joint_names))
+              for p in tries]  # fmt: skip
+    return tries[int(np.argmin(scores))]
+
+
+def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings) -> Profile:
+    """:func:`identify_profile` at one observer gain ``s.K``."""
+    assert s.K is not None
     prior_theta = np.array(
         [prior.a1, prior.a2, prior.a3, prior.a4, prior.a5, prior.a6,
-         prior.fv[0], prior.fc[0], prior.fv[1], prior.fc[1], 0.0, 0.0]
+         prior.fv[0], prior.fc[0], prior.fv[1], prior.fc[1], 0.0, 0.0, 0.0]
     )  # fmt: skip
     cols = [_columns(log, s.K, s.coulomb_velocity)[0] for log in logs]
     used = [_used(log, s.skip_s) for log in logs]
@@ -227,10 +287,21 @@ def identify_profile(
     def stack(
         ys: list[FloatArray], joints: Sequence[int] = (0, 1)
     ) -> tuple[FloatArray, FloatArray]:
-        A = np.concatenate([c[m][:, i, :] for c, m in zip(cols, used, strict=True) for i in joints])
+        # the last column is joint 2's actuator gain relative to joint 1's (its own
+        # filtered torque on its rows: L[k u] = Aθ ⇔ L[u] = Aθ + (1 − k) L[u])
+        blocks = []
+        for c, m, yy in zip(cols, used, ys, strict=True):
+            for i in joints:
+                g = yy[m][:, i : i + 1] if (i == 1 and s.fit_gain) else np.zeros((int(m.sum()), 1))
+                blocks.append(np.hstack([c[m][:, i, :], g]))
+        A = np.concatenate(blocks)
         y = np.concatenate([yy[m][:, i] for yy, m in zip(ys, used, strict=True) for i in joints])
         return A, y
 
+    # independent samples of the filtered residual: it is a first-order lag of
+    # bandwidth K, so about one per 2/K seconds of log
+    used_s = sum(float(np.sum(np.diff(log.t_s)[m[1:]])) for log, m in zip(logs, used, strict=True))
+    n_eff = max(used_s * float(s.K) / 2.0, 2.0)
     # actuator per joint on the grid; θ refitted for every candidate of one joint
     grid = [(float(d), float(tau)) for d in s.delays_s for tau in s.lags_s]
     targets = {(i, k): [_target(log, i, *k, s.K) for log in logs] for i in range(2) for k in grid}
@@ -246,30 +317,49 @@ def identify_profile(
                     for n in range(len(logs))
                 ]
                 A, y = stack(ys)
-                theta, _ = _solve(A, y, prior_theta, s.prior_weight)
+                theta, _, _ = _solve(A, y, prior_theta, s.prior_weight)
                 Ai, yi = stack(ys, (i,))
                 e = yi - Ai @ theta
                 scores[k] = float(e @ e)
-            # prefer the simplest model within 0.5 % of the best residual
-            top = min(scores.values())
+            # the simplest actuator whose residual is not significantly worse than the
+            # best one: within SIGNIFICANT noise variances of one effective sample
+            top = min(scores, key=lambda k: scores[k])
+            tol = SIGNIFICANT * scores[top] / n_eff
             simple = sorted(scores, key=lambda k: (k[1] > 0, k[0] + k[1]))
-            best[i] = next(k for k in simple if scores[k] <= 1.005 * top)
+            best[i] = next(k for k in simple if scores[k] <= scores[top] + tol)
     ys = [np.column_stack([_target(log, j, *best[j], s.K) for j in range(2)]) for log in logs]
     A, y = stack(ys)
-    theta, Am = _solve(A, y, prior_theta, s.prior_weight)
+    # the data decide; where they do not determine a physical inertia matrix (a weakly
+    # excited, collinear set), lean on the prior ten times harder until they do
+    weight = s.prior_weight
+    leaned = False
+    while True:
+        theta, Am, zscale = _solve(A, y, prior_theta, weight)
+        try:
+            model = _model_of(prior, theta, s)
+            break
+        except ModelError:
+            if weight >= 1e3:
+                raise
+            weight *= 10.0
+            leaned = True
     e = y - A @ theta
-    rho = float(np.corrcoef(e[:-1], e[1:])[0, 1]) if e.size > 3 else 0.0
-    rho = min(max(rho, 0.0), 0.999)
-    dof = max(e.size - A.shape[1], 1)
-    s2 = float(e @ e) / dof * (1 + rho) / (1 - rho)
+    # s² per effective sample (both joints' rows: 2·n_eff of them), less the parameters
+    s2 = float(e @ e) / max(2.0 * n_eff - A.shape[1], 1.0)
     try:
-        cov = s2 * np.linalg.pinv(Am.T @ Am)
+        # (AᵀA) sums all N rows; scaled to the effective samples
+        cov = s2 * (e.size / (2.0 * n_eff)) * np.linalg.pinv(Am.T @ Am)
     except np.linalg.LinAlgError:  # pragma: no cover - pinv does not fail on finite data
         cov = np.full((A.shape[1], A.shape[1]), np.inf)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None)) * _scale(prior_theta)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None)) * zscale
 
-    model = _model_of(prior, theta, s)
     warnings: list[str] = []
+    if leaned:
+        warnings.append(
+            "the healthy logs alone did not determine a physical inertia matrix; the fit"
+            f" was pulled toward the prior model (ridge weight {weight:g} instead of"
+            f" {s.prior_weight:g}): give logs that move both joints through a wider range"
+        )
     r2: dict[str, float] = {}
     rms: dict[str, float] = {}
     for i, joint in enumerate(prior.joint_names):
@@ -278,6 +368,8 @@ def identify_profile(
         energy = float(yi @ yi)
         r2[joint] = 1.0 - float(ei @ ei) / energy if energy > 0 else 0.0
         rms[joint] = float(np.sqrt(np.mean(ei * ei)))
+        if energy <= 0:
+            r2[joint] = 0.0
         if energy > 0 and r2[joint] < 0.5:
             warnings.append(
                 f"the model explains only {100 * r2[joint]:.0f} % of joint {joint}'s filtered"
@@ -288,7 +380,8 @@ def identify_profile(
     curves: dict[str, dict[str, FloatArray]] = {}
     for log, c, m, yy in zip(logs, cols, used, ys, strict=True):
         row: dict[str, float | str] = {"log": log.name, "duration_s": float(log.t_s[-1])}
-        fitted = np.einsum("njp,p->nj", c, theta)
+        fitted = np.einsum("njp,p->nj", c, theta[:-1])
+        fitted[:, 1] += theta[-1] * yy[:, 1]
         for i, joint in enumerate(prior.joint_names):
             ee = yy[m, i] - fitted[m, i]
             row[f"rms_{joint}"] = float(np.sqrt(np.mean(ee * ee))) if ee.size else 0.0
@@ -298,8 +391,12 @@ def identify_profile(
         delay_s=(best[0][0], best[1][0]),
         lag_s=(best[0][1], best[1][1]),
         offset=(float(theta[10]), float(theta[11])),
+        gain=(1.0, 1.0 - float(theta[12])),
     )
-    thresholds = _threshold_model(logs, model, actuator, s)
+    thresholds, h_median = _threshold_model(logs, model, actuator, s)
+    # the smallest step fault (5) brings over the median threshold within DETECT_WITHIN_S
+    reach = 1.0 - math.exp(-float(s.K) * max(DETECT_WITHIN_S - s.window_s / 2, 1e-3))
+    sensitivity = {j: h / reach for j, h in h_median.items()}
     profile = RobotProfile(
         actuator=actuator,
         threshold_model=thresholds,
@@ -322,6 +419,7 @@ def identify_profile(
         settings=s,
         warnings=warnings,
         curves=curves,
+        sensitivity=sensitivity,
     )
 
 
@@ -362,18 +460,19 @@ def healthy_residuals(
     ua = apply_actuator(log.t_s, log.u, actuator, log.segments)
     res = run_observer(
         model, log.t_s, log.q, log.qd, ua, scheme="nominal",
-        settings=ObserverSettings(K=s.K), segments=log.segments,
+        settings=ObserverSettings(K=float(s.K or 50.0)), segments=log.segments,
     )  # fmt: skip
     rf = filter_signal(
         log.t_s, res.r, window_s=s.window_s, lowpass_tau_s=0.0, segments=log.segments
     )
-    blanked = blank_mask(log.t_s, log.segments, max(0.1, 3.0 / s.K))
+    blanked = blank_mask(log.t_s, log.segments, max(0.1, 3.0 / float(s.K or 50.0)))
     return rf, blanked, ua
 
 
 def _threshold_model(
     logs: Sequence[LogData], model: PlanarTwoR, actuator: ActuatorModel, s: ProfileSettings
-) -> dict[str, dict[str, float]]:
+) -> tuple[dict[str, dict[str, float]], dict[str, float]]:
+    """Per joint the threshold model's coefficients and its median over the logs."""
     from fdi_replay.detect.core import threshold_features
 
     feats: list[list[FloatArray]] = [[], []]
@@ -390,6 +489,7 @@ def _threshold_model(
             feats[i].append(X)
             target[i].append(np.abs(rf[live, i]))
     out: dict[str, dict[str, float]] = {}
+    median: dict[str, float] = {}
     for i, joint in enumerate(model.joint_names):
         X = np.concatenate(feats[i])
         y = np.concatenate(target[i])
@@ -400,20 +500,23 @@ def _threshold_model(
         ratio = np.quantile(y / np.maximum(h, 1e-12), 0.999)
         c *= s.margin * max(float(ratio), 1e-6)
         out[joint] = {k: float(v) for k, v in zip(_TERMS, c, strict=True) if v > 0 or k == "c0"}
-    return out
+        median[joint] = float(np.median(X @ c))
+    return out, median
 
 
 def _nnls(X: FloatArray, y: FloatArray, iters: int = 200) -> FloatArray:
     """Non-negative least squares by projected coordinate descent on scaled columns."""
-    scale = np.sqrt(np.sum(X * X, axis=0)) + 1e-300
-    Xs = X / scale
-    c = np.zeros(X.shape[1])
+    norm = np.sqrt(np.sum(X * X, axis=0))
+    live = norm > 1e-9 * max(float(norm.max()), 1e-300)  # a feature that never varies: 0
+    Xs = X[:, live] / norm[live]
+    c = np.zeros(Xs.shape[1])
     G = Xs.T @ Xs
     b = Xs.T @ y
     for _ in range(iters):
-        for j in range(X.shape[1]):
+        for j in range(Xs.shape[1]):
             c[j] = max(0.0, c[j] + (b[j] - G[j] @ c) / G[j, j])
-    out: FloatArray = c / scale
+    out: FloatArray = np.zeros(X.shape[1])
+    out[live] = c / norm[live]
     return out
 
 
@@ -442,15 +545,16 @@ def profile_toml(p: Profile, *, name: str, provenance: dict[str, str] | None = N
         f"coulomb = {toml_value([float(c['Fc1']), float(c['Fc2'])])}",
         f"coulomb_velocity = {toml_value(float(m.coulomb_velocity))}",
         "",
-        "# the torque each joint receives: lag(command(t − delay)) − offset",
+        "# the torque each joint receives: gain·lag(command(t − delay)) − offset",
         "[actuator]",
         f"delay_s = {toml_value([float(x) for x in p.actuator.delay_s])}",
         f"lag_s = {toml_value([float(x) for x in p.actuator.lag_s])}",
         f"offset_Nm = {toml_value([float(x) for x in p.actuator.offset])}",
+        f"gain = {toml_value([p.actuator.gain_of(i) for i in range(2)])}",
         "",
         "# what the threshold model was fitted with; the analysis uses it by default",
         "[analysis]",
-        f"K = {toml_value(float(p.settings.K))}",
+        f"K = {toml_value(float(p.settings.K or 0.0))}",
         f"velocity = {toml_string(p.settings.velocity)}",
         f"window_s = {toml_value(float(p.settings.window_s))}",
     ]

@@ -37,7 +37,8 @@ down), either by physical parameters or by its dynamic coefficients::
     [actuator]                      # optional (identify writes it), per joint:
     delay_s = [0.005, 0.0]          # dead time from logged command to joint torque
     lag_s = [0.0, 0.0]              # first-order lag after it
-    offset_Nm = [0.01, 0.0]         # static torque offset: applied = lag(delay(u)) − o
+    offset_Nm = [0.01, 0.0]         # static torque offset: applied = k·lag(delay(u)) − o
+    gain = [1.0, 1.0]               # k: torque per unit of command
 
     [threshold_model.shoulder]      # optional, per joint (fdi_replay.detect.thresholds):
     c0 = 0.05                       # h = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu|
@@ -86,7 +87,7 @@ _PHYSICAL = {
 _PHYSICAL_REQUIRED = ("m1", "m2", "l1", "d1", "d2", "I1", "I2")
 _COEFFS = {"a1", "a2", "a3", "a4", "a5", "a6"}
 _FRICTION = {"viscous", "coulomb", "coulomb_velocity"}
-_ACTUATOR = {"delay_s", "lag_s", "offset_Nm"}
+_ACTUATOR = {"delay_s", "lag_s", "offset_Nm", "gain"}
 _ANALYSIS = {"K", "velocity", "window_s"}
 _VELOCITY = ("backward", "central", "savgol", "lowpass")
 
@@ -221,10 +222,13 @@ def _profile(ctx: _Context, data: dict[str, Any], joints: tuple[str, ...]) -> Ro
         delay = ctx.pair("actuator", act, "delay_s", (0.0, 0.0))
         lag = ctx.pair("actuator", act, "lag_s", (0.0, 0.0), minimum=0.0)
         offset = ctx.pair("actuator", act, "offset_Nm", (0.0, 0.0))
+        gain = ctx.pair("actuator", act, "gain", (1.0, 1.0), minimum=0.0)
+        if not all(0.1 <= g <= 10.0 for g in gain):
+            raise ctx.error("actuator", "gain", "must be within [0.1, 10] (torque per command)")
         for k, v in (("delay_s", delay), ("lag_s", lag)):
             if any(abs(x) > 1.0 for x in v):
                 raise ctx.error("actuator", k, "must be within ±1 s")
-        actuator = ActuatorModel(delay_s=delay, lag_s=lag, offset=offset)
+        actuator = ActuatorModel(delay_s=delay, lag_s=lag, offset=offset, gain=gain)
     thresholds: dict[str, dict[str, float]] | None = None
     if "threshold_model" in data:
         tm = ctx.table(data, "threshold_model")

@@ -31,11 +31,17 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ActuatorModel:
-    """Per joint (model order): dead time ``delay_s``, lag ``lag_s`` [s], offset [N·m]."""
+    """Per joint (model order): dead time ``delay_s``, lag ``lag_s`` [s], offset [N·m],
+    and ``gain`` (the torque per unit of command; identified relative to joint 1's)."""
 
     delay_s: tuple[float, ...]
     lag_s: tuple[float, ...]
     offset: tuple[float, ...]
+    gain: tuple[float, ...] = ()
+
+    def gain_of(self, i: int) -> float:
+        """Joint ``i``'s gain (1 when not given)."""
+        return float(self.gain[i]) if i < len(self.gain) else 1.0
 
     def to_dict(self) -> dict[str, list[float]]:
         """JSON-ready view."""
@@ -43,6 +49,7 @@ class ActuatorModel:
             "delay_s": list(self.delay_s),
             "lag_s": list(self.lag_s),
             "offset_Nm": list(self.offset),
+            "gain": [self.gain_of(i) for i in range(len(self.delay_s))],
         }
 
 
@@ -94,5 +101,6 @@ def apply_actuator(
         t = t_s[a:b]
         for i in range(u.shape[1]):
             x = delayed(t, u[a:b, i], float(model.delay_s[i]))
-            out[a:b, i] = lagged(t, x, float(model.lag_s[i])) - float(model.offset[i])
+            lag = lagged(t, x, float(model.lag_s[i]))
+            out[a:b, i] = model.gain_of(i) * lag - float(model.offset[i])
     return out
