@@ -8,15 +8,25 @@ Python reference (``backend="reference"``) that tests hold it to.
 
 Discrete time, on the sample times as given (uniform or not), h = t_k − t_{k−1}:
 
-* The integral of (4)/(7)/(14): the commanded torque is held over each sample
-  interval (zero-order hold, as a digital controller applies it, so
-  ∫u dt = h u_{k−1}); α̂(q, q̇), a continuous function of the state, and r use the
-  trapezoid rule, r implicit and solved in closed form:
-  ``S = I_{k−1} + h (u_{k−1} − (α̂_{k−1} + α̂_k)/2 − r_{k−1}/2)``,
-  ``r_k = K (S − p̂_k) / (1 + K h/2)``, ``I_k = S − h/2 r_k``, with α̂_k and p̂_k
-  from θ̂_{k−1} and α̂_{k−1} from θ̂_{k−1} too. Stable for any h; a fault step
-  gives r_k → u_f with factor (1 − Kh/2)/(1 + Kh/2) per sample, i.e. time
-  constant 1/K to O((Kh)²).
+* The residual of (4)/(7)/(14) obeys (5) ``ṙ = −K r + K (u − α̂ − dp̂/dt)``
+  (with p̂ = Y_p θ̂_p, α̂ = Y_α θ̂_α; for the nominal scheme the model's p and α).
+  Over one sample interval the commanded torque is held (zero-order hold, as a
+  digital controller applies it), α̂ — a continuous function of the state — is
+  taken at its trapezoid mean, and p̂ varies linearly, so the forcing is constant:
+  ``w̄ = u_{k−1} − (α̂_{k−1} + α̂_k)/2``, ``d_k = w̄ − (p̂_k − p̂_{k−1})/h``, and
+  (5) is solved exactly over the period:
+  ``r_k = e^{−Kh} r_{k−1} + (1 − e^{−Kh}) d_k``. The integral of (4) is carried
+  as ``I_k = p̂_k + r_k/K``, so r = K (I − p̂) holds exactly at every sample
+  (α̂_k and p̂_k from θ̂_{k−1}, α̂_{k−1} from θ̂_{k−1} too). A step fault u_f
+  gives r_k = u_f (1 − e^{−K (t_k − t_f)}) at any rate: no overshoot, no sign
+  alternation, 63.2 % at t_f + 1/K, where the trapezoid rule used before gave
+  the factor (1 − Kh/2)/(1 + Kh/2) per sample (negative for K·h > 2). h = 0
+  (a repeated time stamp) is the limit: the integral is unchanged, p̂ jumps.
+* Exact discretisation makes any rate stable, not any rate useful: with
+  K·h > :data:`~fdi_replay.observers.core.KH_MAX` the time constant 1/K is shorter
+  than two samples and r follows the per-sample noise of the differenced
+  velocities in dp̂/dt. :func:`~fdi_replay.observers.core.rate_check` names the
+  largest K the rate supports; the pipeline reports it as a data-quality finding.
 * ``r(0) = 0``: at a segment's first sample the integral is set to p̂ = Y_p θ̂_p.
 * The updates (9)/(12)/(15) are explicit Euler steps with r_k, followed by the
   projection of each estimate onto the interval between lo·θ̂(0) and hi·θ̂(0)
@@ -33,15 +43,17 @@ gives bit-identical results.
 
 from __future__ import annotations
 
-from fdi_replay.observers.core import DEFAULT_BLOCK, Backend, run_observer
+from fdi_replay.observers.core import DEFAULT_BLOCK, KH_MAX, Backend, rate_check, run_observer
 from fdi_replay.observers.layout import Layout, build_layout
 from fdi_replay.observers.settings import ObserverSettings
 
 __all__ = [
     "DEFAULT_BLOCK",
+    "KH_MAX",
     "Backend",
     "Layout",
     "ObserverSettings",
     "build_layout",
+    "rate_check",
     "run_observer",
 ]

@@ -9,13 +9,19 @@ row onto one shared θ̂; adapt-and-detect gives each joint its own copies.
 Discretisation, sample k with h = t_k − t_{k−1} (see :mod:`fdi_replay.observers`):
 
     α̂_k  = Y_α,k θ̂_{k−1}                  g_{k−1} = u_{k−1} − ½ Y_α,{k−1} θ̂_{k−1}
-    S    = I_{k−1} + h (g_{k−1} − ½ α̂_k − ½ r_{k−1})   (u held, α̂ and r trapezoid)
-    r_k  = K (S − Y_p,k θ̂_{k−1}) / (1 + K h/2)     (trapezoid, r_k implicit)
-    I_k  = S − h/2 r_k
+    p̂_k  = Y_p,k θ̂_{k−1}                  e_{k−1} = r_{k−1}/K,  p̂_{k−1} = I_{k−1} − e_{k−1}
+    S    = I_{k−1} + h (g_{k−1} − ½ α̂_k)        (u held, α̂ its trapezoid mean w̄)
+    e_k  = a e_{k−1} + c (S − p̂_k − e_{k−1})   a = e^{−Kh}, c = (1 − e^{−Kh})/(Kh)
+    r_k  = K e_k,   I_k = p̂_k + e_k            (so r = K (I − p̂) of (4) holds exactly)
     θ̂_k  = Π(θ̂_{k−1} + h Γ (Y_α,kᵀ; D_kᵀ) K r_k)   D_k = finite difference of Y_p
+
+The e_k line is (5) ṙ = −K r + K (w̄ − dp̂/dt) solved exactly over the sample with
+w̄ held and p̂ linear: S − p̂_k − e_{k−1} = h w̄ − (p̂_k − p̂_{k−1}).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -84,7 +90,6 @@ def observer_kernel(  # noqa: PLR0917
         start = 1
     for k in range(start, L):
         h = t[k] - tprev[0]
-        hh = 0.5 * h
         for i in range(n):
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
@@ -92,11 +97,17 @@ def observer_kernel(  # noqa: PLR0917
             ph = 0.0
             for m in range(p_ptr[i], p_ptr[i + 1]):
                 ph += Yp[k, i, p_col[m]] * theta[p_par[m]]
-            # (7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p]: u held over the
-            # sample interval, Y_α θ̂_α and r by the trapezoid rule
-            S = integ[i] + h * (g[i] - 0.5 * ah - 0.5 * r[i])
-            rk = K[i] * (S - ph) / (1.0 + hh * K[i])
-            integ[i] = S - hh * rk
+            # (4)/(7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p], i.e. (5)
+            # ṙ = −K r + K (u − α̂ − dp̂/dt), exact over the sample for u held,
+            # α̂ at its trapezoid mean and p̂ linear in time
+            x = K[i] * h
+            a = math.exp(-x)
+            c = 1.0 if x == 0.0 else -math.expm1(-x) / x  # (1 − e^{−Kh})/(Kh)
+            S = integ[i] + h * (g[i] - 0.5 * ah)  # I_{k−1} + ∫(u − α̂)dt
+            e = r[i] / K[i]  # = I_{k−1} − p̂_{k−1}
+            ek = a * e + c * (S - ph - e)  # S − p̂_k − e = h w̄ − (p̂_k − p̂_{k−1})
+            integ[i] = ph + ek  # I_k = p̂_k + r_k/K
+            rk = K[i] * ek
             r[i] = rk
             r_out[k, i] = rk
         if adapt:

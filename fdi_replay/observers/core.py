@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,11 +18,13 @@ from fdi_replay.robots.base import FloatArray, RobotModel
 
 __all__ = [
     "DEFAULT_BLOCK",
+    "KH_MAX",
     "Backend",
     "ProgressLike",
     "check_inputs",
     "finite_difference",
     "lag_index",
+    "rate_check",
     "run_observer",
     "sample_period",
 ]
@@ -33,6 +36,19 @@ DEFAULT_BLOCK = 1 << 13
 #: estimates hold at most this many values (160 MB): every sample for the Pendubot
 #: up to ~25 minutes at 1 kHz, every 58th for a 7-joint arm over an hour
 THETA_BUDGET = 20_000_000
+
+
+#: largest K·h (h = median sample period) a log's rate supports: beyond it the
+#: residual's time constant 1/K is shorter than two samples, so r follows the
+#: per-sample noise of differenced velocities in dp̂/dt (the discretisation stays
+#: exact and stable; the residual stops being a filtered fault estimate)
+KH_MAX = 0.5
+
+#: the discretisation, as recorded in every result (see :mod:`fdi_replay.observers`)
+INTEGRATION = (
+    "exact for the sample period: u held, α̂ trapezoid mean, p̂ linear, "
+    "r_k = e^(−K h) r_(k−1) + (1 − e^(−K h)) d_k; parameter update explicit Euler"
+)
 
 
 class ProgressLike(Protocol):
@@ -101,8 +117,9 @@ def run_observer(
         backend=backend,
         block_size=block_size,
         K_per_joint=[float(k) for k in K],
+        K_rate=rate_check(K, model.joint_names, t),
         T_fd_s=float(T),
-        integration="trapezoid; r implicit; parameter update explicit Euler",
+        integration=INTEGRATION,
         parameters=layout.describe(),
         segments=[list(s) for s in segs],
         theta_stride=stride,
@@ -211,6 +228,54 @@ def finite_difference(
     inv = np.divide(1.0, dt, out=np.zeros_like(dt), where=dt > 0)
     out: FloatArray = (Yp - Yp_lag) * inv[:, None, None]
     return out
+
+
+def rate_check(K: FloatArray, joint_names: Sequence[str], t: FloatArray) -> dict[str, Any]:
+    """Whether the log's rate supports the gains K (per joint): K·h ≤ :data:`KH_MAX`.
+
+    h is the median sample period. Returns a JSON-ready record: ``period_s``,
+    ``rate_hz``, ``K_h`` per joint, ``bound_K_h``, ``K_max`` (the largest K the rate
+    supports, KH_MAX / h), ``supported``, ``joints_over`` (joints with K_i·h over
+    the bound), ``why`` (the K used and why) and ``message`` (a data-quality
+    finding's text when not supported, else ``""``).
+    """
+    h = sample_period(t) if t.shape[0] > 1 else 0.0
+    names = tuple(joint_names)
+    Kh = [float(k) * h for k in K]
+    over = [j for j, x in zip(names, Kh, strict=True) if x > KH_MAX]
+    K_max = KH_MAX / h if h > 0 else math.inf
+    why = (
+        f"{_gains(K)} as set (--K, the [observer] table or the robot file; default: the "
+        "paper's K = 50 /s); the residual is discretised exactly for each sample period, "
+        "so any K·h is stable"
+    )
+    message = ""
+    if over:
+        k_over = np.array([K[names.index(j)] for j in over])
+        message = (
+            f"{_gains(k_over)} at {1.0 / h:.4g} Hz (median sample period {1e3 * h:.3g} ms) "
+            f"on {', '.join(over)}: K·h = {max(Kh):.3g} exceeds {KH_MAX:g}; the residual's "
+            f"time constant 1/K ({1e3 / float(k_over.max()):.3g} ms) is shorter than two "
+            "samples, so it follows the per-sample velocity noise; this rate supports "
+            f"K ≤ {K_max:.3g} /s (--K {math.floor(K_max * 10) / 10:g})"
+        )
+        why += f"; K·h = {max(Kh):.3g} > {KH_MAX:g} at this rate: K ≤ {K_max:.3g} /s advised"
+    return {
+        "period_s": h,
+        "rate_hz": 1.0 / h if h > 0 else None,
+        "K_h": Kh,
+        "bound_K_h": KH_MAX,
+        "K_max": K_max if h > 0 else None,
+        "supported": not over,
+        "joints_over": over,
+        "why": why,
+        "message": message,
+    }
+
+
+def _gains(K: FloatArray) -> str:
+    """``K = 50 /s`` or, for several distinct gains, ``K = 20/50 /s``."""
+    return "K = " + "/".join(f"{k:g}" for k in sorted({float(k) for k in K})) + " /s"
 
 
 def sample_period(t: FloatArray) -> float:

@@ -2,8 +2,10 @@
 
 Written independently of the compiled core (matrix products on whole regressor
 rows, the model's own ``momentum``/``alpha`` for the nominal scheme, a bisection
-for the finite-difference look-back) but with the same discretisation, so tests
-can hold the compiled core to it within 1e-9. Slow: for tests and benchmarks.
+for the finite-difference look-back) but with the same discretisation, written in
+the other exact form — ``r_k = e^{−Kh} r_{k−1} + (1 − e^{−Kh}) d_k`` from the
+previous p̂ where the core carries the integral I — so tests can hold the compiled
+core to it within 1e-9. Slow: for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -85,23 +87,28 @@ def reference_run(
     for s0, s1 in segments:
         if adapt:
             th_out[:, held:s0] = theta[:, None]
-        integ = np.zeros(n)
         r = np.zeros(n)
         a_prev = np.zeros(n)
+        p_prev = np.zeros(n)
         for k in range(s0, s1):
             ph, ah = estimates(k, theta)
             if k == s0:
-                integ = ph.copy()  # r(0) = 0: the integral starts at p̂(0)
-                r = np.zeros(n)
+                r = np.zeros(n)  # r(0) = 0: the integral I of (4) starts at p̂(0)
             else:
                 h = tl[k] - tl[k - 1]
-                # u held over [t_{k−1}, t_k); α̂ and r by the trapezoid rule
-                S = integ + h * (u[k - 1] - 0.5 * (a_prev + ah) - 0.5 * r)
-                r = K * (S - ph) / (1.0 + 0.5 * h * K)
-                integ = S - 0.5 * h * r
+                # (5) ṙ = −K r + K (w − dp̂/dt) over [t_{k−1}, t_k): u held, α̂ at
+                # its trapezoid mean, p̂ linear; solved exactly for the period h
+                w_bar = u[k - 1] - 0.5 * (a_prev + ah)
+                if h > 0:
+                    d = w_bar - (ph - p_prev) / h
+                    r = np.exp(-K * h) * r - np.expm1(-K * h) * d
+                else:  # repeated time stamp: no time passes, p̂ jumps
+                    r = r - K * (ph - p_prev)
+                # (the integral of (4) is then I = p̂ + r/K; r needs only p̂_{k−1})
                 if adapt:
                     theta = update(k, theta, K * r, h, s0)
             r_out[k] = r
+            p_prev = ph
             if adapt:
                 th_out[:, k] = theta
                 a_prev = estimates(k, theta)[1]  # α̂_k with the updated θ̂_k
