@@ -232,6 +232,7 @@ def analyze_log(
     signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
     _check_joints(signals, joints, log_path)
     _check_span(signals, obs, det_settings, log_path)
+    _check_rate(signals, obs, joints)
     vel_kw = dict(stages.get("velocity", {}))
     _check_keys(vel_kw, ("method", "window", "order", "cutoff_hz"), "velocity")
     velocity = settings.velocity or str(vel_kw.pop("method", "backward"))
@@ -386,6 +387,17 @@ def _check_span(signals: Signals, obs: Any, det: Any, log_path: Path) -> None:
                 len(short),
             )
         )
+
+
+def _check_rate(signals: Signals, obs: Any, joints: tuple[str, ...]) -> None:
+    """A rate too slow for the gains K is a data-quality finding (``rate_check``)."""
+    from fdi_replay.observers import rate_check
+    from fdi_replay.signals import QualityFinding
+
+    check = rate_check(obs.K_vector(joints), joints, signals.t_s)
+    if check["message"]:
+        n_over = len(check["joints_over"])
+        signals.quality.append(QualityFinding("observer_rate", check["message"], count=n_over))
 
 
 def _check_joints(signals: Signals, joints: tuple[str, ...], log_path: Path) -> None:
