@@ -322,17 +322,33 @@ def summary_lines(result: Any) -> list[str]:
         warnings = len(o.detection.events) - len(faults)
         lines.append(f"  {o.scheme}: {len(faults)} fault event(s), {warnings} warning(s)")
         for e in faults[:MAX_LISTED]:
+            kind = (
+                f"unknown (best fit {e.candidate})"
+                if e.kind == "unknown" and e.candidate
+                else e.kind
+            )
+            r2 = e.fit.get("r2")
+            evidence = f", R² {r2:.2f}" if r2 is not None else ""
             lines.append(
                 f"    {e.joint}: {e.start_s:.3f}–{e.end_s:.3f} s, peak {e.peak:+.4f} N·m, "
-                f"type {e.kind}"
+                f"type {kind}{evidence}"
             )
         if len(faults) > MAX_LISTED:
             lines.append(f"    ... and {len(faults) - MAX_LISTED} more (see the report)")
+        mism = getattr(o.detection, "mismatch", [])
+        if mism:
+            sizes = ", ".join(f"{m.joint} {m.size:+.3g} N·m" for m in mism)
+            lines.append(f"    model mismatch (not faults; identify the robot): {sizes}")
         brief = _metrics_brief(o.metrics or {})
         if brief:
             lines.append(f"    vs truth: {brief}")
     n_fault = sum(len(o.fault_events) for o in result.outcomes)
-    lines.append("FAULT DETECTED" if n_fault else "no fault detected")
+    verdict = "FAULT DETECTED" if n_fault else "no fault detected"
+    if getattr(result, "warnings", None):
+        verdict += " (but see the warnings: the robot model may not fit this log)"
+    elif any(getattr(o.detection, "mismatch", []) for o in result.outcomes):
+        verdict += " (model mismatch on some joints: see above)"
+    lines.append(verdict)
     return lines
 
 

@@ -483,17 +483,16 @@ def robot_fit_warnings(
             g = np.asarray(gravity(signals.q), dtype=np.float64)
         except (ValueError, TypeError, IndexError):  # pragma: no cover - shape mismatch
             g = np.zeros_like(u)
-        for i in act_idx:
-            g_scale = float(np.sqrt(np.mean(g[:, i] ** 2)))
-            u_scale = float(np.sqrt(np.mean(u[:, i] ** 2)))
-            if g_scale <= 0 or u_scale <= 0:
-                continue
+        # over all driven joints together: a joint whose axis is vertical holds no gravity
+        g_scale = float(np.sqrt(np.mean(g[:, act_idx] ** 2)))
+        u_scale = float(np.sqrt(np.mean(u[:, act_idx] ** 2)))
+        if g_scale > 0 and u_scale > 0:
             ratio = u_scale / g_scale
             if ratio > TORQUE_SCALE_FACTOR or ratio < 1.0 / TORQUE_SCALE_FACTOR:
                 out.append(
-                    f"joint {joints[i]}: the log's commanded torques (RMS {u_scale:.3g} N·m) are"
-                    f" {ratio:.3g} times the robot model's gravity torques over the same"
-                    f" positions (RMS {g_scale:.3g} N·m): the model {name!r} does not look like"
-                    " this robot; identify it from a healthy log (fdi-replay identify)"
+                    f"the log's commanded torques (RMS {u_scale:.3g} N·m over the driven"
+                    f" joints) are {ratio:.3g} times the robot model's gravity torques over the"
+                    f" same positions (RMS {g_scale:.3g} N·m): the model {name!r} does not look"
+                    " like this robot; identify it from a healthy log (fdi-replay identify)"
                 )
     return out

@@ -18,7 +18,11 @@ from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_threshol
 from fdi_replay.errors import SignalError, UsageError
 from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult
 
-__all__ = ["Detection", "detect", "envelope", "observer_gains"]
+__all__ = ["STARTUP_S", "Detection", "detect", "envelope", "observer_gains"]
+
+#: an excursion on from the first analysed sample that ends within this time (or a
+#: fifth of the log) is start-up, not model mismatch; a longer one is mismatch [s]
+STARTUP_S = 1.0
 
 FloatArray = NDArray[np.float64]
 
@@ -310,6 +314,18 @@ def detect(
         frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0
         # an event that is already on at the first analysed sample has no onset
         from_start = [k for k, f in enumerate(found) if f.start <= first_idx.get(f.seg_start, -1)]
+        # a short excursion at the start is the observers' and filters' start-up (the
+        # adaptive estimates settling, an r(0) = 0 transient), not a lasting mismatch:
+        # it is not an event either
+        span = float(t_s[live_all][-1] - t_s[live_all][0]) if live_all.any() else 0.0
+        startup = [
+            k for k in from_start
+            if t_s[found[k].stop - 1] - t_s[found[k].start] < min(STARTUP_S, 0.2 * span)
+        ]  # fmt: skip
+        if startup:
+            found = [f for k, f in enumerate(found) if k not in startup]
+            fits = [x for k, x in enumerate(fits) if k not in startup]
+            from_start = []
         if from_start:
             # off from the start and beyond the warning level most of the time: the
             # joint's later events are the same mismatch, not faults

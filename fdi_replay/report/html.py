@@ -194,7 +194,7 @@ def _summary(data: ReportInput) -> str:
 
 
 #: finding kinds that describe the log rather than a problem with it
-INFO_KINDS = frozenset({"rate", "topic_choice", "info", "observer_rate"})
+INFO_KINDS = frozenset({"rate", "topic_choice", "info"})
 
 
 def _is_used(topic: str, used: Sequence[str]) -> bool:
