@@ -12,9 +12,14 @@ from numpy.typing import NDArray
 
 from fdi_replay.detect.classify import MIN_R2, classify
 from fdi_replay.detect.events import intervals
-from fdi_replay.detect.filters import filter_signal, window_samples
+from fdi_replay.detect.filters import filter_signal, lowpass, window_samples
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
-from fdi_replay.detect.thresholds import blank_mask, envelope_of, fault_thresholds
+from fdi_replay.detect.thresholds import (
+    blank_mask,
+    envelope_of,
+    fault_thresholds,
+    track_baseline,
+)
 from fdi_replay.errors import SignalError, UsageError
 from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult
 
@@ -258,9 +263,13 @@ def detect(
         features = threshold_features(
             t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs
         )
+    tau_b = float(settings.baseline_tau_s or 0.0)
+    tracked = tau_b > 0
+    # the noise scales of the residual around its slow level when that is followed
+    rf_scales = rf - lowpass(t_s, rf, tau_b) if tracked else rf
     h_f, info = fault_thresholds(
         t_s,
-        rf,
+        rf_scales,
         applied,
         joints,
         settings=settings,
@@ -271,8 +280,14 @@ def detect(
         init_fraction=_init_fraction(result),
         scheme=result.scheme,
         window_samples=window_samples(t_s, _win(settings)),
+        tracked=tracked,
     )
     h_w = settings.warning_fraction * h_f
+    rf_raw = rf
+    if tracked:
+        base = track_baseline(t_s, rf, h_w, blanked, tau_s=tau_b, release=settings.release_fraction)
+        rf = rf - base
+        r = r - base  # the fit sees the fault measured from the level before it
     a = np.abs(rf)
 
     events: list[Event] = []
@@ -332,7 +347,7 @@ def detect(
             whole = frac > 0.5
             drop = set(range(len(found))) if whole else set(from_start)
             mismatch.append(
-                _mismatch(joint, rf[live_all, i], frac, len(drop), result.scheme, whole=whole)
+                _mismatch(joint, rf_raw[live_all, i], frac, len(drop), result.scheme, whole=whole)
             )
             found = [f for k, f in enumerate(found) if k not in drop]
             fits = [x for k, x in enumerate(fits) if k not in drop]

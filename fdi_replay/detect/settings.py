@@ -90,6 +90,18 @@ class DetectSettings:
     segment. Default ``None``: 40 ms (20 ms group delay) for the adaptive schemes and
     20 ms (10 ms) for the nominal one, resolved by :meth:`for_scheme`.
 
+    Baseline (``baseline_tau_s`` > 0): the events are found on r̄ − b, with b(t) the
+    residual's slow level — a first-order follower of r̄ (time constant
+    ``baseline_tau_s``) started at 0 after the blanking and held while the joint is
+    beyond its warning level (:func:`fdi_replay.detect.thresholds.track_baseline`).
+    Under adaptation the fault-free residual sits at the slowly moving
+    −(Y_α θ̃_α + Ẏ_p θ̃_p) of (8); following it measures that level instead of bounding
+    it with the uncertainty margin, which then decays with ``baseline_tau_s``/2 (it
+    covers the estimates' start error until the follower has it). Default: 2 s for the
+    adaptive schemes, off for the nominal one. A fault is measured from the level
+    before it, and held, so it is never absorbed; a residual off from the start is
+    still seen (b starts at 0).
+
     Blanking: no event starts within ``blank_s`` of the start of each segment, while
     the observer (r(0) = 0, integral started at p̂(0)) and the filters start up.
     """
@@ -115,6 +127,7 @@ class DetectSettings:
     slow_k: float = 2.5
     profile: Mapping[str, Mapping[str, float]] | None = None
     fragment_gap_s: float = 0.5
+    baseline_tau_s: float | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -145,6 +158,8 @@ class DetectSettings:
             if not (math.isfinite(v) and v > 0):
                 raise UsageError(f"detection: {name} must be > 0, got {v}")
         _check_nonneg("fragment_gap_s", self.fragment_gap_s)
+        if self.baseline_tau_s is not None:
+            _check_nonneg("baseline_tau_s", self.baseline_tau_s)
         if self.profile is not None:
             for joint, coeffs in self.profile.items():
                 for key, v in dict(coeffs).items():
@@ -204,12 +219,16 @@ class DetectSettings:
     def for_scheme(self, scheme: str) -> DetectSettings:
         """These settings with ``window_s=None`` resolved for ``scheme``: 20 ms for the
         nominal scheme (exact model, the residual is only quantization noise), 40 ms for
-        the adaptive ones (the adaptation adds its own ripple)."""
-        if self.window_s is not None:
-            return self
-        return replace(
-            self, window_s=NOMINAL_WINDOW_S if scheme == "nominal" else ADAPTIVE_WINDOW_S
-        )
+        the adaptive ones (the adaptation adds its own ripple); ``baseline_tau_s=None``:
+        0 (off) for the nominal scheme, :data:`ADAPTIVE_BASELINE_S` for the adaptive ones."""
+        out = self
+        if self.window_s is None:
+            out = replace(
+                out, window_s=NOMINAL_WINDOW_S if scheme == "nominal" else ADAPTIVE_WINDOW_S
+            )
+        if self.baseline_tau_s is None:
+            out = replace(out, baseline_tau_s=0.0 if scheme == "nominal" else ADAPTIVE_BASELINE_S)
+        return out
 
     def with_changes(self, **changes: Any) -> DetectSettings:
         """A copy with some settings changed (validated)."""
@@ -265,13 +284,15 @@ def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open: bool
 #: moving-average windows of ``window_s=None`` (the default), by scheme
 NOMINAL_WINDOW_S = 0.02
 ADAPTIVE_WINDOW_S = 0.04
+#: the adaptive schemes' baseline follower (``baseline_tau_s``) [s]
+ADAPTIVE_BASELINE_S = 2.0
 
 DEFAULTS = DetectSettings()
 
 #: For the nominal scheme (exact model, no adaptation): the residual holds only the
 #: differenced quantization noise, so a shorter window (lag 10 ms) and a lower
 #: threshold keep delays within 50 ms.
-NOMINAL_DEFAULTS = DetectSettings(window_s=NOMINAL_WINDOW_S)
+NOMINAL_DEFAULTS = DetectSettings(window_s=NOMINAL_WINDOW_S, baseline_tau_s=0.0)
 
 #: the terms of a threshold model (``profile``): a constant and what makes the model
 #: error grow — speed, acceleration, commanded torque and its change over the filter

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -77,6 +77,70 @@ def _decay(
     return w
 
 
+def _track_py(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+    t: FloatArray,
+    x: FloatArray,
+    h_w: FloatArray,
+    blocked: BoolArray,
+    tau: float,
+    release: float,
+    out: FloatArray,
+) -> None:
+    b = 0.0
+    alarm = False
+    for k in range(x.shape[0]):
+        if blocked[k]:
+            b = 0.0
+            alarm = False
+            out[k] = 0.0
+            continue
+        d = x[k] - b
+        if alarm:
+            if abs(d) < release * h_w[k]:
+                alarm = False
+        elif abs(d) > h_w[k]:
+            alarm = True
+        if not alarm and k > 0:
+            b += (1.0 - np.exp(-(t[k] - t[k - 1]) / tau)) * (x[k] - b)
+        out[k] = b
+
+
+_track: Callable[[FloatArray, FloatArray, FloatArray, BoolArray, float, float, FloatArray], None]
+try:  # a tiny sequential loop; compiled where numba is available
+    from numba import njit
+
+    _track = njit(cache=True)(_track_py)
+except ImportError:  # pragma: no cover - numba is a dependency
+    _track = _track_py
+
+
+def track_baseline(
+    t_s: FloatArray,
+    rf: FloatArray,
+    h_w: FloatArray,
+    blocked: BoolArray,
+    *,
+    tau_s: float,
+    release: float,
+) -> FloatArray:
+    """The residual's slow baseline b(t), per joint: a first-order follower of r̄ with
+    time constant ``tau_s`` that starts at 0 after each blanking and holds while
+    |r̄ − b| is beyond the warning level (until it falls below ``release``·h_w), so a
+    fault is measured from the level before it and never absorbed.
+
+    Under adaptation the fault-free residual sits at −(Y_α θ̃_α + Ẏ_p θ̃_p) (8), a level
+    that moves only as slowly as θ̂ converges and the robot's configuration changes;
+    thresholding r̄ − b instead of r̄ measures that level rather than bounding it.
+    """
+    out = np.zeros_like(rf)
+    for i in range(rf.shape[1]):
+        col = np.zeros(rf.shape[0])
+        _track(t_s, np.ascontiguousarray(rf[:, i]), np.ascontiguousarray(h_w[:, i]),
+               np.ascontiguousarray(blocked), float(tau_s), float(release), col)  # fmt: skip
+        out[:, i] = col
+    return out
+
+
 def robust_scale(x: FloatArray) -> float:
     """σ̂ = 1.4826 · median |x − median x|: the noise scale of ``x``, robust to a fault
     (or any excursion) covering less than half of the samples."""
@@ -139,6 +203,7 @@ def fault_thresholds(
     init_fraction: float = 1.0,
     scheme: str = "",
     window_samples: int = 1,
+    tracked: bool = False,
 ) -> tuple[FloatArray, dict[str, Any]]:
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
@@ -168,7 +233,12 @@ def fault_thresholds(
     if settings.calibrate is not None:
         env_window = envelope_of(t_s, r_filtered, joints, settings.calibrate, blanked)
     w = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
-    w_eps = _decay(t_s, segments, settings.blank_s, settings.uncertainty_tau_s)
+    # with the slow level followed (``tracked``), the margin for the estimates' start
+    # error hands over to the follower: it decays over two of its time constants
+    eps_tau = settings.uncertainty_tau_s
+    if tracked and settings.baseline_tau_s:
+        eps_tau = min(eps_tau, 0.5 * float(settings.baseline_tau_s))
+    w_eps = _decay(t_s, segments, settings.blank_s, eps_tau)
     h = np.empty((N, n))
     info: dict[str, Any] = {}
     for i, joint in enumerate(joints):
@@ -222,7 +292,7 @@ def fault_thresholds(
                 adapt_gain=settings.adapt_gain,
                 adapt_tau_s=settings.adapt_tau_s,
                 uncertainty=eps,
-                uncertainty_tau_s=settings.uncertainty_tau_s,
+                uncertainty_tau_s=eps_tau,
             )
         else:
             h[:, i] = level
