@@ -238,10 +238,15 @@ def test_blanking_hides_the_start() -> None:
     res, u, t_ns = make(u_f, u, noise=0.0)
     assert detect(res, u, t_ns, FIXED.with_changes(blank_s=0.2)).events == []
     # without blanking the excursion is seen, but it is on from the residual's first
-    # samples (no onset): model mismatch, not a fault event
+    # samples and short: the observer's start-up, neither an event nor a mismatch
     unblanked = detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0))
-    assert unblanked.events == []
-    assert [m.joint for m in unblanked.mismatch] == ["joint1"]
+    assert unblanked.events == [] and unblanked.mismatch == []
+    # an offset on from the start that lasts is model mismatch, not a fault event
+    res, u, t_ns = make(np.full((1000, 1), 0.1), u, noise=0.0)
+    offset = detect(res, u, t_ns, FIXED.with_changes(blank_s=0.0))
+    assert offset.events == []
+    assert [m.joint for m in offset.mismatch] == ["joint1"]
+    assert offset.mismatch[0].size == pytest.approx(0.1, rel=0.01)
     # the same excursion after the start-up (r settles within 3/K) is an event
     late = np.where((t >= 0.3) & (t < 0.35), 0.1, 0.0)[:, None]
     res, u, t_ns = make(late, u, noise=0.0)

@@ -63,7 +63,15 @@ from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.planar2r import PlanarTwoR
 from fdi_replay.robots.profile import ActuatorModel, RobotProfile, delayed, lagged
 
-__all__ = ["LogData", "Profile", "ProfileSettings", "identify_profile", "profile_toml"]
+__all__ = [
+    "LogData",
+    "Profile",
+    "ProfileSettings",
+    "healthy_residuals",
+    "identify_profile",
+    "lag_K",
+    "profile_toml",
+]
 
 #: observer gains [1/s] tried when none is given (time constants 0.2 s to 20 ms)
 K_GRID = (5.0, 10.0, 20.0, 50.0)
@@ -141,7 +149,7 @@ class Profile:
         return NAMES
 
 
-def _lag_K(t: FloatArray, x: FloatArray, K: float, hold: str = "zoh") -> FloatArray:
+def lag_K(t: FloatArray, x: FloatArray, K: float, hold: str = "zoh") -> FloatArray:
     """L_K[x] from rest, ẏ = K(x − y), y(0) = 0 (the residual's own lag, (5)), exact
     over each sample interval for the value held there, as the observers hold it:
     ``"zoh"`` x_{k−1} (the command), ``"trapezoid"`` (x_{k−1} + x_k)/2 (α̂), or
@@ -184,7 +192,7 @@ def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]
                 # with u held, α̂ by the trapezoid and dp̂/dt = Δp̂/h over the interval
                 dp = np.zeros(b - a)
                 dp[1:] = np.diff(colp[:, j]) / np.where(h > 0, h, np.inf)
-                A[a:b, i, j] = _lag_K(t, cola[:, j], K, "trapezoid") + _lag_K(t, dp, K, "given")
+                A[a:b, i, j] = lag_K(t, cola[:, j], K, "trapezoid") + lag_K(t, dp, K, "given")
     return A, []
 
 
@@ -208,7 +216,7 @@ def _target(log: LogData, i: int, d: float, tau: float, K: float) -> FloatArray:
     x = _applied(log, i, d, tau)
     out = np.zeros_like(x)
     for a, b in log.segments:
-        out[a:b] = _lag_K(log.t_s[a:b], x[a:b], K)
+        out[a:b] = lag_K(log.t_s[a:b], x[a:b], K)
     return out
 
 
