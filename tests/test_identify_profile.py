@@ -149,8 +149,8 @@ def test_profile_file_loads_and_carries_actuator_and_thresholds() -> None:
 
 
 def test_threshold_model_clears_the_healthy_residual_with_its_margin() -> None:
-    """The documented target: the healthy residual's 99.9th percentile sits at 1/margin
-    of the fault threshold, so the healthy logs raise no fault-level alarm."""
+    """The documented target: the healthy residual's 99.9th percentile sits at most at
+    1/margin of the fault threshold, and no healthy sample above it."""
     from fdi_replay.detect.core import threshold_features
     from fdi_replay.detect.thresholds import profile_threshold
     from fdi_replay.identify.profile import healthy_residuals
@@ -162,7 +162,8 @@ def test_threshold_model_clears_the_healthy_residual_with_its_margin() -> None:
     for i, joint in enumerate(p.model.joint_names):
         h = profile_threshold(p.threshold_model[joint], feats[i])
         ratio = np.abs(rf[~blanked, i]) / h[~blanked]
-        assert np.quantile(ratio, 0.999) == pytest.approx(1 / p.settings.margin, rel=0.02)
+        assert np.quantile(ratio, 0.999) <= 1 / p.settings.margin * 1.02
+        assert ratio.max() <= 1.0 + 1e-9  # no healthy sample above the fault threshold
 
 
 def test_identify_cli_writes_a_profile_that_the_analysis_uses(tmp_path: Path) -> None:

@@ -195,18 +195,30 @@ def threshold_features(
     """Per joint the signals a threshold model scales with, smoothed like r̄:
     ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
     command's mean absolute deviation from its moving average: chatter, which an
-    actuator lag turns into torque error)."""
+    actuator lag turns into torque error) and ``qdd_h`` (|q̈|·h, h the sample period:
+    a velocity differenced over h is off by about q̈·h/2, which p̂ = M q̇ carries into r
+    — what a slow log adds)."""
     qdf = filter_signal(t_s, qd, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
     uf = filter_signal(t_s, u, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
     duf = filter_signal(
         t_s, np.abs(u - uf), window_s=window_s, lowpass_tau_s=0.0, segments=segments
     )
     qdd = np.zeros_like(qdf)
+    h = np.zeros(t_s.shape[0])
     for a, b in segments:
         if b - a > 2:
             qdd[a:b] = np.gradient(qdf[a:b], t_s[a:b], axis=0)
+            h[a + 1 : b] = np.diff(t_s[a:b])
+            h[a] = h[a + 1]
+    h = filter_signal(t_s, h, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
     return [
-        {"qd": qdf[:, i], "qdd": qdd[:, i], "u": uf[:, i], "du": duf[:, i]}
+        {
+            "qd": qdf[:, i],
+            "qdd": qdd[:, i],
+            "u": uf[:, i],
+            "du": duf[:, i],
+            "qdd_h": np.abs(qdd[:, i]) * h,
+        }
         for i in range(qd.shape[1])
     ]
 

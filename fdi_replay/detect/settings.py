@@ -38,7 +38,7 @@ class DetectSettings:
     * ``threshold = None`` (default) — thresholds that fit the robot and the log, in
       this order of precedence: a calibration source (below); a threshold model from
       identification (``profile``, per joint ``h = c0 + c_qd·|q̇| + c_qdd·|q̈| +
-      c_u·|u| + c_du·|Δu|``, fitted on healthy logs to a false-alarm target by
+      c_u·|u| + c_du·|Δu| + c_qddh·|q̈|·h``, fitted on healthy logs to a false-alarm target by
       ``fdi-replay identify``); otherwise the log's own residual:
       ``h_∞ = max(floor, noise_k·σ̂_fast, slow_k·σ̂)`` with robust scales (1.4826 ·
       MAD) of the filtered residual r̄ over the unblanked samples — σ̂_fast of its
@@ -296,7 +296,7 @@ NOMINAL_DEFAULTS = DetectSettings(window_s=NOMINAL_WINDOW_S, baseline_tau_s=0.0)
 
 #: the terms of a threshold model (``profile``): a constant and what makes the model
 #: error grow — speed, acceleration, commanded torque and its change over the filter
-PROFILE_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du")
+PROFILE_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du", "c_qddh")
 
 
 def defaults_for(scheme: str) -> DetectSettings:

@@ -167,14 +167,17 @@ def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, f
 
 
 def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray]) -> FloatArray:
-    """A threshold model's h(t) = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu| [N·m].
+    """A threshold model's h(t) = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu|
+    + c_qddh|q̈|h [N·m].
 
-    ``features`` holds the joint's ``qd``, ``qdd``, ``u`` and ``du`` (already smoothed
+    ``features`` holds the joint's ``qd``, ``qdd``, ``u``, ``du`` and ``qdd_h`` (already smoothed
     over the detection filter); missing ones count as 0.
     """
     n = next(iter(features.values())).shape[0]
     h = np.full(n, float(coeffs.get("c0", 0.0)))
-    for key, name in (("c_qd", "qd"), ("c_qdd", "qdd"), ("c_u", "u"), ("c_du", "du")):
+    for key, name in (
+        ("c_qd", "qd"), ("c_qdd", "qdd"), ("c_u", "u"), ("c_du", "du"), ("c_qddh", "qdd_h")
+    ):  # fmt: skip
         c = float(coeffs.get(key, 0.0))
         if c and name in features:
             h += c * np.abs(features[name])

@@ -308,6 +308,10 @@ def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
                  f" 0.15 s: {sens}")  # fmt: skip
     lines.append(f"wrote {out}")
     print("\n".join(lines))
+    if args.report:
+        from fdi_replay.identify.profile_report import write_profile_report
+
+        print(f"report: {write_profile_report(p, logs, args.report)}")
     for w in p.warnings:
         print(f"fdi-replay: warning: identify: {w}", file=sys.stderr)
     return 0

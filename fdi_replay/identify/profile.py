@@ -18,8 +18,9 @@ F_c tanh(q̇/v_s). Each joint has a static torque offset o_i (a column of ones).
 
 *Actuator.* u_a = k·L_τ[u](t − d) − o: a dead time d and a first-order lag τ between
 the logged command and the joint's torque, per joint, chosen on a grid by the
-residual they leave (the columns do not depend on them, so each candidate is one
-more least-squares solve); the simplest candidate whose residual is within
+residual they leave at K ≥ 50 s⁻¹ (a 0.2 s lag would not resolve milliseconds; the
+columns do not depend on them, so each candidate is one more least-squares solve);
+the simplest candidate whose residual is within
 :data:`SIGNIFICANT` noise variances of one effective sample of the best is kept,
 so a delay the logs cannot resolve stays 0. Joint 2's gain k₂ relative to joint 1's
 is one more column (its own filtered torque), since one shared θ fixes the scale
@@ -40,12 +41,12 @@ filtered torque the model explains. Below 0.5 the profile is written with a warn
 *Threshold model.* With the identified model, the analysis's own residual (nominal
 scheme, the same K, velocity method and detection filter) is computed on every
 healthy log; per joint, non-negative least squares fits |r̄| with
-c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu| (the smoothed signals of
+c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu| + c_qddh|q̈|h (the smoothed signals of
 :func:`fdi_replay.detect.core.threshold_features`), and the coefficients are scaled so
 that the fault threshold clears the healthy residual with a margin: ``margin`` ×
-the 99.9th percentile of |r̄|/h over all healthy samples (the documented
-false-alarm target: no healthy sample above the fault threshold once the margin
-is taken, one in a thousand within it).
+the 99.9th percentile of |r̄|/h over all healthy samples, and at least the largest
+|r̄|/h of any one log (the documented false-alarm target: no healthy sample of any
+log above the fault threshold; one in a thousand within the margin).
 """
 
 from __future__ import annotations
@@ -78,13 +79,17 @@ K_GRID = (5.0, 10.0, 20.0, 50.0)
 #: the detection delay the choice of K optimises the smallest detectable fault for [s]
 DETECT_WITHIN_S = 0.15
 
+#: the observer gain the actuator's delay and lag are chosen at (or the profile's, if
+#: higher) [1/s]: the paper's K, a 20 ms time constant
+ACTUATOR_K = 50.0
+
 #: an actuator candidate must beat the simpler one by this many noise variances of one
 #: effective (independent) sample of the filtered residual (one per 2/K s) to be chosen
 SIGNIFICANT = 10.0
 
 #: coefficient order of θ (offsets o1, o2 last)
 NAMES = ("a1", "a2", "a3", "a4", "a5", "a6", "Fv1", "Fc1", "Fv2", "Fc2", "o1", "o2", "beta2")
-_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du")
+_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du", "c_qddh")
 
 
 @dataclass(frozen=True)
@@ -293,7 +298,7 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
         )
 
     def stack(
-        ys: list[FloatArray], joints: Sequence[int] = (0, 1)
+        ys: list[FloatArray], joints: Sequence[int] = (0, 1), cols: list[FloatArray] = cols
     ) -> tuple[FloatArray, FloatArray]:
         # the last column is joint 2's actuator gain relative to joint 1's (its own
         # filtered torque on its rows: L[k u] = Aθ ⇔ L[u] = Aθ + (1 − k) L[u])
@@ -309,10 +314,16 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
     # independent samples of the filtered residual: it is a first-order lag of
     # bandwidth K, so about one per 2/K seconds of log
     used_s = sum(float(np.sum(np.diff(log.t_s)[m[1:]])) for log, m in zip(logs, used, strict=True))
-    n_eff = max(used_s * float(s.K) / 2.0, 2.0)
-    # actuator per joint on the grid; θ refitted for every candidate of one joint
+    # actuator per joint on the grid, θ refitted for every candidate of one joint; at
+    # ACTUATOR_K at least, where the residual resolves a few milliseconds (a heavily
+    # filtered residual barely tells a 10 ms delay from none)
+    k_act = max(float(s.K), ACTUATOR_K)
+    cols_act = (
+        cols if k_act == s.K else [_columns(log, k_act, s.coulomb_velocity)[0] for log in logs]
+    )
+    n_eff = max(used_s * k_act / 2.0, 2.0)
     grid = [(float(d), float(tau)) for d in s.delays_s for tau in s.lags_s]
-    targets = {(i, k): [_target(log, i, *k, s.K) for log in logs] for i in range(2) for k in grid}
+    targets = {(i, k): [_target(log, i, *k, k_act) for log in logs] for i in range(2) for k in grid}
     best = [(0.0, 0.0), (0.0, 0.0)]
     for _sweep in range(1):
         for i in range(2):
@@ -324,9 +335,9 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
                     np.column_stack([targets[(j, trial[j])][n] for j in range(2)])
                     for n in range(len(logs))
                 ]
-                A, y = stack(ys)
+                A, y = stack(ys, cols=cols_act)
                 theta, _, _ = _solve(A, y, prior_theta, s.prior_weight)
-                Ai, yi = stack(ys, (i,))
+                Ai, yi = stack(ys, (i,), cols=cols_act)
                 e = yi - Ai @ theta
                 scores[k] = float(e @ e)
             # the simplest actuator whose residual is not significantly worse than the
@@ -492,7 +503,7 @@ def _threshold_model(
         for i in range(2):
             X = np.column_stack(
                 [np.ones(int(live.sum()))]
-                + [np.abs(fx[i][k][live]) for k in ("qd", "qdd", "u", "du")]
+                + [np.abs(fx[i][k][live]) for k in ("qd", "qdd", "u", "du", "qdd_h")]
             )
             feats[i].append(X)
             target[i].append(np.abs(rf[live, i]))
@@ -505,8 +516,15 @@ def _threshold_model(
         if c[0] <= 0:
             c[0] = max(float(np.median(y)), 1e-6)
         h = X @ c
-        ratio = np.quantile(y / np.maximum(h, 1e-12), 0.999)
-        c *= s.margin * max(float(ratio), 1e-6)
+        ratio = float(np.quantile(y / np.maximum(h, 1e-12), 0.999))
+        # and no healthy log above the fault threshold, however short (a short or slow
+        # log holds few of the pooled samples)
+        worst = max(
+            float(np.max(yy / np.maximum(XX @ c, 1e-12)))
+            for XX, yy in zip(feats[i], target[i], strict=True)
+            if yy.size
+        )
+        c *= max(s.margin * ratio, worst, 1e-6)
         out[joint] = {k: float(v) for k, v in zip(_TERMS, c, strict=True) if v > 0 or k == "c0"}
         median[joint] = float(np.median(X @ c))
     return out, median
