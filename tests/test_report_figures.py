@@ -75,7 +75,7 @@ def test_residual_figure_has_one_axes_per_joint_and_thresholds() -> None:
     assert {"r1", "fault threshold", "warning threshold"} <= labels
     # the shaded true-fault interval of joint1 is [3, 4] s
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert "true fault" in legend and "detected (fault)" in legend
+    assert "true fault" in legend and "detected: fault" in legend
 
 
 def test_mathtext_and_control_characters_in_names_do_not_break_rendering() -> None:
@@ -103,3 +103,105 @@ def test_gaps_between_segments_are_not_bridged() -> None:
     gap = np.flatnonzero(np.isnan(yy))
     assert gap.size == 1 and np.isnan(tt[gap[0]])
     assert tt[gap[0] - 1] == 39 and tt[gap[0] + 1] == 60
+
+
+def test_every_time_figure_has_the_logs_range_and_the_same_plot_area() -> None:
+    from fdi_replay.report.figures import (
+        fig_timeline,
+        fig_torques,
+        fig_velocities,
+    )
+
+    data = synthetic_input()
+    o = data.outcomes[0]
+    figs = [
+        fig_timeline(data),
+        fig_residuals(data, o),
+        fig_positions(data),
+        fig_torques(data),
+        fig_velocities(data),
+        fig_parameters(data, o),
+    ]
+    lefts, rights = set(), set()
+    for fig in figs:
+        assert fig is not None
+        fig.canvas.draw()
+        for ax in fig.axes:
+            assert ax.get_xlim() == pytest.approx((0.0, 6.0))
+            box = ax.get_window_extent()
+            lefts.add(round(box.x0))
+            rights.add(round(box.x1))
+    # the time axes line up down the page: the same pixels on every figure
+    assert len(lefts) == 1 and len(rights) == 1
+
+
+def test_many_joints_get_small_multiples_untruncated_legends_and_no_layout_warning() -> None:
+    import warnings
+
+    from fdi_replay.report.synthetic import many_joint_input
+
+    data = many_joint_input(7, name="panda_joint_with_a_long_name_", n_params=12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # e.g. "constrained_layout not applied"
+        figs = render_figures(data)
+        fig = fig_positions(data)
+        res = fig_residuals(data, data.outcomes[0])
+        par = fig_parameters(data, data.outcomes[0])
+    assert len(figs) >= 7
+    assert len(fig.axes) == 7 and len(res.axes) == 7
+    assert par is not None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    for f in (fig, res, par):
+        canvas = FigureCanvasAgg(f)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        width = f.get_figwidth() * f.dpi
+        for ax in f.axes:
+            legend = ax.get_legend()
+            if legend is not None:
+                assert legend.get_window_extent(renderer).x1 <= width + 1
+                for text in legend.get_texts():
+                    assert "…" not in text.get_text() and "..." not in text.get_text()
+        titles = [ax.get_title(loc="left") for ax in f.axes]
+        assert any("panda_joint_with_a_long_name_7" in t for t in titles) or f is par
+    # each panel's title sits below the panel above it (no overlap with its axes)
+    renderer = FigureCanvasAgg(res).get_renderer()
+    for upper, lower in zip(res.axes[:-1], res.axes[1:], strict=True):
+        title = lower._left_title
+        assert title.get_window_extent(renderer).y1 < upper.get_window_extent(renderer).y0
+
+
+def test_colours_are_distinct_where_they_must_not_be_confused() -> None:
+    from fdi_replay.report.figures import (
+        COLORS,
+        FAULT_COLOR,
+        STYLES,
+        TRUE_COLOR,
+        WARN_COLOR,
+        series_style,
+    )
+
+    assert len({FAULT_COLOR, WARN_COLOR, TRUE_COLOR}) == 3
+
+    # warning (orange) and true fault (grey): different hue families entirely
+    def rgb(c: str) -> tuple[int, int, int]:
+        return int(c[1:3], 16), int(c[3:5], 16), int(c[5:7], 16)
+
+    r, g, b = rgb(TRUE_COLOR)
+    assert max(r, g, b) - min(r, g, b) < 10  # grey
+    styles = [series_style(k) for k in range(len(COLORS) * len(STYLES))]
+    assert len(set(styles)) == len(styles)  # no two parameter series alike
+
+
+def test_raw_band_is_faint_and_the_filtered_residual_prominent() -> None:
+    data = synthetic_input()
+    det = data.outcomes[0].detection
+    det.r_filtered = data.outcomes[0].result.r * 0.9
+    fig = fig_residuals(data, data.outcomes[0])
+    ax = fig.axes[0]
+    band = [c for c in ax.collections if c.get_label() == "raw r (min/max)"]
+    line = [ln for ln in ax.get_lines() if ln.get_label() == "filtered r (thresholded)"]
+    assert band and line
+    assert band[0].get_alpha() is not None and band[0].get_alpha() <= 0.15
+    assert line[0].get_linewidth() >= 1.3

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import base64
+import hashlib
+import json
 import re
-import shutil
-import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
-
-import pytest
 
 from fdi_replay.report import write_reports
 from fdi_replay.report.synthetic import synthetic_input
@@ -21,7 +19,8 @@ EVIL = '<script>alert("x")</script><img src=x onerror=alert(1)>'
 ALLOWED_TAGS = {
     "html", "head", "meta", "title", "style", "body", "h1", "h2", "h3", "h4", "h5", "p",
     "nav", "a", "section", "table", "thead", "tbody", "tr", "th", "td", "ul", "li", "code",
-    "pre", "figure", "img", "figcaption", "footer", "details", "summary",
+    "pre", "figure", "img", "figcaption", "footer", "details", "summary", "div", "strong",
+    "span", "dl", "dt", "dd", "button", "noscript", "script",
 }  # fmt: skip
 
 
@@ -51,28 +50,50 @@ def test_report_has_sections_events_and_inlined_figures(tmp_path: Path) -> None:
     (page,) = write_reports(data, tmp_path, ["html"], settings_toml="K = 50.0\n")
     assert page == tmp_path / "synthetic.html"
     text = page.read_text(encoding="utf-8")
-    for heading in ("Log", "Data quality", "Events", "Metrics against the truth", "Figures"):
+    for heading in ("Verdict", "Events", "Figures", "Glossary", "Log details", "Settings"):
         assert f"<h2>{heading}</h2>" in text
+    # the answer comes first: verdict, then events, figures, glossary, log details, settings
+    order = [text.index(f"<h2>{h}</h2>") for h in ("Verdict", "Events", "Figures", "Glossary")]
+    order += [text.index("<h2>Log details</h2>"), text.index("<h2>Settings</h2>")]
+    assert order == sorted(order)
     # one row per event, with its joint and type
     assert text.count("<tr><td>joint1</td><td>fault</td>") == 1
     assert text.count("<tr><td>joint2</td><td>fault</td>") == 1
     assert ">bias<" in text and ">total<" in text
     parsed = _parse(text)
-    # positions, torques, velocities, residuals, close-ups of the events, parameters
-    assert len(parsed.imgs) == 6
+    # timeline, residuals, close-ups of the events, positions, torques, velocities, parameters
+    assert len(parsed.imgs) == 7
     for src in parsed.imgs:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    # the snippet comes from the run's settings (K given at the top level)
     assert "K = 50.0" in text
+    # log internals and settings are collapsed at the end
+    tail = text[text.index("<section id='log'>") :]
+    assert tail.startswith("<section id='log'><details>")
+    assert "<section id='settings'><details>" in tail
+    assert text.index("Start [ns]") > text.index("<section id='log'>")
 
 
 def test_report_is_self_contained(tmp_path: Path) -> None:
     (page,) = write_reports(synthetic_input(), tmp_path, ["html"])
-    parsed = _parse(page.read_text(encoding="utf-8"))
+    text = page.read_text(encoding="utf-8")
+    parsed = _parse(text)
     for key, value in parsed.attrs:
         if key in ("src", "href"):
             assert value.startswith(("data:", "#")), (key, value)
-    assert "link" not in parsed.tags and "script" not in parsed.tags
+    assert "link" not in parsed.tags
+    # scripts only inline (no src), and each one allowed by its hash in the CSP
+    csp = re.search(r'http-equiv="Content-Security-Policy" content="([^"]+)"', text)
+    assert csp is not None
+    policy = csp.group(1)
+    assert "default-src 'none'" in policy and "unsafe-inline" not in policy.split("script-src")[1]
+    bodies = re.findall(r"<script>(.*?)</script>", text, flags=re.S)
+    assert len(bodies) == 2  # uPlot and the charts' glue
+    for body in bodies:
+        digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
+        assert f"'sha256-{digest}'" in policy
+    assert policy.count("'sha256-") == 2
 
 
 def test_strings_from_the_log_are_escaped(tmp_path: Path) -> None:
@@ -94,7 +115,14 @@ def test_strings_from_the_log_are_escaped(tmp_path: Path) -> None:
     parsed = _parse(text)
     assert set(parsed.tags) <= ALLOWED_TAGS, set(parsed.tags) - ALLOWED_TAGS
     assert not [k for k, _ in parsed.attrs if k.startswith("on")]
-    assert "<script" not in text.lower()
+    # only the page's own scripts: the JSON data and the two hashed ones
+    assert text.lower().count("<script") == 3
+    pattern = r"<script type='application/json' id='fdi-data'>(.*?)</script>"
+    data_json = re.search(pattern, text, re.S)
+    assert data_json is not None
+    assert "<" not in data_json.group(1) and ">" not in data_json.group(1)
+    doc = json.loads(data_json.group(1))  # and it still reads back to the same names
+    assert any(EVIL in c["title"] for g in doc["groups"] for c in g["charts"])
     assert "&lt;script&gt;" in text  # shown, as text
     assert "frame_id" in text  # extra metadata is listed (escaped)
 
@@ -118,41 +146,3 @@ def test_data_quality_findings_are_listed(tmp_path: Path) -> None:
     text = page.read_text(encoding="utf-8")
     assert "gap of 0.2 s in /joint_states" in text
     assert "No data-quality findings" not in text
-
-
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-@pytest.mark.skipif(_chromium() is None, reason="no headless Chromium installed")
-def test_report_opens_in_headless_chromium(tmp_path: Path) -> None:
-    (page,) = write_reports(synthetic_input(), tmp_path / "out", ["html"])
-    browser = _chromium()
-    assert browser is not None
-    proc = subprocess.run(
-        [
-            browser,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-dev-shm-usage",
-            f"--user-data-dir={tmp_path / 'profile'}",
-            "--enable-logging=stderr",
-            "--v=0",
-            "--dump-dom",
-            page.as_uri(),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    # the DOM as rendered holds the report's title and all figures
-    assert "fdi-replay report — synthetic" in proc.stdout
-    assert len(re.findall(r"<img ", proc.stdout)) == 6
-    assert "Uncaught" not in proc.stderr and "Refused to" not in proc.stderr

@@ -26,7 +26,8 @@ def test_formats_combine_and_names_follow_the_log_stem(tmp_path: Path) -> None:
     names = sorted(p.name for p in written)
     assert "synthetic.html" in names and "synthetic.events.json" in names
     pngs = [n for n in names if n.endswith(".png")]
-    assert "synthetic.residuals-adapt-detect.png" in pngs and len(pngs) == 6
+    assert "synthetic.residuals-adapt-detect.png" in pngs and len(pngs) == 7
+    assert "synthetic.timeline.png" in pngs
     assert "synthetic.closeups-adapt-detect.png" in pngs
     assert all(p.parent == tmp_path for p in written)
 

@@ -1,8 +1,14 @@
-"""The self-contained HTML report: one file, figures inlined, no network.
+"""The self-contained HTML report: one file, figures and scripts inlined, no network.
+
+Order: the answer first (report-wide warnings, one verdict per joint, the
+timeline), then the events, the figures (interactive, then PNG), the glossary, and
+collapsed at the end the log's details and the settings snippet.
 
 Every string that can come from a log (file name, topics, joint names,
-metadata, messages) goes through :func:`esc`. A Content-Security-Policy that
-forbids scripts and remote resources is a second line of defence.
+metadata, messages) goes through :func:`esc`, and the charts' data through
+:func:`fdi_replay.report.interactive.json_for_html`. The Content-Security-Policy
+allows no remote resource and exactly the page's own two scripts (uPlot and the
+charts' glue) by their SHA-256, so an injected ``<script>`` would not run.
 """
 
 from __future__ import annotations
@@ -19,10 +25,18 @@ from fdi_replay.report.model import ReportInput, SchemeOutcome
 
 __all__ = ["esc", "render_html"]
 
+#: the policy without scripts; :func:`csp` adds the scripts' hashes
 CSP = (
     "default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
     "base-uri 'none'; form-action 'none'"
 )
+
+
+def csp(script_hashes: Sequence[str]) -> str:
+    """The page's Content-Security-Policy: :data:`CSP` plus exactly these scripts."""
+    if not script_hashes:
+        return CSP + "; script-src 'none'"
+    return CSP + "; script-src " + " ".join(script_hashes)
 
 
 def esc(value: object) -> str:
@@ -181,7 +195,7 @@ def _summary(data: ReportInput) -> str:
                     x.get("msgtype", x.get("type", "")),
                     x.get("count", ""),
                     x.get("rate_hz"),
-                    "yes" if _is_used(str(x.get("name", "")), used) else "",
+                    _used_as(str(x.get("name", "")), used),
                 ]
                 for x in topics
             ]
@@ -198,7 +212,20 @@ INFO_KINDS = frozenset({"rate", "topic_choice", "info"})
 
 
 def _is_used(topic: str, used: Sequence[str]) -> bool:
-    return any(u == topic or u.startswith(topic + ".") for u in used if u)
+    return bool(_used_as(topic, used))
+
+
+def _used_as(topic: str, used: Sequence[str]) -> str:
+    """What ``topic`` (or a table's column) was used for: ``positions``, ``commands`` or ""
+    (``used`` = the position and command topics; a table's are comma-separated columns)."""
+    roles = []
+    for role, spec in zip(("positions", "commands"), used, strict=False):
+        for raw in spec.split(",") if spec else []:
+            u = raw.strip()
+            if u and (u == topic or u.startswith(topic + ".")):
+                roles.append(role)
+                break
+    return ", ".join(roles)
 
 
 def _quality(data: ReportInput) -> str:
@@ -304,44 +331,164 @@ def _truth(data: ReportInput) -> str:
     )
 
 
-def render_html(
-    data: ReportInput,
-    figures: Mapping[str, tuple[str, bytes]],
-    *,
-    settings_toml: str = "",
-    command: str = "",
-) -> str:
-    """The full report page for ``data`` with PNG ``figures`` inlined."""
-    title = f"fdi-replay report — {data.stem}"
-    parts: list[str] = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>{esc(title)}</title>",
-        f"<style>{_css()}</style>",
-        "</head><body>",
-        f"<h1>{esc(title)}</h1>",
-    ]
-    total = sum(len(o.fault_events) for o in data.outcomes)
-    per = ", ".join(f"{o.scheme}: {len(o.fault_events)}" for o in data.outcomes)
-    verdict = (
-        f"<p class='verdict bad'>Fault detected — fault events per scheme: {esc(per)}.</p>"
-        if total
-        else f"<p class='verdict ok'>No fault detected ({esc(per)}).</p>"
+def _warnings(data: ReportInput) -> str:
+    """Report-wide warnings and data-quality problems, at the top."""
+    items = [esc(w) for w in data.warnings]
+    problems = [f for f in data.signals.quality if f.kind not in INFO_KINDS]
+    if problems:
+        kinds = sorted({f.kind for f in problems})
+        items.append(
+            f"{len(problems)} data-quality finding(s) ({esc(', '.join(kinds))}): this log is "
+            "not clean; read the results with them in mind (<a href='#quality'>details</a>)."
+        )
+    if not items:
+        return ""
+    body = "".join(f"<li>{i}</li>" for i in items)
+    return f"<div class='warnbox' role='alert'><strong>Warnings</strong><ul>{body}</ul></div>"
+
+
+_BADGE = {
+    "fault": "bad",
+    "model mismatch": "mismatch",
+    "not analysed": "na",
+    "healthy": "ok",
+}
+
+
+def _verdict_rows(data: ReportInput) -> tuple[list[str], str]:
+    from fdi_replay.report.verdict import evidence, joint_verdicts
+
+    verdicts = joint_verdicts(data)
+    rows = []
+    quiet: list[str] = []  # healthy everywhere, no warnings: one row for all of them
+    for v in verdicts:
+        if v.verdict == "healthy" and not v.n_warnings and not any(v.others.values()):
+            quiet.append(v.joint)
+            continue
+        badge = f"<span class='badge {_BADGE[v.verdict]}'>{esc(v.verdict)}</span>"
+        when = size = kind = ev = "—"
+        if v.mismatch is not None:
+            m = v.mismatch
+            size = f"typical |r| {esc(abs(m.size))} N·m, beyond the warning level {m.fraction:.0%}"
+            kind = "model mismatch"
+            ev = esc(m.advice)
+        elif v.first is not None:
+            e = v.first
+            when = f"{e.start_s:.3f} s"
+            size = f"peak {e.peak:+.4g} N·m, mean {e.mean:+.4g} N·m"
+            kind = esc(e.kind)
+            ev = esc(evidence(e))
+        notes = []
+        if v.n_faults > 1:
+            notes.append(f"{v.n_faults} fault events")
+        if v.n_warnings:
+            notes.append(f"{v.n_warnings} warning(s)")
+        for scheme, other in v.others.items():
+            notes.append(f"{esc(scheme)}: " + (f"{other.start_s:.3f} s" if other else "no fault"))
+        rows.append(
+            f"<tr><th class='joint'>{esc(v.joint)}</th><td>{badge}</td><td class='num'>{when}</td>"
+            f"<td>{size}</td><td>{kind}</td><td>{ev}</td><td>{'; '.join(notes) or '—'}</td></tr>"
+        )
+    if quiet:
+        rows.append(
+            f"<tr><th>{esc(', '.join(quiet))}</th><td><span class='badge ok'>healthy</span></td>"
+            "<td colspan='5'>no event in any scheme</td></tr>"
+        )
+    by: dict[str, list[str]] = {}
+    for v in verdicts:
+        by.setdefault(v.verdict, []).append(v.joint)
+    return rows, "; ".join(f"{k}: {', '.join(js)}" for k, js in by.items())
+
+
+def _answer(data: ReportInput, figures: Mapping[str, tuple[str, bytes]]) -> str:
+    rows, brief = _verdict_rows(data)
+    scheme = data.primary.scheme if data.outcomes else "—"
+    head = (
+        "<tr><th>joint</th><th>verdict</th><th>first fault [s]</th><th>size</th>"
+        "<th>type</th><th>evidence for the type</th><th>other schemes, warnings</th></tr>"
     )
-    parts.append(verdict)
-    parts.append("<nav><a href='#summary'>Log</a> · <a href='#quality'>Data quality</a> · ")
-    parts.append("<a href='#events'>Events</a> · <a href='#metrics'>Metrics</a> · ")
-    parts.append("<a href='#figures'>Figures</a> · <a href='#settings'>Settings</a></nav>")
-    parts.append(f"<section id='summary'><h2>Log</h2>{_summary(data)}</section>")
-    parts.append(f"<section id='quality'><h2>Data quality</h2>{_quality(data)}</section>")
-    parts.append("<section id='events'><h2>Events</h2>")
+    parts = [
+        "<section id='verdict'><h2>Verdict</h2>",
+        f"<p class='lead'>{esc(brief)} <span class='muted'>(per joint, from the "
+        f"{esc(scheme)} scheme; words explained in the <a href='#glossary'>glossary</a>)"
+        "</span></p>",
+        f"<table class='verdicts'><thead>{head}</thead><tbody>{''.join(rows)}</tbody></table>",
+    ]
+    if "timeline" in figures:
+        caption, png = figures["timeline"]
+        b64 = base64.b64encode(png).decode("ascii")
+        parts.append(
+            f"<figure id='fig-timeline' class='timeline'><img alt='{esc(caption)}' "
+            f"src='data:image/png;base64,{b64}'></figure>"
+        )
+    parts.append("</section>")
+    return "".join(parts)
+
+
+def _glossary() -> str:
+    from fdi_replay.report.glossary import GLOSSARY
+
+    items = "".join(f"<dt>{esc(term)}</dt><dd>{esc(text)}</dd>" for term, text in GLOSSARY)
+    return f"<section id='glossary'><h2>Glossary</h2><dl>{items}</dl></section>"
+
+
+def _png(name: str, caption: str, png: bytes) -> str:
+    b64 = base64.b64encode(png).decode("ascii")
+    return (
+        f"<figure id='fig-{esc(name)}'><img alt='{esc(caption)}' "
+        f"src='data:image/png;base64,{b64}'><figcaption>{esc(caption)}</figcaption></figure>"
+    )
+
+
+def _figures(figures: Mapping[str, tuple[str, bytes]], interactive: bool) -> str:
+    parts = ["<section id='figures'><h2>Figures</h2>"]
+    if interactive:
+        parts.append(
+            "<p class='help'>All charts share one time axis. Zoom: drag across a chart, or "
+            "the mouse wheel; pan: shift + wheel or shift + drag; reset: double-click. "
+            "Hover for values. Visible: <span id='fdi-range'>—</span> "
+            "<button id='fdi-reset' type='button' hidden>Reset zoom</button></p>"
+            "<noscript><p class='warn'>Scripts are off: the PNG figures below show the "
+            "same data.</p></noscript>"
+            "<div id='fdi-charts'></div>"
+        )
+    closeups = [(n, c, p) for n, (c, p) in figures.items() if n.startswith("closeups-")]
+    static = [
+        (n, c, p)
+        for n, (c, p) in figures.items()
+        if n != "timeline" and not n.startswith("closeups-")
+    ]
+    if closeups:
+        parts.append("<h3>Close-ups of the events</h3>")
+        parts.extend(_png(n, c, p) for n, c, p in closeups)
+    if static:
+        if interactive:
+            parts.append(
+                "<details id='png-figures'><summary>The same figures as PNG (for e-mail, "
+                "print and CI; also written by <code>--format png</code>)</summary>"
+            )
+        parts.extend(_png(n, c, p) for n, c, p in static)
+        if interactive:
+            parts.append("</details>")
+    parts.append("</section>")
+    return "".join(parts)
+
+
+def _events_section(data: ReportInput) -> str:
+    parts = ["<section id='events'><h2>Events</h2>"]
     for o in data.outcomes:
         parts.append(f"<h3>{esc(o.scheme)}</h3>{_events(o)}")
+        if o.detection.mismatch:
+            rows = [
+                [m.joint, abs(m.size), f"{m.fraction:.0%}", m.advice] for m in o.detection.mismatch
+            ]
+            parts.append(
+                "<p class='warn'>Model mismatch: these joints' residuals are off from the "
+                "start, so their events are not fault evidence.</p>"
+                + _table(["joint", "typical |r| [N·m]", "time beyond warning", "advice"], rows)
+            )
     parts.append(_truth(data))
-    parts.append("</section>")
-    parts.append("<section id='metrics'><h2>Metrics against the truth</h2>")
+    parts.append("<h3 id='metrics'>Metrics against the truth</h3>")
     if data.truth is None:
         parts.append("<p>No truth file: metrics need <code>&lt;log stem&gt;.truth.json</code> ")
         parts.append("beside the log or <code>--truth FILE</code>.</p>")
@@ -353,21 +500,76 @@ def render_html(
                 f"{_value(o.metrics or {})}</details>"
             )
     parts.append("</section>")
-    parts.append("<section id='figures'><h2>Figures</h2>")
-    for name, (caption, png) in figures.items():
-        b64 = base64.b64encode(png).decode("ascii")
+    return "".join(parts)
+
+
+def _settings_section(data: ReportInput, settings_toml: str, command: str) -> str:
+    from fdi_replay.report.snippet import settings_snippet
+
+    snippet = settings_snippet(data.settings, data.log_path.name) if data.settings else ""
+    snippet = snippet or settings_toml
+    return (
+        "<section id='settings'><details><summary><h2>Settings</h2> "
+        "(a snippet to reuse on any log)</summary>"
+        "<p>Effective settings of this run, reusable from any folder and on any log: save "
+        "them as <code>SETTINGS.toml</code> and run</p>"
+        + (f"<pre class='cmd'>{esc(command)}</pre>" if command else "")
+        + f"<pre class='toml'>{esc(snippet)}</pre></details></section>"
+    )
+
+
+def render_html(
+    data: ReportInput,
+    figures: Mapping[str, tuple[str, bytes]],
+    *,
+    settings_toml: str = "",
+    command: str = "",
+    interactive: bool = True,
+) -> str:
+    """The full report page for ``data`` with PNG ``figures`` and, when
+    ``interactive``, the zoomable charts inlined."""
+    from fdi_replay.report import interactive as ia
+
+    title = f"fdi-replay report — {data.stem}"
+    bodies = ia.scripts() if interactive else []
+    css = _css() + ("\n" + ia.uplot_css() if interactive else "")
+    s = data.signals
+    duration = data.meta("duration_s", float(s.t_s[-1]) if s.t_s.size else 0.0)
+    sub = (
+        f"{esc(data.log_path.name)} · {esc(duration)} s · {s.n_samples} samples · "
+        f"robot {esc(data.robot or '—')} · schemes {esc([o.scheme for o in data.outcomes])}"
+    )
+    parts: list[str] = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f'<meta http-equiv="Content-Security-Policy" content="{csp(ia.script_hashes(bodies))}">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{esc(title)}</title>",
+        f"<style>{css}</style>",
+        "</head><body>",
+        f"<h1>{esc(title)}</h1>",
+        f"<p class='sub'>{sub}</p>",
+        _warnings(data),
+        "<nav><a href='#verdict'>Verdict</a> · <a href='#events'>Events</a> · "
+        "<a href='#figures'>Figures</a> · <a href='#glossary'>Glossary</a> · "
+        "<a href='#log'>Log details</a> · <a href='#settings'>Settings</a></nav>",
+        _answer(data, figures),
+        _events_section(data),
+        _figures(figures, interactive),
+        _glossary(),
+        "<section id='log'><details><summary><h2>Log details</h2> (file, time stamps, "
+        "topics, reader counters, data quality)</summary>",
+        f"<h3>Log</h3>{_summary(data)}",
+        f"<h3 id='quality'>Data quality</h3>{_quality(data)}",
+        "</details></section>",
+        _settings_section(data, settings_toml, command),
+        f"<footer>Made by fdi-replay {esc(__version__)}.</footer>",
+    ]
+    if interactive:
         parts.append(
-            f"<figure id='fig-{esc(name)}'><img alt='{esc(caption)}' "
-            f"src='data:image/png;base64,{b64}'><figcaption>{esc(caption)}</figcaption></figure>"
+            "<script type='application/json' id='fdi-data'>"
+            f"{ia.json_for_html(ia.chart_data(data))}</script>"
         )
-    parts.append("</section>")
-    parts.append("<section id='settings'><h2>Settings</h2>")
-    parts.append("<p>Effective settings of this run. Save the snippet below as ")
-    parts.append("<code>SETTINGS.toml</code> and run this to repeat it:</p>")
-    if command:
-        parts.append(f"<pre class='cmd'>{esc(command)}</pre>")
-    parts.append(f"<pre class='toml'>{esc(settings_toml)}</pre>")
-    parts.append("</section>")
-    parts.append(f"<footer>Made by fdi-replay {esc(__version__)}.</footer>")
+        parts.extend(f"<script>{body}</script>" for body in bodies)
     parts.append("</body></html>")
     return "\n".join(parts)

@@ -15,7 +15,7 @@ from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
 from fdi_replay.results import Event, ResidualResult, TrueFault, Truth
 from fdi_replay.signals import QualityFinding, Signals
 
-__all__ = ["synthetic_input"]
+__all__ = ["many_joint_input", "synthetic_input"]
 
 
 def synthetic_input(
@@ -126,4 +126,71 @@ def synthetic_input(
         truth=truth,
         truth_path=None,
         robot="pendubot",
+    )
+
+
+def many_joint_input(
+    n_joints: int = 7,
+    *,
+    duration_s: float = 4.0,
+    rate_hz: float = 500.0,
+    name: str = "panda_joint",
+    n_params: int = 9,
+) -> ReportInput:
+    """A :class:`ReportInput` for a robot with many joints (small multiples, legends):
+    a bias of +0.5 N·m on the second joint over [1, 2] s, seen by one fault event."""
+    n = round(duration_s * rate_hz) + 1
+    t_s = np.arange(n, dtype=np.float64) / rate_hz
+    t_ns = (1_700_000_000_000_000_000 + np.round(t_s * 1e9)).astype(np.int64)
+    joints = tuple(f"{name}{k + 1}" for k in range(n_joints))
+    rng = np.random.default_rng(7)
+    q = np.sin(t_s[:, None] * (1.0 + np.arange(n_joints)[None, :] * 0.3))
+    u = np.cos(t_s[:, None] * (1.0 + np.arange(n_joints)[None, :] * 0.2))
+    qd = np.gradient(q, t_s, axis=0)
+    r = 0.01 * rng.standard_normal((n, n_joints))
+    fault = (t_s >= 1.0) & (t_s < 2.0)
+    r[fault, 1] += 0.5
+    signals = Signals(
+        t_ns=t_ns,
+        q=q,
+        u=u,
+        joint_names=joints,
+        qd=qd,
+        meta={"path": "/logs/many.mcap", "format": "mcap", "duration_s": float(t_s[-1])},
+    )
+    theta = {
+        f"{j}.p{k}": 1.0 + 0.05 * k * (1 - np.exp(-t_s)) for j in joints for k in range(n_params)
+    }
+    result = ResidualResult(
+        scheme="adapt-detect",
+        t_s=t_s,
+        r=r,
+        joint_names=joints,
+        theta=theta,
+        theta0={k: 1.0 for k in theta},
+    )
+    a, b = int(np.flatnonzero(fault)[0]), int(np.flatnonzero(fault)[-1])
+    event = Event(
+        joint=joints[1],
+        start_s=float(t_s[a]),
+        end_s=float(t_s[b]),
+        start_ns=int(t_ns[a]),
+        end_ns=int(t_ns[b]),
+        peak=0.52,
+        mean=0.5,
+        sign=1,
+        level="fault",
+        kind="bias",
+        fit={"b": 0.5, "r2": 0.97},
+        scheme="adapt-detect",
+    )
+    h = np.full((n, n_joints), 0.1)
+    detection = DetectionView(events=[event], threshold_fault=h, threshold_warning=0.5 * h)
+    truth = Truth(faults=(TrueFault(joints[1], "bias", 1.0, 2.0, {"b": 0.5}),), raw={})
+    return ReportInput(
+        log_path=Path("/logs/many.mcap"),
+        signals=signals,
+        outcomes=[SchemeOutcome(result=result, detection=detection)],
+        truth=truth,
+        robot="many",
     )

@@ -1,0 +1,283 @@
+"""The report's interactive figures: uPlot charts with linked time axes.
+
+uPlot (MIT, 51 kB minified; ``vendor/``) draws every chart on a canvas; the page
+inlines it and :file:`interactive.js` (this package's glue: linked zoom and pan,
+hover values, event bars) and allows exactly those two scripts by their SHA-256
+in its Content-Security-Policy (:func:`script_hashes`). Data travel as one JSON
+document in a ``<script type="application/json">`` element (never executed),
+escaped by :func:`json_for_html` so no string from a log can close that element.
+
+Series are decimated (:func:`chart_indices`): per chart, the samples holding the
+minimum and maximum of each shown signal in each of :data:`COLUMNS` columns, at
+their exact times, so spikes and onsets survive and a 10-minute 1 kHz log stays
+well under the size budget (README: report size).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import math
+from importlib import resources
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdi_replay.report.decimate import minmax_indices
+from fdi_replay.report.figures import (
+    FAULT_COLOR,
+    SIGNAL_COLOR,
+    WARN_COLOR,
+    series_style,
+    time_range,
+)
+from fdi_replay.report.model import ReportInput, SchemeOutcome
+
+__all__ = [
+    "COLUMNS",
+    "chart_data",
+    "chart_indices",
+    "json_for_html",
+    "script_hashes",
+    "scripts",
+    "uplot_css",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: decimation columns per chart (min and max of each signal in each)
+COLUMNS = 400
+
+
+def _asset(name: str) -> str:
+    return (resources.files("fdi_replay.report") / name).read_text(encoding="utf-8")
+
+
+def scripts() -> list[str]:
+    """The page's scripts, in order: uPlot, then the glue."""
+    return [_asset("vendor/uPlot.iife.min.js"), _asset("interactive.js")]
+
+
+def uplot_css() -> str:
+    """uPlot's style sheet."""
+    return _asset("vendor/uPlot.min.css")
+
+
+def script_hashes(bodies: list[str]) -> list[str]:
+    """CSP source expressions (``'sha256-…'``) of inline script bodies."""
+    out = []
+    for body in bodies:
+        digest = hashlib.sha256(body.encode("utf-8")).digest()
+        out.append(f"'sha256-{base64.b64encode(digest).decode('ascii')}'")
+    return out
+
+
+def json_for_html(value: Any) -> str:
+    """``value`` as JSON safe inside a ``<script type="application/json">`` element:
+    ``<``, ``>`` and ``&`` escaped as ``\\u003c`` …, non-ASCII escaped, no NaN."""
+    text = json.dumps(value, ensure_ascii=True, allow_nan=False, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def chart_indices(series: list[FloatArray], n: int, columns: int = COLUMNS) -> NDArray[np.intp]:
+    """Sample indices that keep each series' min and max per column (union, sorted)."""
+    if n <= 2 * columns:
+        return np.arange(n, dtype=np.intp)
+    idx = [minmax_indices(np.asarray(y, dtype=np.float64), columns) for y in series]
+    idx.append(np.array([0, n - 1], dtype=np.intp))
+    return np.unique(np.concatenate(idx))
+
+
+def _digits(y: FloatArray) -> int:
+    finite = np.abs(y[np.isfinite(y)])
+    top = float(finite.max()) if finite.size else 0.0
+    if top <= 0:
+        return 6
+    return max(0, min(12, 4 - math.floor(math.log10(top))))
+
+
+def _values(y: FloatArray) -> list[float | None]:
+    """JSON numbers at 4–5 significant digits of the series' largest value; NaN → null."""
+    rounded = np.round(y, _digits(y))
+    return [None if not math.isfinite(v) else v for v in rounded.tolist()]
+
+
+def _times(t: FloatArray) -> list[float | None]:
+    return [None if not math.isfinite(v) else v for v in np.round(t, 6).tolist()]
+
+
+def _gapped(idx: NDArray[np.intp], segments: list[tuple[int, int]]) -> list[int]:
+    """Positions in ``idx`` after which a segment ends (a gap: the line breaks there)."""
+    ends = {b - 1 for _, b in segments}
+    return [k for k, i in enumerate(idx.tolist()[:-1]) if i in ends]
+
+
+def _chart(
+    title: str,
+    unit: str,
+    t: FloatArray,
+    *,
+    series: list[tuple[str, FloatArray, dict[str, Any]]],
+    spans: list[list[Any]],
+    segments: list[tuple[int, int]],
+    key: list[FloatArray],
+) -> dict[str, Any]:
+    n = t.shape[0]
+    if key:
+        idx = chart_indices(key, n)
+    else:  # smooth series: evenly spaced samples
+        idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, 2 * COLUMNS)).astype(np.intp))
+    ends = [b - 1 for _, b in segments if 0 < b <= n]
+    if ends:
+        idx = np.unique(np.concatenate([idx, np.asarray(ends, dtype=np.intp)]))
+    gaps = _gapped(idx, segments)
+    out_series = []
+    for label, y, style in series:
+        vals = _values(np.asarray(y, dtype=np.float64)[idx])
+        for k in gaps:  # break the line at a gap between segments
+            vals[k] = None
+        out_series.append({"label": label, "y": vals, **style})
+    return {
+        "title": title,
+        "unit": unit,
+        "x": _times(t[idx]),
+        "series": out_series,
+        "spans": spans,
+    }
+
+
+def _truth_spans(data: ReportInput, joint: str) -> list[list[Any]]:
+    if data.truth is None:
+        return []
+    return [[f.start_s, f.end_s, "truth"] for f in data.truth.faults if f.joint == joint]
+
+
+def _event_spans(outcome: SchemeOutcome, joint: str) -> list[list[Any]]:
+    return [
+        [e.start_s, e.end_s, "fault" if e.level == "fault" else "warning"]
+        for e in outcome.detection.events
+        if e.joint == joint
+    ]
+
+
+def _segments(data: ReportInput, n: int) -> list[tuple[int, int]]:
+    if n != data.signals.n_samples:
+        return [(0, n)]
+    segs = [(a, b) for a, b in data.signals.segments if b > a]
+    return segs or [(0, n)]
+
+
+def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
+    res = o.result
+    det = o.detection
+    t = res.t_s
+    segs = _segments(data, t.shape[0])
+    charts = []
+    for j, name in enumerate(res.joint_names):
+        r = res.r[:, j]
+        series: list[tuple[str, FloatArray, dict[str, Any]]] = []
+        key = [r]
+        rf = det.r_filtered[:, j] if det.r_filtered is not None else None
+        if rf is not None and not np.allclose(rf, r, equal_nan=True):
+            series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
+            series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
+            key = [rf, r]
+        else:
+            series.append(("r", r, {"color": SIGNAL_COLOR, "width": 1.4}))
+        for h, label, color, dash in (
+            (det.threshold_fault, "fault threshold", FAULT_COLOR, [6, 4]),
+            (det.threshold_warning, "warning threshold", WARN_COLOR, [2, 3]),
+        ):
+            if h is not None:
+                # drawn at ±h: the page mirrors it (half the data)
+                style = {"color": color, "dash": dash, "width": 1, "mirror": True}
+                series.append((f"±{label}", h[:, j], style))
+        spans = _truth_spans(data, name) + _event_spans(o, name)
+        charts.append(
+            _chart(
+                f"{name} (r{j + 1})", "N·m", t, series=series, spans=spans, segments=segs, key=key
+            )
+        )
+    return {"title": f"Residuals, {o.scheme} scheme", "charts": charts}
+
+
+def _signal_group(
+    data: ReportInput, values: FloatArray | None, title: str, symbol: str, unit: str
+) -> dict[str, Any] | None:
+    if values is None:
+        return None
+    t = data.signals.t_s
+    segs = _segments(data, t.shape[0])
+    charts = []
+    for j, name in enumerate(data.joint_names):
+        y = values[:, j]
+        charts.append(
+            _chart(
+                f"{name} ({symbol}{j + 1})",
+                unit,
+                t,
+                series=[(f"{symbol}{j + 1}", y, {"color": SIGNAL_COLOR, "width": 1.3})],
+                spans=_truth_spans(data, name),
+                segments=segs,
+                key=[y],
+            )
+        )
+    return {"title": title, "charts": charts}
+
+
+def _parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | None:
+    res = o.result
+    if not res.theta:
+        return None
+    t = res.theta_times
+    joints = set(data.joint_names)
+    groups: dict[str, list[str]] = {}
+    for name in res.theta:
+        head, sep, _ = name.partition(".")
+        groups.setdefault(head if sep and head in joints else "shared", []).append(name)
+    charts = []
+    for group, names in groups.items():
+        series = []
+        key: list[FloatArray] = []  # estimates are smooth: evenly spaced samples
+        for k, name in enumerate(names):
+            theta = np.asarray(res.theta[name], dtype=np.float64)
+            th0 = res.theta0.get(name, float(theta[0]) if theta.size else 1.0)
+            ratio = theta / th0 if th0 != 0 else theta - th0
+            color, ls = series_style(k)
+            dash = {"-": None, "--": [6, 4], ":": [2, 3], "-.": [6, 3, 2, 3]}[ls]
+            short = name.partition(".")[2] if group != "shared" else name
+            style: dict[str, Any] = {"color": color, "width": 1.3}
+            if dash:
+                style["dash"] = dash
+            series.append((short, ratio, style))
+        title = "shared parameters" if group == "shared" else f"copies of {group}"
+        charts.append(
+            _chart(title, "θ̂/θ̂(0)", t, series=series, spans=[], segments=[(0, t.shape[0])], key=key)
+        )
+    return {"title": f"Parameter estimates θ̂(t)/θ̂(0), {o.scheme} scheme", "charts": charts}
+
+
+def chart_data(data: ReportInput) -> dict[str, Any]:
+    """The JSON document the page's charts draw: groups of charts, one per joint."""
+    groups: list[dict[str, Any]] = [_residual_group(data, o) for o in data.outcomes]
+    s = data.signals
+    for values, title, symbol, unit in (
+        (s.q, "Joint positions", "q", "rad"),
+        (s.u, "Commanded torques", "u", "N·m"),
+        (s.qd, "Estimated velocities (from positions)", "q̇", "rad/s"),
+    ):
+        g = _signal_group(data, values, title, symbol, unit)
+        if g is not None:
+            groups.append(g)
+    for o in data.outcomes:
+        g = _parameter_group(data, o)
+        if g is not None:
+            groups.append(g)
+    lo, hi = time_range(data)
+    return {
+        "xr": [lo, hi],
+        "colors": {"fault": FAULT_COLOR, "warning": WARN_COLOR, "truth": "#7f7f7f"},
+        "groups": groups,
+    }
