@@ -146,3 +146,30 @@ def test_data_quality_findings_are_listed(tmp_path: Path) -> None:
     text = page.read_text(encoding="utf-8")
     assert "gap of 0.2 s in /joint_states" in text
     assert "No data-quality findings" not in text
+
+
+def test_csv_topics_table_marks_the_columns_it_uses(tmp_path: Path) -> None:
+    cols = ["time", "pos_meas1", "pos_meas2", "vel_meas1", "tau_con1", "tau_con2"]
+    data = synthetic_input(
+        meta_extra={
+            "format": "csv",
+            "topics": [{"name": c, "type": "column", "count": 10} for c in cols],
+            "position_topic": "pos_meas1,pos_meas2",
+            "command_topic": "tau_con1,tau_con2",
+        }
+    )
+    (page,) = write_reports(data, tmp_path, ["html"])
+    text = page.read_text(encoding="utf-8")
+    used = dict(
+        re.findall(
+            r"<tr><td>(\w+)</td><td>column</td><td>10</td><td>[^<]*</td><td>([^<]*)</td>", text
+        )
+    )
+    assert used == {
+        "time": "time stamps",
+        "pos_meas1": "positions",
+        "pos_meas2": "positions",
+        "vel_meas1": "",
+        "tau_con1": "commands",
+        "tau_con2": "commands",
+    }

@@ -67,3 +67,18 @@ def test_a_ten_minute_log_stays_under_the_size_budget(tmp_path: Path) -> None:
     (page,) = write_reports(data, tmp_path, ["html"])
     size = page.stat().st_size
     assert size < 2_000_000, size
+
+
+def test_full_resolution_around_each_fault_onset_and_y_focused_on_filtered_r() -> None:
+    data = synthetic_input(duration_s=100.0)  # 100 001 samples: decimated elsewhere
+    o = data.outcomes[0]
+    o.detection.r_filtered = o.result.r * 0.5
+    doc = chart_data(data)
+    chart = doc["groups"][0]["charts"][0]  # joint1: fault from about 3.01 s
+    x = np.array(chart["x"])
+    onset = next(e.start_s for e in o.detection.events if e.joint == "joint1")
+    near = x[(x >= onset - 0.2) & (x <= onset + 0.2)]
+    assert np.allclose(np.diff(near), 1e-3)  # every 1 kHz sample there
+    assert x.size < 0.05 * data.signals.n_samples  # and few elsewhere
+    # y range: ±1.25 × max(|filtered r|, fault threshold) = ±1.25 × 0.025 N·m
+    assert chart["yr"] == pytest.approx([-1.25 * 0.025, 1.25 * 0.025], rel=1e-3)

@@ -187,6 +187,10 @@ def _summary(data: ReportInput) -> str:
         html_rows += "<h3>More from the log</h3>" + _kv(extra)
     if topics and isinstance(topics, list):
         used = [str(data.meta("position_topic", "")), str(data.meta("command_topic", ""))]
+        if all(isinstance(x, Mapping) and x.get("type") == "column" for x in topics):
+            sig = data.settings.get("signals") if isinstance(data.settings, Mapping) else None
+            given = sig.get("time_column") if isinstance(sig, Mapping) else None
+            used.append(str(given or "time"))  # a table's time column
         html_rows += "<h3>Topics in the log</h3>"
         if all(isinstance(x, Mapping) for x in topics):
             trows = [
@@ -217,9 +221,10 @@ def _is_used(topic: str, used: Sequence[str]) -> bool:
 
 def _used_as(topic: str, used: Sequence[str]) -> str:
     """What ``topic`` (or a table's column) was used for: ``positions``, ``commands`` or ""
-    (``used`` = the position and command topics; a table's are comma-separated columns)."""
+    (``used`` = the position and command topics, a table's as comma-separated columns,
+    then a table's time column)."""
     roles = []
-    for role, spec in zip(("positions", "commands"), used, strict=False):
+    for role, spec in zip(("positions", "commands", "time stamps"), used, strict=False):
         for raw in spec.split(",") if spec else []:
             u = raw.strip()
             if u and (u == topic or u.startswith(topic + ".")):

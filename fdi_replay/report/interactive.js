@@ -115,7 +115,9 @@
     var opts = {
       width: width, height: chart.series.length > 1 ? 200 : 150,
       series: series,
-      scales: { x: { time: false, min: XR[0], max: XR[1] } },
+      scales: chart.yr
+        ? { x: { time: false, min: XR[0], max: XR[1] }, y: { range: chart.yr } }
+        : { x: { time: false, min: XR[0], max: XR[1] } },
       axes: [{ label: "time [s]", size: 36, labelSize: 16 }, { label: chart.unit, size: 64, labelSize: 18 }],
       cursor: { sync: { key: "fdi-t", setSeries: false }, drag: { x: true, y: false, setScale: true } },
       legend: { live: true },

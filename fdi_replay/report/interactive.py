@@ -123,12 +123,16 @@ def _chart(
     spans: list[list[Any]],
     segments: list[tuple[int, int]],
     key: list[FloatArray],
+    detail: NDArray[np.intp] | None = None,
+    y_range: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     n = t.shape[0]
     if key:
         idx = chart_indices(key, n)
     else:  # smooth series: evenly spaced samples
         idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, 2 * COLUMNS)).astype(np.intp))
+    if detail is not None and detail.size:
+        idx = np.unique(np.concatenate([idx, detail]))
     ends = [b - 1 for _, b in segments if 0 < b <= n]
     if ends:
         idx = np.unique(np.concatenate([idx, np.asarray(ends, dtype=np.intp)]))
@@ -139,13 +143,43 @@ def _chart(
         for k in gaps:  # break the line at a gap between segments
             vals[k] = None
         out_series.append({"label": label, "y": vals, **style})
-    return {
+    out: dict[str, Any] = {
         "title": title,
         "unit": unit,
         "x": _times(t[idx]),
         "series": out_series,
         "spans": spans,
     }
+    if y_range is not None:
+        out["yr"] = [float(np.round(y_range[0], 6)), float(np.round(y_range[1], 6))]
+    return out
+
+
+#: full resolution this long around each fault event's onset [s] (where zooming goes)
+DETAIL_S = 0.25
+#: fault events per chart given full-resolution detail
+MAX_DETAIL = 20
+
+
+def _detail(t: FloatArray, outcome: SchemeOutcome, joint: str) -> NDArray[np.intp]:
+    faults = [e for e in outcome.detection.events if e.joint == joint and e.level == "fault"]
+    parts = []
+    for e in sorted(faults, key=lambda e: e.start_s)[:MAX_DETAIL]:
+        a = int(np.searchsorted(t, e.start_s - DETAIL_S))
+        b = int(np.searchsorted(t, e.start_s + DETAIL_S, side="right"))
+        parts.append(np.arange(a, b, dtype=np.intp))
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
+
+
+def _focus_range(shown: FloatArray, h: FloatArray | None) -> tuple[float, float] | None:
+    """±1.25 × the largest |thresholded r| or threshold (the raw band may run off it)."""
+    finite = np.abs(shown[np.isfinite(shown)])
+    top = float(finite.max()) if finite.size else 0.0
+    if h is not None:
+        hf = h[np.isfinite(h)]
+        if hf.size:
+            top = max(top, float(np.max(hf)))
+    return (-1.25 * top, 1.25 * top) if top > 0 else None
 
 
 def _truth_spans(data: ReportInput, joint: str) -> list[list[Any]]:
@@ -180,10 +214,13 @@ def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
         series: list[tuple[str, FloatArray, dict[str, Any]]] = []
         key = [r]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
+        y_range = None
         if rf is not None and not np.allclose(rf, r, equal_nan=True):
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf, r]
+            hf = det.threshold_fault[:, j] if det.threshold_fault is not None else None
+            y_range = _focus_range(rf, hf)
         else:
             series.append(("r", r, {"color": SIGNAL_COLOR, "width": 1.4}))
         for h, label, color, dash in (
@@ -197,7 +234,15 @@ def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
         spans = _truth_spans(data, name) + _event_spans(o, name)
         charts.append(
             _chart(
-                f"{name} (r{j + 1})", "N·m", t, series=series, spans=spans, segments=segs, key=key
+                f"{name} (r{j + 1})",
+                "N·m",
+                t,
+                series=series,
+                spans=spans,
+                segments=segs,
+                key=key,
+                detail=_detail(t, o, name),
+                y_range=y_range,
             )
         )
     return {"title": f"Residuals, {o.scheme} scheme", "charts": charts}
