@@ -237,7 +237,7 @@ def test_joint_names_map_by_name(
     assert first["events"] == second["events"]
     assert {e["joint"] for e in first["events"] if e["level"] == "fault"} == {"joint1", "joint2"}
     page = (out1 / "renamed.html").read_text(encoding="utf-8")
-    assert "<script>" not in page
+    assert "<script>elbow" not in page  # the page's own scripts are hashed in its CSP
     assert "joint2 ← &lt;script&gt;elbow&lt;/script&gt;" in page
 
 

@@ -565,7 +565,7 @@ def render_html(
         "<section id='log'><details><summary><h2>Log details</h2> (file, time stamps, "
         "topics, reader counters, data quality)</summary>",
         f"<h3>Log</h3>{_summary(data)}",
-        f"<h3 id='quality'>Data quality</h3>{_quality(data)}",
+        f"<section id='quality'><h3>Data quality</h3>{_quality(data)}</section>",
         "</details></section>",
         _settings_section(data, settings_toml, command),
         f"<footer>Made by fdi-replay {esc(__version__)}.</footer>",
