@@ -395,14 +395,24 @@ def _verdict_rows(data: ReportInput) -> tuple[list[str], str]:
             f"<td>{size}</td><td>{kind}</td><td>{ev}</td><td>{'; '.join(notes) or '—'}</td></tr>"
         )
     if quiet:
+        label = "joint" if len(quiet) == 1 else f"{len(quiet)} joints"
         rows.append(
-            f"<tr><th>{esc(', '.join(quiet))}</th><td><span class='badge ok'>healthy</span></td>"
-            "<td colspan='5'>no event in any scheme</td></tr>"
+            f"<tr><th class='joint'>{label}</th><td><span class='badge ok'>healthy</span></td>"
+            f"<td colspan='5'>{esc(', '.join(quiet))}: no event in any scheme</td></tr>"
         )
     by: dict[str, list[str]] = {}
     for v in verdicts:
         by.setdefault(v.verdict, []).append(v.joint)
-    return rows, "; ".join(f"{k}: {', '.join(js)}" for k, js in by.items())
+    from fdi_replay.report.verdict import VERDICTS
+
+    order = sorted(by, key=VERDICTS.index)
+    parts = [
+        f"{k}: {len(by[k])} joints"
+        if k == "healthy" and len(by[k]) > 2
+        else f"{k}: {', '.join(by[k])}"
+        for k in order
+    ]
+    return rows, "; ".join(parts)
 
 
 def _answer(data: ReportInput, figures: Mapping[str, tuple[str, bytes]]) -> str:
