@@ -49,6 +49,8 @@ FloatArray = NDArray[np.float64]
 
 #: decimation columns per chart (min and max of each signal in each)
 COLUMNS = 400
+#: samples per chart of smooth series (parameter estimates θ̂: no spikes to keep)
+SMOOTH_POINTS = 300
 
 
 def _asset(name: str) -> str:
@@ -129,8 +131,8 @@ def _chart(
     n = t.shape[0]
     if key:
         idx = chart_indices(key, n)
-    else:  # smooth series: evenly spaced samples
-        idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, 2 * COLUMNS)).astype(np.intp))
+    else:  # smooth series (parameter estimates): evenly spaced samples
+        idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, SMOOTH_POINTS)).astype(np.intp))
     if detail is not None and detail.size:
         idx = np.unique(np.concatenate([idx, detail]))
     ends = [b - 1 for _, b in segments if 0 < b <= n]
