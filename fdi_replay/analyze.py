@@ -227,6 +227,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=_S,
         help="refuse damaged logs instead of analysing what was recovered (default: off)",
     )
+    sig.add_argument(
+        "--budget",
+        action="append",
+        metavar="NAME=N",
+        default=_S,
+        help="raise a read budget, e.g. samples=1e8 (names in fdi_replay/budgets.py; "
+        "default: derived from the log's size)",
+    )
 
 
 def _float(option: str, value: str) -> float:
@@ -286,6 +294,7 @@ _CONVERTERS: dict[str, Any] = {
     "end": lambda v: _float("--end", v),
     "rate": lambda v: _float("--rate", v),
     "formats": _formats,
+    "budget": tuple,
 }
 
 
@@ -354,7 +363,10 @@ def _metrics_brief(m: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the analysis of one log; return the exit code."""
+    from fdi_replay import budgets
+
     settings = settings_from_args(args)
+    budgets.configure(list(settings.budget))
     log = Path(args.log)
     from fdi_replay.pipeline import analyze_log
 

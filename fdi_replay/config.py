@@ -79,6 +79,8 @@ class Settings:
     rate: float | None = None
     velocity: str | None = None
     strict: bool = False
+    #: read budgets raised by the user (``NAME=N`` texts, see fdi_replay/budgets.py)
+    budget: tuple[str, ...] = ()
     # outputs
     report: bool = False
     formats: tuple[str, ...] = ()
@@ -107,6 +109,11 @@ class Settings:
             raise UsageError(f"--theta0-scale must be > 0, got {self.theta0_scale}")
         if self.rate is not None and not (math.isfinite(self.rate) and self.rate > 0):
             raise UsageError(f"--rate must be a positive number of Hz, got {self.rate}")
+        _sane_ranges(self)
+        from fdi_replay import budgets
+
+        for text in self.budget:
+            budgets.parse(text)
         for name, v in (("--start", self.start), ("--end", self.end)):
             if v is not None and not math.isfinite(v):
                 raise UsageError(f"{name} must be a finite number of seconds, got {v}")
@@ -144,6 +151,35 @@ class Settings:
 
 def _scheme_choices() -> str:
     return ", ".join((*SCHEMES, "all"))
+
+
+#: largest values that can be meant (beyond them the observers overflow or the grid
+#: cannot be held): K in 1/s, Γ gains, θ̂(0) scale, thresholds in N·m, rate in Hz
+SANE_MAX: dict[str, float] = {
+    "--K": 1e5,
+    "--gamma": 1e3,
+    "--gamma-p": 1e3,
+    "--theta0-scale": 10.0,
+    "--threshold": 1e6,
+    "--rate": 1e6,
+}
+
+
+def _sane_ranges(s: Settings) -> None:
+    """Refuse values that cannot be meant (see :data:`SANE_MAX`)."""
+    given: list[tuple[str, tuple[float, ...] | None]] = [
+        ("--K", s.K),
+        ("--gamma", s.gamma),
+        ("--gamma-p", None if s.gamma_p is None else (s.gamma_p,)),
+        ("--theta0-scale", None if s.theta0_scale is None else (s.theta0_scale,)),
+        ("--threshold", s.threshold),
+        ("--rate", None if s.rate is None else (s.rate,)),
+    ]
+    for option, values in given:
+        top = SANE_MAX[option]
+        for v in values or ():
+            if v > top:
+                raise UsageError(f"{option} must be at most {top:g}, got {v:g}")
 
 
 def _positive(option: str, values: tuple[float, ...] | None, *, strict: bool) -> None:
@@ -246,6 +282,13 @@ def _as_float(option: str, value: Any) -> float:
         raise UsageError(f"{option}: expected a number, got {value!r}") from None
 
 
+def _as_texts(option: str, value: Any) -> tuple[str, ...]:
+    items = [value] if isinstance(value, str) else value
+    if not isinstance(items, list | tuple) or not all(isinstance(x, str) for x in items):
+        raise UsageError(f"{option}: expected NAME=N text(s), got a {type(value).__name__}")
+    return tuple(items)
+
+
 def _as_str(option: str, value: Any) -> str:
     if not isinstance(value, str):
         raise UsageError(f"{option}: expected a string, got {value!r}")
@@ -279,6 +322,7 @@ _CONVERT: dict[str, Any] = {
     "rate": lambda v: _as_float("--rate", v),
     "velocity": lambda v: _as_str("--velocity", v),
     "strict": lambda v: _as_bool("--strict", v),
+    "budget": lambda v: _as_texts("--budget", v),
     "report": lambda v: _as_bool("--report", v),
     "formats": _formats,
     "out": lambda v: _as_str("--out", v),

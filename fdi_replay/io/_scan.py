@@ -10,6 +10,8 @@ chunk cannot make the scan read out of bounds or loop forever.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -102,10 +104,22 @@ class ChunkRecords:
         self.stop = stop
 
 
-def scan_records(buf: NDArray[np.uint8], start: int = 0, end: int | None = None) -> ChunkRecords:
-    """Scan records in ``buf[start:end]``; ``stop`` < ``end`` means the tail is incomplete."""
+def scan_records(
+    buf: NDArray[np.uint8],
+    start: int = 0,
+    end: int | None = None,
+    *,
+    before_alloc: Callable[[int], None] | None = None,
+) -> ChunkRecords:
+    """Scan records in ``buf[start:end]``; ``stop`` < ``end`` means the tail is incomplete.
+
+    ``before_alloc`` is called with the number of records found before the arrays
+    that describe them are allocated (a budget check may refuse them there).
+    """
     end_i = int(buf.shape[0]) if end is None else end
     n_msg, n_other, stop = _count(buf, start, end_i)
+    if before_alloc is not None:
+        before_alloc(int(n_msg) + int(n_other))
     channel = np.empty(n_msg, np.int64)
     log_time = np.empty(n_msg, np.int64)
     data_off = np.empty(n_msg, np.int64)

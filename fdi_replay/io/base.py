@@ -18,6 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay.budgets import Tally
 from fdi_replay.errors import LogReadError, TopicError
 from fdi_replay.io.jointstate import (
     FIELDS,
@@ -204,6 +205,8 @@ class BaseReader:
         self.decoder = Decoder(msg_dir)
         #: called with the fraction of the log read so far (set by callers for a progress bar)
         self.on_progress: Callable[[float], None] | None = None
+        #: what one read of this log may use (fdi_replay/budgets.py)
+        self.tally = Tally(disk_size(self.path), str(self.path))
 
     # -- protocol ---------------------------------------------------------------------------
     @property
@@ -309,7 +312,7 @@ class BaseReader:
                 parts[b.topic].append(_Part(seq[k : k + 1], b.log_ns[k : k + 1], *part, fast=False))
         out = {}
         for t in wanted:
-            arr = _assemble(t, parts[t])
+            arr = _assemble(t, parts[t], self.tally)
             arr.n_layouts = sum(len(v) for v in layouts[t].values())
             arr.n_malformed = malformed[t]
             arr.n_undecodable = undecodable[t]
@@ -380,9 +383,10 @@ class BaseReader:
                     bad = 1
                     v = np.empty((1, 0))
                 vals.append(v)
-        except (KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise LogReadError(
-                f"{self.path}: a message on {topic!r} is not a usable JointState ({err})"
+                f"{self.path}: a message on {topic!r} is not a usable JointState "
+                f"({_printable(str(err))[:120]})"
             ) from None
         return (np.array([stamp_ns], np.int64), names, tuple(vals)), bad
 
@@ -437,6 +441,9 @@ class BaseReader:
         seq_all = np.concatenate([r[1] for r in rows]) if rows else empty
         stamps = np.concatenate([r[2] for r in rows]) if rows else empty
         k_max = max((r[3].shape[1] for r in rows), default=0)
+        where = f"{self.path}: topic {_printable(topic)!r}"
+        self.tally.check("samples", int(log_ns.shape[0]), where)
+        self.tally.check("cells", int(log_ns.shape[0]) * k_max, where)
         values = np.full((log_ns.shape[0], k_max), np.nan)
         lengths = np.empty(log_ns.shape[0], np.int64)
         at = 0
@@ -494,7 +501,7 @@ class BaseReader:
                 f"{self.path}: messages on {topic!r} ({self._topics[topic].msgtype}) "
                 f"have no field {field_path!r} (missing {err})"
             ) from None
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise TopicError(
                 f"{self.path}: field {field_path!r} of {topic!r} is not numeric"
             ) from None
@@ -512,19 +519,49 @@ def _stamp_ns(msg: Any) -> int:
         nsec = get_field(stamp, "nanosec")
     except KeyError:
         nsec = get_field(stamp, "nsecs")
+    for v in (sec, nsec):  # JSON may carry 1e999, 1e300 or text here
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise TypeError(f"a header stamp field is {type(v).__name__}, not a number")
+        if not (math.isfinite(v) and 0 <= v < _STAMP_MAX_S):
+            raise ValueError("a header stamp is out of range")
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def _assemble(topic: str, parts: list[_Part]) -> JointStateArrays:
+_STAMP_MAX_S = 9.2e9  # seconds: int64 nanoseconds end near 2262
+
+
+def disk_size(path: Path) -> int:
+    """Bytes of a log on disk: a file's size, or the files directly inside a bag folder."""
+    try:
+        if path.is_dir():
+            return sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def _printable(text: str) -> str:
+    """Log-provided text safe for a terminal: control characters escaped, length capped."""
+    s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return s if len(s) <= 200 else s[:200] + "..."
+
+
+def _assemble(topic: str, parts: list[_Part], tally: Tally) -> JointStateArrays:
     names: list[str] = []
     index: dict[str, int] = {}
+    where = f"{tally.where}: topic {_printable(topic)!r}"
+    joints_max = tally.budgets.joints
     for p in parts:
         for nm in p.names:
             if nm not in index:
                 index[nm] = len(names)
                 names.append(nm)
+                if len(names) > joints_max:
+                    tally.check("joints", len(names), where)
     total = sum(int(p.seq.shape[0]) for p in parts)
     nj = len(names)
+    tally.check("samples", total, where)
+    tally.check("cells", total * nj, where)
     seq = np.empty(total, np.int64)
     log_ns = np.empty(total, np.int64)
     header_ns = np.empty(total, np.int64)

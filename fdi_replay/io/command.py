@@ -34,6 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--command-topic", help="command topic (or /topic.field)")
     parser.add_argument("--msg-dir", help="folder of .msg files for custom message types")
     parser.add_argument("--json", action="store_true", help="print a JSON object instead")
+    parser.add_argument(
+        "--budget",
+        action="append",
+        metavar="NAME=N",
+        help="raise a read budget, e.g. samples=1e8 (names in fdi_replay/budgets.py; "
+        "default: derived from the log's size)",
+    )
 
 
 def _clean(text: object) -> str:
@@ -92,6 +99,9 @@ def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the description of ``args.log``."""
+    from fdi_replay import budgets
+
+    budgets.configure(args.budget)
     options = SignalOptions(
         position_topic=args.position_topic, command_topic=args.command_topic, msg_dir=args.msg_dir
     )

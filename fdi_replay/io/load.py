@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay import budgets
 from fdi_replay.errors import SignalError, TopicError, UsageError
-from fdi_replay.io.base import BaseReader, TopicInfo
+from fdi_replay.io.base import BaseReader, TopicInfo, disk_size
 from fdi_replay.io.open import open_log
-from fdi_replay.io.table import TIME_COLUMNS, TableReader, time_to_ns
+from fdi_replay.io.table import TIME_COLUMNS, TableReader
 from fdi_replay.io.typesys import get_field
 from fdi_replay.progress import Progress
 from fdi_replay.signals import QualityFinding, Signals
@@ -433,6 +434,12 @@ def _log_streams(
                     count=fa.n_undecodable,
                 )
             )
+        if fa.log_ns.shape[0] == 0:
+            why = f"; first: {fa.first_undecodable}" if fa.first_undecodable else ""
+            raise SignalError(
+                f"{reader.path}: no usable message on {cmd_t} "
+                f"({fa.n_undecodable} cannot be decoded{why})"
+            )
         if fa.header_ns.any() and options.time_base == "header":
             t_c = _pick_times(fa.log_ns, fa.header_ns, "header", cmd_t, quality)
         else:
@@ -552,7 +559,8 @@ def _table_streams(
         ["tau_con{i}", "{j}_effort", "effort_{j}", "u{i}", "tau{i}", "cmd{i}"],
     )
     try:
-        t = time_to_ns(tcol, tab[tcol].to_numpy())
+        t = reader.time_ns(tcol)
+        tab = reader.table
         q = tab[pcols].to_numpy(dtype=np.float64)
         u = tab[ccols].to_numpy(dtype=np.float64)
     except (ValueError, TypeError) as err:
@@ -708,6 +716,14 @@ def _align(  # noqa: PLR0917
     # resample to a uniform grid if asked
     if options.rate_hz is not None:
         step = 1e9 / options.rate_hz
+        n_grid = int((t[-1] - t[0]) / step) + 1
+        log_path = Path(str(meta.get("path", "")))
+        budgets.check(  # before the grid is allocated: one late sample makes a huge span
+            "samples",
+            n_grid,
+            disk_size(log_path),
+            f"{log_path}: --rate {options.rate_hz:g} Hz over {(t[-1] - t[0]) * 1e-9:.6g} s",
+        )
         grid = t[0] + np.round(np.arange(0, (t[-1] - t[0]) / step + 1e-9) * step).astype(np.int64)
         hi = np.clip(np.searchsorted(t, grid, side="right"), 1, t.shape[0] - 1)
         lo = hi - 1

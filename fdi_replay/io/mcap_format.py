@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
@@ -35,6 +35,8 @@ OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
 #: largest chunk the reader will decompress (declared size checked before allocation)
 _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
+#: records that end a run of unchunked messages (a chunk, or the end of the data)
+_RUN_ENDS = np.array([OP_CHUNK, OP_DATA_END, OP_FOOTER], np.int64)
 
 
 class _Buf:
@@ -220,11 +222,25 @@ class McapReader(BaseReader):
 
     def _iter_channel_times(self) -> Iterator[tuple[int, NDArray[np.int64]]]:
         for buf, recs in self._iter_buffers():
-            if recs.channel.size == 0:
-                continue
-            for cid in np.unique(recs.channel).tolist():
-                yield int(cid), recs.log_time[recs.channel == cid]
+            for cid, idx in _by_channel(recs.channel):
+                yield cid, recs.log_time[idx]
             del buf
+
+    def _count_records(self, where: str) -> Callable[[int], None]:
+        def take(n: int) -> None:
+            self.tally.take("messages", n, where)
+
+        return take
+
+    def _register(self, buf: NDArray[np.uint8], other: NDArray[np.int64], where: str) -> None:
+        """Add the Schema and Channel records among ``other`` (opcode, offset, length)."""
+        keep = other[(other[:, 0] == OP_SCHEMA) | (other[:, 0] == OP_CHANNEL)]
+        for o_op, o_off, o_len in keep.tolist():
+            sub = _Buf(buf[o_off : o_off + o_len].tobytes(), where)
+            if o_op == OP_SCHEMA:
+                self._add_schema(sub)
+            else:
+                self._add_channel(sub)
 
     # -- data -----------------------------------------------------------------------------------
     def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
@@ -233,6 +249,7 @@ class McapReader(BaseReader):
         pos = 8
         ended = False
         report = not self.quality or all(q.kind != "truncated" for q in self.quality)
+        self.tally.reset("decompressed", "messages")
         while pos + 9 <= self.size:
             fh.seek(pos)
             head = fh.read(9)
@@ -247,8 +264,14 @@ class McapReader(BaseReader):
                 fh.seek(pos)
                 block = fh.read(max(9 + length, min(self.size - pos, _RUN_BYTES)))
                 raw = np.frombuffer(block, np.uint8)
-                recs = scan_records(raw)
-                limit = int(recs.other[0, 1]) - 9 if recs.other.shape[0] else recs.stop
+                where = f"{self.path} (records from byte {pos})"
+                recs = scan_records(raw, before_alloc=self._count_records(where))
+                # the run goes on over schemas, channels and other records (taken or skipped
+                # here, not one block read each) up to a chunk or the end of the data
+                stops = np.flatnonzero(np.isin(recs.other[:, 0], _RUN_ENDS))
+                cut = int(stops[0]) if stops.size else recs.other.shape[0]
+                limit = int(recs.other[cut, 1]) - 9 if stops.size else recs.stop
+                self._register(raw, recs.other[:cut], where)
                 if limit <= 0:  # the message record here is malformed: nothing to step over
                     raise LogReadError(
                         f"{self.path} (record at byte {pos}): a message record is malformed "
@@ -275,17 +298,12 @@ class McapReader(BaseReader):
                 where = f"{self.path} (record at byte {pos})"
                 if op == OP_CHUNK:
                     buf = self._decompress(content, where)
-                    recs = scan_records(buf)
+                    recs = scan_records(buf, before_alloc=self._count_records(where))
                     if recs.stop != buf.shape[0]:
                         raise LogReadError(
                             f"{where}: chunk records are malformed; the log is corrupt"
                         )
-                    for o_op, o_off, o_len in recs.other.tolist():
-                        sub = _Buf(buf[o_off : o_off + o_len].tobytes(), where)
-                        if o_op == OP_SCHEMA:
-                            self._add_schema(sub)
-                        elif o_op == OP_CHANNEL:
-                            self._add_channel(sub)
+                    self._register(buf, recs.other, where)
                     yield buf, recs
                 elif op == OP_SCHEMA:
                     self._add_schema(_Buf(content, where))
@@ -323,6 +341,8 @@ class McapReader(BaseReader):
         compression = b.string()
         clen = b.u64()
         data = b.take(clen)
+        if compression not in ("", "none"):  # checked before anything is decompressed
+            self.tally.take("decompressed", usize, where)
         out = decompress_chunk(data, compression, usize, where)
         if crc and zlib.crc32(out) != crc:
             raise LogReadError(f"{where}: chunk fails its CRC check; the log is corrupt")
@@ -330,21 +350,22 @@ class McapReader(BaseReader):
 
     def _batches(self, topics: set[str]) -> Iterator[Batch]:
         for buf, recs in self._iter_buffers():
-            channel = recs.channel
-            if channel.size == 0:
-                continue
-            for cid in np.unique(channel).tolist():
-                ch = self._channels.get(int(cid))
+            for cid, idx in _by_channel(recs.channel):
+                ch = self._channels.get(cid)
                 if ch is None or ch[0] not in topics:
                     continue
-                mask = channel == cid
-                yield Batch(
-                    ch[0],
-                    recs.log_time[mask],
-                    buf,
-                    recs.data_off[mask],
-                    recs.data_len[mask],
-                )
+                yield Batch(ch[0], recs.log_time[idx], buf, recs.data_off[idx], recs.data_len[idx])
+
+
+def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.int64]]]:
+    """(channel id, indices of its records in order) for each channel, in one sort."""
+    if channel.size == 0:
+        return
+    order = np.argsort(channel, kind="stable")
+    cids, starts = np.unique(channel[order], return_index=True)
+    ends = [*starts[1:].tolist(), int(order.shape[0])]
+    for cid, a, b in zip(cids.tolist(), starts.tolist(), ends, strict=True):
+        yield int(cid), order[a:b]
 
 
 def _opt(fn: object, a: int | None, b: int | None) -> int | None:

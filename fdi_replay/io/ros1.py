@@ -167,11 +167,13 @@ class Ros1Reader(BaseReader):
             if fh.read(len(_MAGIC)) != _MAGIC:
                 raise LogReadError(f"{self.path}: not a ROS bag v2.0")
             pos = len(_MAGIC)
+            self.tally.reset("decompressed", "messages")
             while True:
                 rec = _read_record(fh, pos, size)
                 if rec is None:
                     break
                 fields, data, pos = rec
+                self.tally.take("messages", 1)
                 where = f"{self.path} (record before byte {pos})"
                 op = fields.get("op", b"\0")[0]
                 if op == _OP_CHUNK:
@@ -204,6 +206,8 @@ class Ros1Reader(BaseReader):
     def _decompress(self, fields: dict[str, bytes], data: bytes, where: str) -> bytes:
         compression = fields.get("compression", b"none").decode("ascii", errors="replace")
         usize = _u32(fields, "size", where)
+        if compression not in ("", "none"):  # checked before anything is decompressed
+            self.tally.take("decompressed", usize, where)
         return decompress_chunk(data, compression, usize, where)
 
     def _records(
@@ -215,6 +219,7 @@ class Ros1Reader(BaseReader):
             if rec is None:
                 raise LogReadError(f"{where}: chunk records are malformed; the bag is corrupt")
             fields, data, p = rec
+            self.tally.take("messages", 1, where)
             self._records_one(fields.get("op", b"\0")[0], fields, data, where, pending)
 
     def _records_one(
@@ -260,8 +265,10 @@ class Ros1Reader(BaseReader):
 
         conns = [c for t in sorted(topics) for c in self._conns.get(t, [])]
         pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        self.tally.reset("decompressed", "messages")
         try:
             for conn, stamp, raw in self._reader.messages(conns):  # type: ignore[arg-type]
+                self.tally.take("messages", 1)
                 times, datas = pending.setdefault(conn.topic, ([], []))
                 times.append(stamp)
                 datas.append(raw)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fdi_replay.budgets import BudgetError, Tally
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.base import BaseReader, Batch, TopicInfo
 from fdi_replay.io.mcap_format import McapReader
@@ -16,9 +17,7 @@ from fdi_replay.io.mcap_format import McapReader
 __all__ = ["Ros2Reader", "SqliteReader"]
 
 _BATCH = 20_000
-_MIN_CAP = 1 << 30  # a decompressed storage file may be this large whatever its ratio
-_RATIO_CAP = 200  # ... or this many times its compressed size
-_MSG_CAP = 1 << 26  # one decompressed message
+_META_CAP = 1 << 24  # bytes of a metadata.yaml (a genuine one has a few KB)
 
 
 class SqliteReader(BaseReader):
@@ -32,9 +31,14 @@ class SqliteReader(BaseReader):
         super().__init__(path, msg_dir=msg_dir, strict=strict)
         try:
             self._db = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True)
+            self._limit_work()
+            self._check_tables()
             rows = self._db.execute(
                 "SELECT id, name, type, serialization_format FROM topics"
             ).fetchall()
+            for r in rows:
+                if not isinstance(r[0], int) or not all(isinstance(x, str) for x in r[1:]):
+                    raise TypeError("a topics row")
             stats = {
                 int(r[0]): (int(r[1]), int(r[2]), int(r[3]))
                 for r in self._db.execute(
@@ -43,14 +47,17 @@ class SqliteReader(BaseReader):
                 )
             }
         except sqlite3.Error as err:
-            raise LogReadError(
-                f"{self.path}: not a readable rosbag2 sqlite3 file ({err})"
-            ) from None
+            self._close_quietly()
+            raise self._sql_error(err, "not a readable rosbag2 sqlite3 file") from None
         except (TypeError, ValueError, OverflowError):  # NULL or text where numbers belong
+            self._close_quietly()
             raise LogReadError(
-                f"{self.path}: the sqlite3 bag's messages table holds non-numeric "
-                "timestamps or topic ids; the bag is damaged"
+                f"{self.path}: the sqlite3 bag's topics or messages table holds non-numeric "
+                "topic ids or timestamps (or non-text names); the bag is damaged"
             ) from None
+        except BaseException:
+            self._close_quietly()
+            raise
         self._ids: dict[str, list[int]] = {}
         for tid, name, msgtype, fmt in rows:
             n, lo, hi = stats.get(int(tid), (0, 0, 0))
@@ -62,6 +69,51 @@ class SqliteReader(BaseReader):
             )
             self._ids.setdefault(str(name), []).append(int(tid))
 
+    def _check_tables(self) -> None:
+        """``topics`` and ``messages`` must be real tables (a view may compute forever)."""
+        kinds = dict(
+            self._db.execute(
+                "SELECT name, type FROM sqlite_master WHERE name IN ('topics', 'messages')"
+            ).fetchall()
+        )
+        for name in ("topics", "messages"):
+            kind = kinds.get(name)
+            if kind != "table":
+                what = "is missing" if kind is None else f"is a {kind}, not a table"
+                raise LogReadError(
+                    f"{self.path}: the sqlite3 bag's {name!r} {what}; not a rosbag2 file"
+                )
+
+    def _limit_work(self) -> None:
+        """Interrupt any query that runs more sqlite steps than the log's budget."""
+        lim = self.tally.budgets.get("sqlite-steps")
+        every = 1 << 16
+        steps = [0]
+
+        def progress() -> int:
+            steps[0] += every
+            return 1 if steps[0] > lim else 0
+
+        self._steps = steps
+        self._db.set_progress_handler(progress, every)
+
+    def _interrupted(self) -> bool:
+        return bool(self._steps[0] > self.tally.budgets.get("sqlite-steps"))
+
+    def _close_quietly(self) -> None:
+        db = getattr(self, "_db", None)
+        if db is not None:
+            db.close()
+
+    def _sql_error(self, err: sqlite3.Error, what: str) -> LogReadError:
+        if getattr(self, "_steps", None) is not None and self._interrupted():
+            return BudgetError(
+                f"{self.path}: a query of the sqlite3 bag takes more than "
+                f"{self.tally.budgets.get('sqlite-steps')} steps, its sqlite-steps budget; "
+                f"raise it with --budget sqlite-steps=N if the log is genuine"
+            )
+        return LogReadError(f"{self.path}: {what} ({err})")
+
     def close(self) -> None:
         """Close the database."""
         self._db.close()
@@ -71,6 +123,7 @@ class SqliteReader(BaseReader):
         if not names:
             return
         marks = ",".join("?" * len(names))
+        self._steps[0] = 0
         try:
             cur = self._db.execute(
                 f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({marks}) "
@@ -98,7 +151,7 @@ class SqliteReader(BaseReader):
                     buf = np.frombuffer(b"".join(datas), np.uint8)
                     yield Batch(topic, np.asarray(times, np.int64), buf, offsets, lengths)
         except sqlite3.Error as err:
-            raise LogReadError(f"{self.path}: the sqlite3 bag is damaged ({err})") from None
+            raise self._sql_error(err, "the sqlite3 bag is damaged") from None
 
 
 class Ros2Reader(BaseReader):
@@ -122,6 +175,14 @@ class Ros2Reader(BaseReader):
             )
         import yaml  # type: ignore[import-untyped]
 
+        root = self.path.resolve()
+        if root not in meta_path.resolve().parents:  # a symlink out of the bag
+            raise LogReadError(f"{meta_path}: a symlink to a file outside the bag folder; refused")
+        if meta_path.stat().st_size > _META_CAP:
+            raise LogReadError(
+                f"{meta_path}: {meta_path.stat().st_size} bytes, not a rosbag2 metadata.yaml "
+                f"(at most {_META_CAP})"
+            )
         try:
             meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
             info = meta["rosbag2_bagfile_information"]
@@ -132,8 +193,25 @@ class Ros2Reader(BaseReader):
             files = [_text(f, "relative_file_paths") for f in files]
             compression = _text(info.get("compression_format") or "", "compression_format")
             mode = _text(info.get("compression_mode") or "", "compression_mode")
-        except (yaml.YAMLError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as err:
-            raise LogReadError(f"{meta_path}: not a valid rosbag2 metadata.yaml ({err})") from None
+        except yaml.YAMLError as err:  # its text may quote the file: say only where
+            mark = getattr(err, "problem_mark", None)
+            at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            raise LogReadError(f"{meta_path}: not valid YAML{at}") from None
+        except RecursionError:
+            raise LogReadError(
+                f"{meta_path}: YAML nested too deeply; not a rosbag2 metadata.yaml"
+            ) from None
+        except (KeyError, TypeError, AttributeError, UnicodeDecodeError) as err:
+            raise LogReadError(
+                f"{meta_path}: not a valid rosbag2 metadata.yaml ({_what(err)})"
+            ) from None
+        dup = next((f for f in files if files.count(f) > 1), None) if len(files) < 4096 else None
+        if dup is not None or len(set(files)) != len(files):
+            name = dup if dup is not None else "a storage file"
+            raise LogReadError(
+                f"{meta_path}: {_clean(name)!r} is listed more than once in relative_file_paths; "
+                "the metadata is damaged"
+            )
         self._mode = mode.lower() if compression else ""
         if compression and (compression != "zstd" or self._mode not in ("file", "message")):
             raise LogReadError(
@@ -144,12 +222,21 @@ class Ros2Reader(BaseReader):
         self._parts: list[BaseReader] = []
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         try:
+            seen: set[Path] = set()
             for rel in files:
                 fp = (self.path / rel).resolve()
-                if self.path.resolve() not in fp.parents:
-                    raise LogReadError(f"{meta_path}: file {rel!r} lies outside the bag folder")
+                if root not in fp.parents:
+                    raise LogReadError(
+                        f"{meta_path}: file {_clean(rel)!r} lies outside the bag folder"
+                    )
                 if not fp.is_file():
-                    raise LogReadError(f"{self.path}: storage file {rel!r} is missing")
+                    raise LogReadError(f"{self.path}: storage file {_clean(rel)!r} is missing")
+                if fp in seen:  # two names (e.g. a symlink) for one storage file
+                    raise LogReadError(
+                        f"{meta_path}: {_clean(rel)!r} is a second name for a storage file "
+                        "already listed; the metadata is damaged"
+                    )
+                seen.add(fp)
                 if self._mode == "file":
                     fp = self._decompress_file(fp)
                 part: BaseReader
@@ -200,21 +287,21 @@ class Ros2Reader(BaseReader):
         if self._tmp is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="fdi-replay-")
         out = Path(self._tmp.name) / fp.name.removesuffix(".zstd")
-        cap = max(_MIN_CAP, _RATIO_CAP * fp.stat().st_size)
-        written = 0
+        where = str(fp)
         try:
             with open(fp, "rb") as src, open(out, "wb") as dst:
                 reader = zstandard.ZstdDecompressor().stream_reader(src)
                 while block := reader.read(1 << 20):
-                    written += len(block)
-                    if written > cap:
-                        raise LogReadError(
-                            f"{fp}: decompresses to more than {cap} bytes; refusing (a damaged "
-                            "or hostile file)"
-                        )
+                    self.tally.take("decompressed", len(block), where)
+                    self.tally.take_temp(len(block), self._tmp.name, where)
                     dst.write(block)
         except zstandard.ZstdError as err:
             raise LogReadError(f"{fp}: zstd decompression failed ({err})") from None
+        except OSError as err:  # a full disk, say
+            raise LogReadError(
+                f"{fp}: cannot write its decompressed copy in {self._tmp.name} "
+                f"({err.strerror or err}); set TMPDIR to a disk with room"
+            ) from None
         return out
 
     def _batches(self, topics: set[str]) -> Iterator[Batch]:
@@ -222,8 +309,21 @@ class Ros2Reader(BaseReader):
             have = topics & set(part.topics)
             if not have:
                 continue
+            if self._mode == "message":
+                self.tally.reset("decompressed")
             for b in part._batches(have):
-                yield _decompress_messages(b) if self._mode == "message" else b
+                yield _decompress_messages(b, self.tally) if self._mode == "message" else b
+
+
+def _clean(text: object) -> str:
+    """Log-provided text safe for a terminal: control characters escaped, length capped."""
+    s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return s if len(s) <= 200 else s[:200] + "..."
+
+
+def _what(err: BaseException) -> str:
+    """An exception's kind and the start of its text (never a quote of the file)."""
+    return f"{type(err).__name__}: {_clean(err)[:120]}"
 
 
 def _text(value: object, key: str) -> str:
@@ -233,22 +333,27 @@ def _text(value: object, key: str) -> str:
     return value
 
 
-def _decompress_messages(b: Batch) -> Batch:
+def _decompress_messages(b: Batch, tally: Tally) -> Batch:
     """rosbag2 'message' compression: every message is its own zstd frame."""
     import zstandard
 
     dec = zstandard.ZstdDecompressor()
     datas = []
+    cap = tally.budgets.get("message-bytes")
+    where = f"{tally.where}: topic {_clean(b.topic)!r}"
     for k in range(b.log_ns.shape[0]):
         off, ln = int(b.offsets[k]), int(b.lengths[k])
         raw = b.buf[off : off + ln].tobytes()
         try:
             size = zstandard.frame_content_size(raw)
-            if size > _MSG_CAP:
-                raise LogReadError(f"a compressed message on {b.topic!r} declares {size} bytes")
-            datas.append(dec.decompress(raw, max_output_size=_MSG_CAP))
+            tally.check("message-bytes", size, where)
+            tally.take("decompressed", max(size, 0), where)  # before it is decompressed
+            data = dec.decompress(raw, max_output_size=cap)
+            if size < 0:
+                tally.take("decompressed", len(data), where)
+            datas.append(data)
         except zstandard.ZstdError as err:
-            raise LogReadError(f"a message on {b.topic!r} does not decompress ({err})") from None
+            raise LogReadError(f"{where}: a message does not decompress ({err})") from None
     lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
     offsets = np.zeros(len(datas), np.int64)
     np.cumsum(lengths[:-1], out=offsets[1:])

@@ -55,6 +55,8 @@ class Decoder:
         self.msg_dir = Path(msg_dir) if msg_dir is not None else None
         self._stores: dict[str, Any] = {}
         self._failed: set[tuple[str, str]] = set()
+        #: (encoding, type) -> "" or the field path of a sequence of zero-size elements
+        self._unbounded: dict[tuple[str, str], str] = {}
 
     def _store(self, encoding: str) -> Any:
         if encoding not in self._stores:
@@ -129,8 +131,15 @@ class Decoder:
         if encoding == "json":
             try:
                 return json.loads(bytes(data).decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError) as err:
-                raise LogReadError(f"a JSON {msgtype} message is malformed: {err}") from None
+            except RecursionError:
+                raise LogReadError(f"a JSON {msgtype} message is nested too deeply") from None
+            except json.JSONDecodeError as err:
+                raise LogReadError(
+                    f"a JSON {msgtype} message is malformed: {err.msg} at byte {err.pos}"
+                ) from None
+            except (UnicodeDecodeError, ValueError) as err:  # e.g. an integer of 5000 digits
+                text = str(err).split(";")[0][:100]
+                raise LogReadError(f"a JSON {msgtype} message is malformed: {text}") from None
         if encoding not in ("cdr", "ros1"):
             raise TopicError(
                 f"message encoding {encoding!r} of {msgtype} is not supported "
@@ -138,9 +147,61 @@ class Decoder:
             )
         name = self.ensure_type(encoding, msgtype, msgdef)
         store = self._store(encoding)
+        bad = self._unbounded.get((encoding, name))
+        if bad is None:
+            bad = self._unbounded[(encoding, name)] = _zero_size_sequence(store, name, encoding)
+        if bad:  # a count of 2**32 such elements costs no bytes but four billion steps
+            raise LogReadError(
+                f"{msgtype} has a variable-length array of zero-size elements ({bad}); "
+                "its messages cannot be decoded within a bounded time"
+            )
         try:
             if encoding == "ros1":
                 return store.deserialize_ros1(bytes(data), name)
             return store.deserialize_cdr(bytes(data), name)
         except Exception as err:  # malformed bytes: rosbags raises struct/Index/Value errors
             raise LogReadError(f"a {msgtype} message cannot be decoded ({err})") from None
+
+
+_PRIMITIVE_BYTES = {
+    "bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "octet": 1,
+    "int16": 2, "uint16": 2, "int32": 4, "uint32": 4, "float32": 4,
+    "int64": 8, "uint64": 8, "float64": 8, "string": 4, "wstring": 4,
+    "time": 8, "duration": 8,
+}  # fmt: skip
+
+
+def _zero_size_sequence(store: Any, name: str, encoding: str) -> str:
+    """The path of a variable-length array whose elements may take no bytes, or ""."""
+    sizes: dict[str, int] = {}
+
+    def node_size(node: Any, path: str, found: list[str], depth: int) -> int:
+        kind, desc = int(node[0]), node[1]
+        if kind == 1:  # BASE: (type name, string bound)
+            return _PRIMITIVE_BYTES.get(str(desc[0]), 1)
+        if kind == 2:  # NAME: a nested message
+            return type_size(str(desc), path, found, depth + 1)
+        elem, count = desc
+        inner = node_size(elem, path + "[]", found, depth)
+        if kind == 3:  # ARRAY of fixed length
+            return inner * int(count)
+        if inner == 0 and not found:  # SEQUENCE of zero-size elements
+            found.append(path + "[]")
+        return 4
+
+    def type_size(tname: str, path: str, found: list[str], depth: int) -> int:
+        if tname in sizes:
+            return sizes[tname]
+        if depth > 64 or tname not in store.fielddefs:
+            return 1
+        total = 0
+        for fname, node in store.fielddefs[tname][1]:
+            if encoding == "ros1" and fname == "structure_needs_at_least_one_member":
+                continue  # rosbags' stand-in for an empty ROS 1 message: no bytes
+            total += node_size(node, f"{path}.{fname}" if path else fname, found, depth)
+        sizes[tname] = total
+        return total
+
+    found: list[str] = []
+    type_size(name, "", found, 0)
+    return found[0] if found else ""

@@ -1,0 +1,172 @@
+"""Issue 18: read budgets that bound any log, linear readers, one line for every bad input.
+
+Every case crafts a small hostile file (see ``tests/hostile.py``) and runs the real
+CLI in a subprocess under a 2 GiB address-space limit and a timeout: it must end
+with exit 0, or exit 2 and exactly one ``fdi-replay: error:`` line, and never a
+traceback. A refusal by a budget names the budget and ``--budget NAME=N``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hostile import (
+    assert_refused,
+    bag_file,
+    mcap_channel,
+    mcap_chunk,
+    mcap_file,
+    mcap_message,
+    mcap_schema,
+    record,
+    run_limited,
+    write,
+)
+
+JS_JSON = "sensor_msgs/msg/JointState"
+
+
+def js_json(t_ns: int, names: list[str], pos: list[float], effort: list[float] | None = None,
+            sec: object = None) -> bytes:  # fmt: skip
+    """A JSON JointState message (header stamp = log time unless ``sec`` is given)."""
+    stamp = {"sec": t_ns // 10**9 if sec is None else sec, "nanosec": t_ns % 10**9}
+    d = {"header": {"stamp": stamp, "frame_id": ""}, "name": names, "position": pos,
+         "velocity": [], "effort": effort or []}  # fmt: skip
+    return json.dumps(d).encode()
+
+
+def json_log(n: int = 600, extra: dict[int, bytes] | None = None, chunked: bool = True) -> bytes:
+    """A JSON MCAP log: /joint_states and /joint_commands at 1 kHz for two joints.
+
+    ``extra`` replaces the position message at an index by other bytes.
+    """
+    recs = [mcap_schema(1, JS_JSON, "jsonschema", b"{}")]
+    recs += [
+        mcap_channel(1, 1, "/joint_states", "json"),
+        mcap_channel(2, 1, "/joint_commands", "json"),
+    ]
+    names = ["joint1", "joint2"]
+    for k in range(n):
+        t = 10**9 + k * 10**6
+        q = [0.1 * np.sin(k / 100), 0.2 * np.cos(k / 100)]
+        data = (extra or {}).get(k, js_json(t, names, q))
+        recs.append(mcap_message(1, t, data, k))
+        recs.append(mcap_message(2, t, js_json(t, names, [], [0.01, 0.02]), k))
+    body = b"".join(recs)
+    return mcap_file(mcap_chunk(body) if chunked else body)
+
+
+# -- 1. budgets -------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("mib", "budget"), [(96, "decompressed"), (24, "messages")], ids=["bytes", "records"]
+)
+def test_zstd_chunk_of_zero_length_records(tmp_path: Path, mib: int, budget: str) -> None:
+    """A chunk of tens of MiB of 9-byte empty records, a few KB compressed (issue: 5 GB)."""
+    body = record(0x80, b"") * ((mib << 20) // 9)
+    log = write(tmp_path / "zero.mcap", mcap_file(mcap_chunk(body)))
+    assert log.stat().st_size < 64 << 10
+    for argv in (["info", str(log)], [str(log), "-q"]):
+        line = assert_refused(run_limited(argv), f"{budget} budget", f"--budget {budget}=")
+        assert str(log) in line
+
+
+def test_budget_can_be_raised(tmp_path: Path) -> None:
+    """The same file passes the records budget once it is raised (then fails elsewhere)."""
+    body = record(0x80, b"") * ((24 << 20) // 9)
+    log = write(tmp_path / "zero.mcap", mcap_file(mcap_chunk(body)))
+    proc = run_limited(["info", str(log), "--budget", "messages=1e7"])
+    assert_refused(proc, "holds no messages")
+    assert "messages budget" not in proc.stderr
+
+
+def test_twenty_thousand_new_joint_names(tmp_path: Path) -> None:
+    """Each message names a new joint: the N×N arrays are refused by the joints budget."""
+    recs = [
+        mcap_schema(1, JS_JSON, "jsonschema", b"{}"),
+        mcap_channel(1, 1, "/joint_states", "json"),
+    ]
+    for k in range(20_000):
+        t = 10**9 + k * 10**6
+        recs.append(mcap_message(1, t, js_json(t, [f"j{k}"], [0.0]), k))
+    log = write(tmp_path / "names.mcap", mcap_file(mcap_chunk(b"".join(recs))))
+    assert log.stat().st_size < 1 << 20
+    argv = [str(log), "--command-topic", "/joint_states", "-q"]
+    line = assert_refused(run_limited(argv), "joints budget", "--budget joints=")
+    assert "/joint_states" in line
+
+
+def test_ros1_encoded_mcap_with_a_huge_count_of_empty_elements(tmp_path: Path) -> None:
+    """std_msgs/Empty[] with count 2**32-1 in an 88-byte message: refused, not looped over."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    js_def, _ = ts.generate_msgdef("sensor_msgs/msg/JointState", ros_version=1)
+    recs = [
+        mcap_schema(1, "sensor_msgs/JointState", "ros1msg", js_def.encode()),
+        mcap_schema(2, "test_msgs/Bomb", "ros1msg", b"std_msgs/Empty[] data\n"),
+        mcap_channel(1, 1, "/joint_states", "ros1"),
+        mcap_channel(2, 2, "/bomb", "ros1"),
+    ]
+    time_t, hdr_t = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"]
+    js_t = ts.types["sensor_msgs/msg/JointState"]
+    for k in range(400):
+        t = 10**9 + k * 10**6
+        hdr = hdr_t(seq=k, stamp=time_t(sec=t // 10**9, nanosec=t % 10**9), frame_id="")
+        msg = js_t(header=hdr, name=["joint1", "joint2"], position=np.array([0.1, 0.2]),
+                   velocity=np.array([]), effort=np.array([0.0, 0.0]))  # fmt: skip
+        recs.append(mcap_message(1, t, bytes(ts.serialize_ros1(msg, "sensor_msgs/msg/JointState"))))
+        recs.append(mcap_message(2, t, struct.pack("<I", 2**32 - 1)))
+    log = write(tmp_path / "bomb.mcap", mcap_file(mcap_chunk(b"".join(recs))))
+    proc = run_limited([str(log), "--command-topic", "/bomb.data", "-q"])
+    line = assert_refused(proc, "/bomb")
+    assert "zero-size elements" in line
+
+
+@pytest.fixture(scope="module")
+def bz2_bomb() -> bytes:
+    """96 MiB of zeros in bz2 (about a hundred bytes)."""
+    import bz2
+
+    return bz2.compress(bytes(96 << 20), 9)
+
+
+def test_unindexed_ros1_bag_of_bz2_bombs(tmp_path: Path, bz2_bomb: bytes) -> None:
+    """Four chunks of a few hundred bytes each holding 96 MiB: refused before decompressing."""
+    log = write(tmp_path / "bombs.bag", bag_file([(bz2_bomb, 96 << 20, "bz2")] * 4))
+    assert log.stat().st_size < 8192
+    for argv in (["info", str(log)], [str(log), "-q"]):
+        assert_refused(run_limited(argv), str(log), "decompressed budget", "--budget decompressed=")
+
+
+def test_parquet_of_forty_million_constant_rows(tmp_path: Path) -> None:
+    """A few MB of Parquet that expands to 40 M rows: refused from the footer."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    n = 4_000_000
+    block = pa.table({"time": np.zeros(n), "q1": np.zeros(n), "q2": np.zeros(n),
+                      "u1": np.zeros(n), "u2": np.zeros(n)})  # fmt: skip
+    log = tmp_path / "rows.parquet"
+    with pq.ParquetWriter(log, block.schema, compression="zstd") as w:
+        for _ in range(10):
+            w.write_table(block, row_group_size=n)
+    assert log.stat().st_size < 16 << 20
+    assert_refused(run_limited([str(log), "-q"]), "samples budget", "--budget samples=")
+
+
+def test_parquet_with_a_huge_schema(tmp_path: Path) -> None:
+    """20 000 columns: refused by the column count; a small footer budget refuses it first."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = {"time": np.arange(3.0)} | {f"c{i}": np.zeros(3) for i in range(20_000)}
+    log = tmp_path / "wide.parquet"
+    pq.write_table(pa.table(cols), log)
+    assert_refused(run_limited([str(log), "-q"]), "joints budget")
+    env = {**os.environ, "FDI_REPLAY_BUDGET": "table-footer=1e5"}
+    assert_refused(run_limited(["info", str(log)], env=env), "table-footer budget")
