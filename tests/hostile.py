@@ -146,3 +146,60 @@ def bag_file(chunks: list[tuple[bytes, int, str]]) -> bytes:
         for data, size, comp in chunks
     )
     return b"#ROSBAG V2.0\n" + header + body
+
+
+# -- ROS 2 bags --------------------------------------------------------------------------------
+def zstd_zeros(n_bytes: int) -> bytes:
+    """One zstd frame of ``n_bytes`` zeros, compressed as a stream (never held whole)."""
+    import io
+
+    import zstandard
+
+    out = io.BytesIO()
+    w = zstandard.ZstdCompressor(level=3).stream_writer(out, closefd=False)
+    block = bytes(1 << 20)
+    for _ in range(n_bytes >> 20):
+        w.write(block)
+    w.flush(zstandard.FLUSH_FRAME)
+    return out.getvalue()
+
+
+def ros2_metadata(files: list[str], *, storage: str = "sqlite3", mode: str = "") -> str:
+    """A minimal rosbag2 metadata.yaml listing ``files``."""
+    lines = [
+        "rosbag2_bagfile_information:",
+        "  version: 5",
+        f"  storage_identifier: {storage}",
+        f"  compression_format: {'zstd' if mode else ''!r}",
+        f"  compression_mode: {mode!r}",
+        "  relative_file_paths:",
+        *[f"  - {f}" for f in files],
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def sqlite_bag(path: Path, rows: list[tuple[int, int, bytes]], *, view: str = "",
+               topic_id: object = 1) -> Path:  # fmt: skip
+    """A rosbag2 .db3 with /joint_states (JointState, cdr) and ``(topic_id, ns, data)`` rows.
+
+    ``view`` replaces the messages table by ``CREATE VIEW messages AS <view>``.
+    """
+    import sqlite3
+
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE topics(id, name TEXT, type TEXT, serialization_format TEXT)")
+    db.execute(
+        "INSERT INTO topics VALUES (?, '/joint_states', 'sensor_msgs/msg/JointState', 'cdr')",
+        (topic_id,),
+    )
+    if view:
+        db.execute(f"CREATE VIEW messages AS {view}")
+    else:
+        db.execute(
+            "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
+            "timestamp INTEGER, data BLOB)"
+        )
+        db.executemany("INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)", rows)
+    db.commit()
+    db.close()
+    return path

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hostile import (
+    assert_clean,
     assert_refused,
     bag_file,
     mcap_channel,
@@ -24,11 +26,17 @@ from hostile import (
     mcap_message,
     mcap_schema,
     record,
+    ros2_metadata,
     run_limited,
+    sqlite_bag,
     write,
+    zstd_zeros,
 )
 
 JS_JSON = "sensor_msgs/msg/JointState"
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
+MCAP = SAMPLES / "experiment1.mcap"
+ROS2 = SAMPLES / "experiment1_ros2"
 
 
 def js_json(t_ns: int, names: list[str], pos: list[float], effort: list[float] | None = None,
@@ -170,3 +178,103 @@ def test_parquet_with_a_huge_schema(tmp_path: Path) -> None:
     assert_refused(run_limited([str(log), "-q"]), "joints budget")
     env = {**os.environ, "FDI_REPLAY_BUDGET": "table-footer=1e5"}
     assert_refused(run_limited(["info", str(log)], env=env), "table-footer budget")
+
+
+def test_ros2_message_mode_zstd_frames_of_64_mib(tmp_path: Path) -> None:
+    """200 messages, each a 64 MiB zstd frame of a few KB: refused by the decompressed budget."""
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    frame = zstd_zeros(64 << 20)
+    sqlite_bag(bag / "b.db3", [(1, 10**9 + k * 10**6, frame) for k in range(200)])
+    (bag / "metadata.yaml").write_text(ros2_metadata(["b.db3"], mode="message"))
+    for argv in (["info", str(bag)], [str(bag), "--command-topic", "/joint_states", "-q"]):
+        proc = run_limited(argv)
+        if argv[0] == "info":  # info reads no message data
+            assert_clean(proc)
+        else:
+            assert_refused(proc, "decompressed budget", "--budget decompressed=")
+
+
+def test_ros2_file_mode_zstd_parts_bounded_on_disk(tmp_path: Path) -> None:
+    """Eight small parts of 256 MiB each: refused after the budget, temp folder left empty."""
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    frame = zstd_zeros(256 << 20)
+    names = [f"p{k}.db3.zstd" for k in range(8)]
+    for name in names:
+        (bag / name).write_bytes(frame)
+    (bag / "metadata.yaml").write_text(ros2_metadata(names, mode="file"))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    proc = run_limited(["info", str(bag)], env=env)
+    assert_refused(proc, "decompressed budget", "p0.db3.zstd")
+    assert list(tmp.iterdir()) == []  # no decompressed data left behind
+
+
+def test_storage_file_listed_many_times(tmp_path: Path) -> None:
+    """One storage file listed 500 times in metadata.yaml: refused in one line."""
+    bag = tmp_path / "bag"
+    shutil.copytree(ROS2, bag)
+    meta = bag / "metadata.yaml"
+    lines = meta.read_text().splitlines()
+    at = lines.index("  - experiment1_ros2.db3.zstd")
+    lines[at : at + 1] = ["  - experiment1_ros2.db3.zstd"] * 500
+    meta.write_text("\n".join(lines) + "\n")
+    assert_refused(run_limited(["info", str(bag)]), "listed more than once")
+
+
+def test_one_sample_thirty_days_late_with_rate(tmp_path: Path) -> None:
+    """--rate 1000 over a 30-day span is 2.6 G grid points: refused by the samples budget."""
+    late = 10**9 + 30 * 86400 * 10**9
+    log = write(
+        tmp_path / "late.mcap",
+        json_log(extra={599: js_json(late, ["joint1", "joint2"], [0.0, 0.0])}),
+    )
+    proc = run_limited([str(log), "--rate", "1000", "--time", "header", "-q"])
+    assert_refused(proc, "samples budget", "--rate 1000", "--budget samples=")
+
+
+def test_rate_beyond_sane_range_in_a_config(tmp_path: Path) -> None:
+    """rate = 1e9 in a config cannot be meant: refused, naming the file and key."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("rate = 1e9\n")
+    proc = run_limited([str(MCAP), "--config", str(cfg), "-q"])
+    assert_refused(proc, str(cfg), "rate", "at most")
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--gamma", "1e300"), ("--theta0-scale", "1e308"), ("--K", "1e12")]
+)
+def test_gains_that_cannot_be_meant(option: str, value: str) -> None:
+    assert_refused(run_limited([str(MCAP), option, value, "-q"]), option, "at most")
+
+
+def urdf_chain(n: int, mass: str = "1.0") -> str:
+    """A serial chain of ``n`` revolute joints about z, 0.1 m apart (link masses ``mass``)."""
+    parts = ['<robot name="chain">', '<link name="base"/>']
+    for k in range(n):
+        m = mass if k == n - 1 else "1.0"
+        parts.append(
+            f'<link name="l{k}"><inertial><origin xyz="0.05 0 0"/><mass value="{m}"/>'
+            '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+        )
+        parent = "base" if k == 0 else f"l{k - 1}"
+        parts.append(
+            f'<joint name="joint{k + 1}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="l{k}"/><origin xyz="{0.1 if k else 0} 0 0"/><axis xyz="0 0 1"/>'
+            '<limit lower="-3" upper="3" effort="10" velocity="10"/></joint>'
+        )
+    return "\n".join([*parts, "</robot>"])
+
+
+@pytest.mark.parametrize(
+    ("n", "mass", "needle"),
+    [(200, "1.0", "robot-joints budget"), (2, "nan", "mass"), (2, "-1.0", "mass")],
+    ids=["200-joint-chain", "nan-mass", "negative-mass"],
+)
+def test_urdf_refused_before_any_work(tmp_path: Path, n: int, mass: str, needle: str) -> None:
+    pytest.importorskip("pinocchio")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(urdf_chain(n, mass))
+    assert_refused(run_limited([str(MCAP), "--robot", str(urdf), "-q"]), str(urdf), needle)

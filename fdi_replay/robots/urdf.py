@@ -40,11 +40,15 @@ in :attr:`UrdfRobot.row_unidentifiable`. See :func:`load_urdf` for the TOML besi
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.metadata
 import math
+import os
+import sys
+import tempfile
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -681,13 +685,25 @@ def load_urdf(
         if config is not None or cfg_path.is_file():
             cfg = _read_toml(cfg_path)
     try:
-        full = pin.buildModelFromUrdf(str(path))
+        with _stderr_captured() as said:
+            full = pin.buildModelFromUrdf(str(path))
     except Exception as err:  # Pinocchio raises plain RuntimeError/ValueError
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ModelError(f"{path}: Pinocchio cannot read this URDF: {first}") from err
+    complaint = next((ln.strip() for ln in said if "Error:" in ln), "")
+    if complaint:  # urdfdom drops what it cannot parse (a NaN mass, say) and carries on
+        text = "".join(c if c.isprintable() else " " for c in complaint)[:160]
+        raise ModelError(f"{path}: the URDF parser rejected part of it ({text})")
     names = [str(full.names[j]) for j in range(1, full.njoints)]
     where = str(cfg_path)
     wanted = _str_list(where, cfg, "joints", names)
+    from fdi_replay import budgets
+
+    try:  # the regressors grow with the cube of the joints: refuse a huge chain up front
+        budgets.check("robot-joints", len(wanted), 0, f"{path}: the robot model")
+    except budgets.BudgetError as err:
+        raise ModelError(str(err)) from None
+    _check_inertias(pin, full, path)
     unknown = [j for j in wanted if j not in names]
     if unknown:
         raise ConfigError(f"{where}: joints {unknown} are not in {path.name}; it has {names}")
@@ -734,7 +750,7 @@ def load_urdf(
     name = cfg.get("name", path.stem)
     if not isinstance(name, str):
         raise ConfigError(f"{where}: name must be a string")
-    return UrdfRobot(
+    robot = UrdfRobot(
         chain=chain,
         label=name,
         log_names=log_names,
@@ -744,6 +760,68 @@ def load_urdf(
         source=str(path),
         pin_model=model,
     )
+    _check_mass_matrix(robot, path)
+    return robot
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Collect what C++ code writes to file descriptor 2 (urdfdom prints its errors there)."""
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all
+        yield lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        sys.stderr.flush()
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read(1 << 16).decode("utf-8", errors="replace").splitlines())
+
+
+def _check_inertias(pin: ModuleType, model: Any, path: Path) -> None:
+    """Every link's mass must be finite and >= 0, its inertia finite and not negative."""
+    for j in range(1, model.njoints):
+        body = model.inertias[j]
+        mass = float(body.mass)
+        inertia = np.asarray(body.inertia, dtype=np.float64)
+        lever = np.asarray(body.lever, dtype=np.float64)
+        joint = str(model.names[j])
+        if not (math.isfinite(mass) and mass >= 0):
+            raise ModelError(f"{path}: the link moved by joint {joint!r} has mass {mass:g} kg")
+        if not (np.isfinite(inertia).all() and np.isfinite(lever).all()):
+            raise ModelError(
+                f"{path}: the link moved by joint {joint!r} has a non-finite inertia or origin"
+            )
+        if float(np.linalg.eigvalsh(0.5 * (inertia + inertia.T)).min()) < -1e-9 * max(
+            1.0, float(np.abs(inertia).max())
+        ):
+            raise ModelError(
+                f"{path}: the link moved by joint {joint!r} has an inertia tensor that is "
+                "not positive semi-definite"
+            )
+
+
+def _check_mass_matrix(robot: UrdfRobot, path: Path) -> None:
+    """M(q) must be finite and positive definite (as for a TOML robot), at random q."""
+    rng = np.random.default_rng(0)
+    n = len(robot.joint_names)
+    q = np.vstack([np.zeros(n), rng.uniform(-np.pi, np.pi, (7, n))])
+    M = robot.mass_matrix(q)
+    if not np.isfinite(M).all():
+        raise ModelError(f"{path}: the mass matrix M(q) is not finite; check the link masses")
+    low = float(np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, 1, 2))).min())
+    if low <= 0:
+        raise ModelError(
+            f"{path}: the mass matrix M(q) is not positive definite (smallest eigenvalue "
+            f"{low:.3g}); check the link masses and inertias"
+        )
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
