@@ -278,3 +278,98 @@ def test_urdf_refused_before_any_work(tmp_path: Path, n: int, mass: str, needle:
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(urdf_chain(n, mass))
     assert_refused(run_limited([str(MCAP), "--robot", str(urdf), "-q"]), str(urdf), needle)
+
+
+# -- 2. hangs ---------------------------------------------------------------------------------
+def test_db3_whose_messages_is_a_recursive_view(tmp_path: Path) -> None:
+    """A view that never ends is not read: only real tables are."""
+    view = (
+        "WITH RECURSIVE c(id, topic_id, timestamp, data) AS (SELECT 1, 1, 0, x'00' "
+        "UNION ALL SELECT id + 1, 1, timestamp + 1, x'00' FROM c) SELECT * FROM c"
+    )
+    db = sqlite_bag(tmp_path / "view.db3", [], view=view)
+    for argv in (["info", str(db)], [str(db), "-q"]):
+        assert_refused(run_limited(argv, timeout=60), "'messages' is a view, not a table")
+
+
+def test_db3_query_work_is_bounded(tmp_path: Path) -> None:
+    """Every query runs under the sqlite-steps budget (here set tiny to show it bites)."""
+    rows = [(1, 10**9 + k * 10**6, b"\0" * 8) for k in range(5000)]
+    db = sqlite_bag(tmp_path / "b.db3", rows)
+    env = {**os.environ, "FDI_REPLAY_BUDGET": "sqlite-steps=1000"}
+    assert_refused(run_limited(["info", str(db)], env=env), "sqlite-steps budget")
+
+
+@pytest.mark.parametrize("topic_id", ["abc", None], ids=["text", "null"])
+def test_db3_topic_id_not_an_integer(tmp_path: Path, topic_id: object) -> None:
+    db = sqlite_bag(tmp_path / "b.db3", [(1, 10**9, b"\0")], topic_id=topic_id)
+    assert_refused(run_limited(["info", str(db)]), str(db), "topic ids")
+
+
+# -- 3. linear readers ------------------------------------------------------------------------
+class CountingFile:
+    """A read-only file that counts the bytes read from it."""
+
+    def __init__(self, path: Path) -> None:
+        self.fh = open(path, "rb")  # noqa: SIM115
+        self.read_bytes = 0
+
+    def read(self, n: int = -1) -> bytes:
+        data = self.fh.read(n)
+        self.read_bytes += len(data)
+        return data
+
+    def seek(self, pos: int, whence: int = 0) -> int:
+        return self.fh.seek(pos, whence)
+
+    def tell(self) -> int:
+        return self.fh.tell()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def read_all(log: Path) -> tuple[int, int]:
+    """(messages, bytes read) of one full pass over an MCAP file."""
+    from fdi_replay.io.mcap_format import McapReader
+
+    fh = CountingFile(log)
+    reader = McapReader(log, fh=fh)  # type: ignore[arg-type]
+    n = sum(int(b.log_ns.shape[0]) for b in reader._batches(set(reader.topics)))
+    reader.close()
+    return n, fh.read_bytes
+
+
+def test_unchunked_mcap_with_an_empty_record_after_each_message(tmp_path: Path) -> None:
+    """Each block is read once, not once per message: bytes read stay a few times the file."""
+    recs = [
+        mcap_schema(1, JS_JSON, "jsonschema", b"{}"),
+        mcap_channel(1, 1, "/joint_states", "json"),
+    ]
+    for k in range(20_000):
+        t = 10**9 + k * 10**6
+        recs.append(mcap_message(1, t, js_json(t, ["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0])))
+        recs.append(record(0x80, b""))
+    log = write(tmp_path / "sparse.mcap", mcap_file(b"".join(recs)))
+    n, read = read_all(log)
+    assert n == 20_000
+    assert read < 4 * log.stat().st_size  # the opening scan and this pass, not 20 000 blocks
+    argv = [str(log), "--command-topic", "/joint_states", "-q"]
+    assert_clean(run_limited(argv))
+
+
+def test_unchunked_mcap_with_65k_channels(tmp_path: Path) -> None:
+    """A channel record before each of 65 000 messages: info reads the file a few times over."""
+    recs = [mcap_schema(1, JS_JSON, "jsonschema", b"{}")]
+    for k in range(1, 65_001):
+        t = 10**9 + k * 10**6
+        recs.append(mcap_channel(k, 1, f"/t{k}", "json"))
+        recs.append(mcap_message(k, t, js_json(t, ["joint1"], [0.0])))
+    log = write(tmp_path / "channels.mcap", mcap_file(b"".join(recs)))
+    n, read = read_all(log)
+    assert n == 65_000
+    assert read < 4 * log.stat().st_size
+    proc = run_limited(["info", str(log), "--json"])
+    assert_clean(proc)
+    assert proc.returncode == 0
+    assert len(json.loads(proc.stdout)["topics"]) == 65_000
