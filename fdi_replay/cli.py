@@ -105,10 +105,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except OSError as err:  # e.g. --out on a read-only or full disk, a file vanishing
+        where = f"{_clean(str(err.filename))}: " if err.filename is not None else ""
+        print(f"fdi-replay: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("fdi-replay: error: an input is nested too deeply to be read", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(
+            "fdi-replay: error: out of memory; the read budgets (fdi_replay/budgets.py) "
+            "bound a log's size: lower them with --budget NAME=N or free memory",
+            file=sys.stderr,
+        )
+        return 2
 
 
 def _one_line(text: str) -> str:
-    return " ".join(text.split())
+    return " ".join(_clean(text).split())
+
+
+def _clean(text: str) -> str:
+    """Control characters (terminal escapes from a log's names) shown escaped, not sent."""
+    return "".join(c if c.isprintable() or c in " \t\n" else repr(c)[1:-1] for c in text)
 
 
 def console_main() -> None:

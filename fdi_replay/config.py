@@ -397,6 +397,10 @@ def load_config(path: str | Path) -> dict[str, Any]:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise _decode_error(path, text, err) from None
+    except RecursionError:
+        raise ConfigError(f"{path}: the TOML is nested too deeply") from None
+    except ValueError as err:  # an integer of thousands of digits
+        raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
     out = config_from_mapping(raw, source=str(path), text=text)
     try:  # ranges too (negative K, start after end): named by the file's line and key
         settings_from(out, {})

@@ -193,8 +193,10 @@ def load_truth(path: str | Path) -> Truth:
             )
             for f in raw["faults"]
         )
+    except RecursionError:
+        raise ConfigError(f"{path}: not a valid truth file: nested too deeply") from None
     except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError(f"{path}: not a valid truth file: {err}") from err
+        raise ConfigError(f"{path}: not a valid truth file: {str(err)[:200]}") from None
     for f in faults:
         if f.kind not in FAULT_KINDS:
             raise ConfigError(f"{path}: unknown fault kind {f.kind!r} for joint {f.joint}")

@@ -373,3 +373,116 @@ def test_unchunked_mcap_with_65k_channels(tmp_path: Path) -> None:
     assert_clean(proc)
     assert proc.returncode == 0
     assert len(json.loads(proc.stdout)["topics"]) == 65_000
+
+
+# -- 4. one line, never a traceback -----------------------------------------------------------
+BAD_MESSAGES = {
+    "nested-200k": b"[" * 200_000 + b"]" * 200_000,
+    "int-5000-digits": b'{"header": {"stamp": {"sec": ' + b"9" * 5000 + b', "nanosec": 0}}}',
+    "sec-1e999": js_json(10**9, ["joint1", "joint2"], [0.0, 0.0], sec=float("inf")).replace(
+        b"Infinity", b"1e999"
+    ),
+    "sec-1e300": js_json(10**9, ["joint1", "joint2"], [0.0, 0.0], sec=1e300),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_MESSAGES))
+def test_a_hostile_json_message_is_skipped_and_reported(tmp_path: Path, name: str) -> None:
+    log = write(tmp_path / "j.mcap", json_log(extra={300: BAD_MESSAGES[name]}))
+    out = tmp_path / "out"
+    proc = run_limited([str(log), "--format", "json", "--out", str(out), "-q"])
+    assert_clean(proc)
+    assert proc.returncode == 0
+    doc = json.loads((out / "j.events.json").read_text())
+    kinds = {f["kind"]: f for f in doc["quality"]}
+    assert "undecodable" in kinds, sorted(kinds)
+    assert kinds["undecodable"]["count"] == 1
+
+
+def test_metadata_yaml_nested_deeply(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("a: " + "[" * 20_000 + "]" * 20_000 + "\n")
+    line = assert_refused(run_limited(["info", str(bag)]), "metadata.yaml")
+    assert "[[[" not in line
+
+
+def sample_table(tmp_path: Path, n: int = 3000) -> tuple[Path, list[list[str]]]:
+    """Rows time,q1,q2,u1,u2 of the first 3 s of experiment 1 (as text cells)."""
+    from fdi_replay.io import load_signals
+
+    sig = load_signals(MCAP, quiet=True)
+    t = (sig.t_ns[:n] - sig.t_ns[0]) * 1e-9
+    rows = [[repr(float(t[k])), *map(repr, map(float, sig.q[k])), *map(repr, map(float, sig.u[k]))]
+            for k in range(n)]  # fmt: skip
+    return tmp_path / "t.csv", rows
+
+
+def test_csv_with_a_blank_and_a_text_time_cell(tmp_path: Path) -> None:
+    """Those two rows are dropped with a finding; the span stays the log's (about 3 s)."""
+    path, rows = sample_table(tmp_path)
+    rows[1000][0] = ""
+    rows[2000][0] = "abc"
+    path.write_text("time,q1,q2,u1,u2\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    out = tmp_path / "out"
+    proc = run_limited([str(path), "--format", "json", "--out", str(out), "-q"])
+    assert_clean(proc)
+    assert proc.returncode == 0
+    doc = json.loads((out / "t.events.json").read_text())
+    kinds = {f["kind"]: f for f in doc["quality"]}
+    assert kinds["bad_time"]["count"] == 2
+    info = run_limited(["info", str(path), "--json"])
+    assert_clean(info)
+    duration = json.loads(info.stdout)["duration_s"]
+    assert 2.9 < duration < 3.1  # 3000 samples at 1 kHz, not -9e9 s
+
+
+def test_parquet_time_column_of_lists(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    log = tmp_path / "lists.parquet"
+    pq.write_table(pa.table({"time": [[0.0], [0.001]], "q1": [0.0, 0.0], "u1": [0.0, 0.0]}), log)
+    assert_refused(run_limited(["info", str(log)]), "time", "not numbers")
+
+
+def test_out_under_a_file_is_one_line(tmp_path: Path) -> None:
+    """--out where a folder cannot be made (OSError): one line naming the path."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = run_limited([str(MCAP), "--report", "--out", str(blocker / "sub"), "-q"])
+    assert_refused(proc, str(blocker))
+
+
+def test_batch_folder_with_a_symlink_loop(tmp_path: Path) -> None:
+    """loop.mcap -> loop.mcap is reported as a failed log; the other log is analysed."""
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    (folder / "loop.mcap").symlink_to("loop.mcap")
+    shutil.copy(MCAP, folder / "ok.mcap")
+    proc = run_limited(["batch", str(folder), "--out", str(tmp_path / "out")], timeout=300)
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert "1 analysed" in proc.stdout + proc.stderr
+    assert "loop.mcap" in proc.stdout + proc.stderr
+    assert (tmp_path / "out" / "summary.html").is_file()
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("a = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+        ("K = " + "9" * 5000 + "\n", "cannot be read"),
+        ('[signals]\njoint_map = "x"\n', "joint-map"),
+    ],
+    ids=["nested", "int-5000-digits", "joint-map-text"],
+)
+def test_hostile_config(tmp_path: Path, text: str, needle: str) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    assert_refused(run_limited([str(MCAP), "--config", str(cfg), "-q"]), needle)
+
+
+def test_truth_file_nested_deeply(tmp_path: Path) -> None:
+    truth = tmp_path / "t.json"
+    truth.write_text("[" * 100_000 + "]" * 100_000)
+    assert_refused(run_limited([str(MCAP), "--truth", str(truth), "-q"]), str(truth), "nested")

@@ -21,7 +21,7 @@ from typing import Any
 from fdi_replay import __version__
 from fdi_replay.config import Settings
 from fdi_replay.errors import UsageError
-from fdi_replay.fleet.discover import find_logs, log_names
+from fdi_replay.fleet.discover import find_logs, log_names, safe_resolve
 from fdi_replay.fleet.worker import LogTask
 
 __all__ = ["EXIT_FAILED", "EXIT_FAULT", "add_arguments", "exit_code", "make_tasks", "run"]
@@ -149,7 +149,7 @@ def make_tasks(
     return [
         LogTask(
             log=str(p),
-            path=str(p.resolve()),
+            path=str(safe_resolve(p)),
             name=name,
             out=str(out),
             settings=per_log,

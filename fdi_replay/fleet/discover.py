@@ -12,7 +12,7 @@ from fdi_replay.atomic import safe_child
 from fdi_replay.errors import UsageError
 from fdi_replay.fleet.worker import RECORD
 
-__all__ = ["LOG_SUFFIXES", "find_logs", "is_bag_folder", "log_names", "log_stem"]
+__all__ = ["LOG_SUFFIXES", "find_logs", "is_bag_folder", "log_names", "log_stem", "safe_resolve"]
 
 #: file suffixes taken as logs when scanning a folder (an explicit file is taken as it is)
 LOG_SUFFIXES = (".mcap", ".bag", ".db3")
@@ -37,7 +37,7 @@ def find_logs(
     path that does not exist is kept: its analysis fails with a one-line error
     like any other bad log. The same log given twice is analysed once.
     """
-    skip = {p.resolve() for p in exclude}
+    skip = {safe_resolve(p) for p in exclude}
     found: list[Path] = []
     for raw in inputs:
         p = Path(raw)
@@ -48,7 +48,7 @@ def find_logs(
     seen: set[Path] = set()
     out: list[Path] = []
     for p in found:
-        key = p.resolve()
+        key = safe_resolve(p)
         if key not in seen:
             seen.add(key)
             out.append(p)
@@ -61,17 +61,26 @@ def find_logs(
     return out
 
 
+def safe_resolve(path: Path) -> Path:
+    """``path.resolve()``, or its absolute path when it is a symlink loop (kept, and its
+    analysis then fails with one line like any unreadable log)."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError):  # "Symlink loop" (RuntimeError before Python 3.13)
+        return Path(os.path.abspath(path))
+
+
 def _scan(folder: Path, skip: set[Path]) -> list[Path]:
     out: list[Path] = []
     for root, dirs, files in os.walk(folder):
         here = Path(root)
-        if here.resolve() in skip:
+        if safe_resolve(here) in skip:
             dirs[:] = []
             continue
         keep = []
         for d in sorted(dirs):
             sub = here / d
-            if d.startswith(".") or sub.resolve() in skip or (sub / RECORD).is_file():
+            if d.startswith(".") or safe_resolve(sub) in skip or (sub / RECORD).is_file():
                 continue
             if is_bag_folder(sub):
                 out.append(sub)
@@ -86,7 +95,7 @@ def _scan(folder: Path, skip: set[Path]) -> list[Path]:
 
 def log_stem(path: Path) -> str:
     """``experiment1`` for ``experiment1.mcap``; a bag folder keeps its name."""
-    name = path.name.rstrip("/") or path.resolve().name
+    name = path.name.rstrip("/") or safe_resolve(path).name
     for suffix in _STEM_SUFFIXES:
         if name.lower().endswith(suffix) and len(name) > len(suffix):
             return name[: -len(suffix)]
@@ -104,7 +113,7 @@ def log_names(logs: Sequence[Path]) -> list[str]:
     out = []
     for b, p in zip(base, logs, strict=True):
         if counts[b.lower()] > 1:
-            digest = hashlib.sha1(str(p.resolve()).encode("utf-8")).hexdigest()[:8]
+            digest = hashlib.sha1(str(safe_resolve(p)).encode("utf-8")).hexdigest()[:8]
             out.append(f"{b[:180]}-{digest}")
         else:
             out.append(b)

@@ -92,7 +92,16 @@ class SignalOptions:
 
     def __post_init__(self) -> None:
         # accept what a TOML config or a caller naturally gives: lists, None for "none"
-        self.joint_map = dict(self.joint_map or {})
+        jm = self.joint_map or {}
+        if isinstance(jm, str):  # "model=log,..." as on the command line
+            from fdi_replay.config import parse_joint_map
+
+            jm = parse_joint_map(jm)
+        if not isinstance(jm, dict) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in jm.items()
+        ):
+            raise UsageError("joint_map: expected a table of model joint = log joint names")
+        self.joint_map = dict(jm)
         for name in ("joints", "command_joint_order", "position_columns", "command_columns"):
             value = getattr(self, name)
             if value is not None and not isinstance(value, tuple):

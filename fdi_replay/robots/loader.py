@@ -123,6 +123,10 @@ def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robo
         key = _key_at(text, int(m.group(1))) if m else ""
         keytxt = f"; key {key!r}" if key else ""
         raise ConfigError(f"{where}: not valid TOML: {msg}{keytxt}") from err
+    except RecursionError:
+        raise ConfigError(f"{source}: the TOML is nested too deeply") from None
+    except ValueError as err:  # an integer of thousands of digits
+        raise ConfigError(f"{source}: a value cannot be read ({str(err).split(';')[0]})") from None
     ctx = _Context(source, text)
     ctx.check_keys("", data, _TOP)
     robot = ctx.table(data, "robot")

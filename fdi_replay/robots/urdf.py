@@ -831,6 +831,10 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read robot config: {err.strerror}") from err
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from err
+    except RecursionError:
+        raise ConfigError(f"{path}: the TOML is nested too deeply") from None
+    except ValueError as err:  # an integer of thousands of digits
+        raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
     unknown = sorted(set(data) - _TOML_KEYS)
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {unknown}; allowed: {sorted(_TOML_KEYS)}")
