@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Protocol, cast
@@ -68,8 +69,27 @@ def _top_help(available: dict[str, tuple[str, str]]) -> str:
     return "\n".join(lines)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is so it unwinds (and cleans up) like Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI and return the exit code."""
+    """Run the CLI and return the exit code (SIGTERM is handled like SIGINT, exit 143)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: leave signals alone
+        return _main(argv)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args_in = list(sys.argv[1:] if argv is None else argv)
     available = _available()
     try:
@@ -100,7 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FdiReplayError as err:
         print(f"fdi-replay: error: {_one_line(str(err))}", file=sys.stderr)
         return err.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:  # every temporary file was removed on the way up
+        if isinstance(err, _Terminated):
+            print("fdi-replay: terminated", file=sys.stderr)
+            return 143
         print("fdi-replay: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:

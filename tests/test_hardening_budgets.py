@@ -11,6 +11,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import textwrap
 import struct
 from pathlib import Path
 
@@ -486,3 +490,50 @@ def test_truth_file_nested_deeply(tmp_path: Path) -> None:
     truth = tmp_path / "t.json"
     truth.write_text("[" * 100_000 + "]" * 100_000)
     assert_refused(run_limited([str(MCAP), "--truth", str(truth), "-q"]), str(truth), "nested")
+
+
+# -- 6. SIGTERM -------------------------------------------------------------------------------
+def start_stalled(tmp_path: Path, log: Path, out: Path, stall: str) -> subprocess.Popen[str]:
+    """The CLI on ``log`` in a child that stalls at ``stall`` (reading, or renaming an output)."""
+    patch = {
+        "reading": "import fdi_replay.io.base as m; m.BaseReader.load_joint_states = slow",
+        "rename": "import fdi_replay.atomic as m; m.os.replace = slow",
+    }[stall]
+    script = textwrap.dedent(
+        f"""
+        import sys, time
+        from fdi_replay.cli import main
+
+        def slow(*args, **kwargs):
+            print("started", file=sys.stderr, flush=True)
+            time.sleep(60)
+
+        {patch}
+        sys.exit(main([{str(log)!r}, "--report", "--out", {str(out)!r}, "-q"]))
+        """
+    )
+    tmp = tmp_path / "tmp"
+    tmp.mkdir(exist_ok=True)
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    return subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, env=env)  # fmt: skip
+
+
+@pytest.mark.parametrize("stall", ["reading", "rename"])
+def test_sigterm_exits_143_and_leaves_nothing_behind(tmp_path: Path, stall: str) -> None:
+    """A zstd file-mode bag (decompressed into TMPDIR) killed by SIGTERM while it is being
+    read, or while an output waits in its ``.tmp`` file: nothing is left of either."""
+    out = tmp_path / "out"
+    proc = start_stalled(tmp_path, ROS2, out, stall)
+    assert proc.stderr is not None
+    assert proc.stderr.readline().strip() == "started"
+    if stall == "reading":
+        assert any((tmp_path / "tmp").iterdir())  # the decompressed storage file
+    else:
+        assert list(out.glob(".*.tmp"))  # an output not yet renamed into place
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143
+    assert err.strip() == "fdi-replay: terminated"
+    assert list((tmp_path / "tmp").iterdir()) == []
+    assert not out.exists() or not list(out.glob("*.tmp")) + list(out.glob(".*.tmp"))
