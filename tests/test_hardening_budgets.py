@@ -12,10 +12,10 @@ import json
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
-import struct
 from pathlib import Path
 
 import numpy as np
