@@ -537,3 +537,50 @@ def test_sigterm_exits_143_and_leaves_nothing_behind(tmp_path: Path, stall: str)
     assert err.strip() == "fdi-replay: terminated"
     assert list((tmp_path / "tmp").iterdir()) == []
     assert not out.exists() or not list(out.glob("*.tmp")) + list(out.glob(".*.tmp"))
+
+
+# -- 7. leaks ---------------------------------------------------------------------------------
+SECRET = "s3cr3t-token-do-not-print"
+
+
+@pytest.mark.parametrize("which", ["metadata.yaml", "storage"])
+def test_bag_files_symlinked_out_of_the_folder_are_refused(tmp_path: Path, which: str) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(ROS2, bag)
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    if which == "metadata.yaml":
+        (outside / "secret.yaml").write_text(f"password: [{SECRET}\n")
+        (bag / "metadata.yaml").unlink()
+        (bag / "metadata.yaml").symlink_to(outside / "secret.yaml")
+    else:
+        storage = bag / "experiment1_ros2.db3.zstd"
+        shutil.move(storage, outside / storage.name)
+        storage.symlink_to(outside / storage.name)
+    line = assert_refused(run_limited(["info", str(bag)]), "outside the bag folder")
+    assert SECRET not in line
+
+
+def test_yaml_error_does_not_quote_the_file(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text(f"key: [{SECRET}\n  - : :\n")
+    line = assert_refused(run_limited(["info", str(bag)]), "metadata.yaml", "line")
+    assert SECRET not in line
+
+
+def test_control_characters_in_names_are_escaped_in_error_lines(tmp_path: Path) -> None:
+    """A joint named with a terminal escape is shown escaped, never sent to the terminal."""
+    evil = "\x1b]0;pwned\x07\x1b[31mjoint"
+    recs = [
+        mcap_schema(1, JS_JSON, "jsonschema", b"{}"),
+        mcap_channel(1, 1, "/joint_states", "json"),
+    ]
+    for k in range(400):
+        t = 10**9 + k * 10**6
+        recs.append(mcap_message(1, t, js_json(t, [evil, "other"], [0.0, 0.0], [0.0, 0.0])))
+    log = write(tmp_path / "evil.mcap", mcap_file(mcap_chunk(b"".join(recs))))
+    proc = run_limited([str(log), "--command-topic", "/joint_states", "-q"])
+    line = assert_refused(proc)
+    assert "\x1b" not in proc.stderr and "\x07" not in proc.stderr
+    assert "\\x1b" in line  # the name is still there, escaped
