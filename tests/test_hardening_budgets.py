@@ -94,6 +94,12 @@ def test_budget_can_be_raised(tmp_path: Path) -> None:
     proc = run_limited(["info", str(log), "--budget", "messages=1e7"])
     assert_refused(proc, "holds no messages")
     assert "messages budget" not in proc.stderr
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('budget = ["messages=1e7"]\n')
+    proc = run_limited([str(log), "--config", str(cfg), "-q"])
+    assert_refused(proc, "holds no messages")
+    env = {**os.environ, "FDI_REPLAY_BUDGET": "messages=1e7"}
+    assert_refused(run_limited([str(log), "-q"], env=env), "holds no messages")
 
 
 def test_twenty_thousand_new_joint_names(tmp_path: Path) -> None:
