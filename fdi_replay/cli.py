@@ -90,6 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
+    from fdi_replay import budgets
+
+    budgets.configure(None)  # no overrides left from an earlier call in this process
     args_in = list(sys.argv[1:] if argv is None else argv)
     available = _available()
     try:

@@ -185,7 +185,7 @@ def test_parquet_with_a_huge_schema(tmp_path: Path) -> None:
     cols = {"time": np.arange(3.0)} | {f"c{i}": np.zeros(3) for i in range(20_000)}
     log = tmp_path / "wide.parquet"
     pq.write_table(pa.table(cols), log)
-    assert_refused(run_limited([str(log), "-q"]), "joints budget")
+    assert_refused(run_limited([str(log), "-q"]), "20001 columns", "--budget joints=")
     env = {**os.environ, "FDI_REPLAY_BUDGET": "table-footer=1e5"}
     assert_refused(run_limited(["info", str(log)], env=env), "table-footer budget")
 
@@ -590,3 +590,11 @@ def test_control_characters_in_names_are_escaped_in_error_lines(tmp_path: Path) 
     line = assert_refused(proc)
     assert "\x1b" not in proc.stderr and "\x07" not in proc.stderr
     assert "\\x1b" in line  # the name is still there, escaped
+
+
+def test_csv_with_a_huge_header(tmp_path: Path) -> None:
+    """20 000 columns in a CSV header: refused before pandas parses the table."""
+    cols = ["time", *(f"c{i}" for i in range(20_000))]
+    log = tmp_path / "wide.csv"
+    log.write_text(",".join(cols) + "\n" + ",".join(["0"] * len(cols)) + "\n")
+    assert_refused(run_limited(["info", str(log)]), "20001 columns", "--budget joints=")

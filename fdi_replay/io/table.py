@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from fdi_replay.budgets import BudgetError
 from fdi_replay.errors import LogReadError
 from fdi_replay.io.base import BaseReader, Batch, TopicInfo
 from fdi_replay.signals import QualityFinding
@@ -74,8 +75,15 @@ class TableReader(BaseReader):
         for c in self.table.columns:
             self._topics[c] = TopicInfo(c, "column", kind, n, lo, hi)
 
-    def _columns_budget(self) -> int:
-        return 4 * self.tally.budgets.joints + 16  # q, qd, u columns per joint and a few more
+    def _check_columns(self, n: int, where: str) -> None:
+        """A table may have 4 columns per joint of the joints budget, and 16 more."""
+        lim = 4 * self.tally.budgets.joints + 16
+        if n > lim:
+            raise BudgetError(
+                f"{where}: {n} columns, over the {lim} (4 per joint + 16) that the joints "
+                "budget allows; raise it with --budget joints=N (or FDI_REPLAY_BUDGET) if the "
+                "log is genuine"
+            )
 
     def _check_parquet(self) -> None:
         """Rows and columns from the footer, before any data is read."""
@@ -90,8 +98,7 @@ class TableReader(BaseReader):
                 self.tally.check("table-footer", footer, f"{self.path}: Parquet footer")
         meta = pq.read_metadata(self.path)
         where = f"{self.path}: Parquet table"
-        if meta.num_columns > self._columns_budget():
-            self.tally.check("joints", meta.num_columns, where)
+        self._check_columns(meta.num_columns, where)
         self.tally.check("samples", meta.num_rows, where)
         self.tally.check("cells", meta.num_rows * max(meta.num_columns, 1), where)
 
@@ -103,8 +110,7 @@ class TableReader(BaseReader):
                 if not line.lstrip().startswith(b"#"):
                     head = line
                     break
-        if head.count(b",") + 1 > self._columns_budget():
-            self.tally.check("joints", head.count(b",") + 1, f"{self.path}: CSV header")
+        self._check_columns(head.count(b",") + 1, f"{self.path}: CSV header")
 
     def time_ns(self, column: str) -> NDArray[np.int64]:
         """The time column in int64 ns; rows whose time is blank, not a number or out of
