@@ -97,7 +97,7 @@ def test_step_fault_with_adaptation_follows_5_and_9(scheme: Scheme, rate: float)
     s_slow, s_fast = (-K + disc) / 2.0, (-K - disc) / 2.0
     tau = np.clip(t - t_f, 0.0, None)
     expected = K * B / (s_slow - s_fast) * (np.exp(s_slow * tau) - np.exp(s_fast * tau))
-    # the update (9) is an Euler step on the slow mode (rate K Γ y² = 0.25 /s): its
+    # the update (9) is an implicit Euler step on the slow mode (rate K Γ y² = 0.25 /s): its
     # error over 1.8 s is a fraction K h of that mode's 0.45·b change, < 1 % of b
     np.testing.assert_allclose(r, expected, rtol=0, atol=0.01 * B)
     after = t >= t_f

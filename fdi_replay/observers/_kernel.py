@@ -13,10 +13,15 @@ Discretisation, sample k with h = t_k − t_{k−1} (see :mod:`fdi_replay.observ
     S    = I_{k−1} + h (g_{k−1} − ½ α̂_k)        (u held, α̂ its trapezoid mean w̄)
     e_k  = a e_{k−1} + c (S − p̂_k − e_{k−1})   a = e^{−Kh}, c = (1 − e^{−Kh})/(Kh)
     r_k  = K e_k,   I_k = p̂_k + e_k            (so r = K (I − p̂) of (4) holds exactly)
+    r⁰_k = K e_k                              (the residual from θ̂_{k−1})
+    (I + C Y_α,k hΓ_α Y_α,kᵀ K) r_k = r⁰_k     C = diag(1 − e^{−K_i h})
     θ̂_k  = Π(θ̂_{k−1} + h Γ (Y_α,kᵀ; D_kᵀ) K r_k)   D_k = finite difference of Y_p
+    r_k  = r⁰_k − C Y_α,k (θ̂_k − θ̂_{k−1}),   I_k = p̂_k + r_k/K   (r = K (I − p̂) of (4))
 
 The e_k line is (5) ṙ = −K r + K (w̄ − dp̂/dt) solved exactly over the sample with
-w̄ held and p̂ linear: S − p̂_k − e_{k−1} = h w̄ − (p̂_k − p̂_{k−1}).
+w̄ held and p̂ linear: S − p̂_k − e_{k−1} = h w̄ − (p̂_k − p̂_{k−1}). The linear
+system is (9)/(15) solved jointly with (5), implicit in θ̂_α (α̂ over the sample
+with θ̂_k); the last line re-evaluates r_k with the projected θ̂_k.
 """
 
 from __future__ import annotations
@@ -70,6 +75,11 @@ def observer_kernel(  # noqa: PLR0917
     L = t.shape[0]
     n = u.shape[1]
     P = theta.shape[0]
+    om = np.empty(n)  # 1 − e^{−K h} per joint
+    A = np.empty((n, n))  # the coupled step's matrix
+    r0 = np.empty(n)  # r_k with θ̂_{k−1}
+    W = np.zeros((n, P))  # row i of Y_α,k on θ̂'s indices (zero elsewhere)
+    th_old = np.empty(P)
     start = 0
     if restart and L > 0:
         for i in range(n):
@@ -102,7 +112,8 @@ def observer_kernel(  # noqa: PLR0917
             # α̂ at its trapezoid mean and p̂ linear in time
             x = K[i] * h
             a = math.exp(-x)
-            c = 1.0 if x == 0.0 else -math.expm1(-x) / x  # (1 − e^{−Kh})/(Kh)
+            om[i] = -math.expm1(-x)
+            c = 1.0 if x == 0.0 else om[i] / x  # (1 − e^{−Kh})/(Kh)
             S = integ[i] + h * (g[i] - 0.5 * ah)  # I_{k−1} + ∫(u − α̂)dt
             e = r[i] / K[i]  # = I_{k−1} − p̂_{k−1}
             ek = a * e + c * (S - ph - e)  # S − p̂_k − e = h w̄ − (p̂_k − p̂_{k−1})
@@ -111,6 +122,23 @@ def observer_kernel(  # noqa: PLR0917
             r[i] = rk
             r_out[k, i] = rk
         if adapt:
+            # (9)/(15) implicit in θ̂_α: r_k = r⁰_k − (1 − e^{−Kh}) Y_α,k (θ̂_k − θ̂_{k−1})_α
+            # with θ̂_k − θ̂_{k−1} = h Γ (Y_α,kᵀ; D_kᵀ) K r_k, i.e. (I + C Y_α hΓ_α Y_αᵀ K) r_k = r⁰_k
+            for i in range(n):
+                r0[i] = r[i]
+                for m in range(a_ptr[i], a_ptr[i + 1]):
+                    W[i, a_par[m]] = Ya[k, i, a_col[m]]
+            for i in range(n):
+                for c in range(n):
+                    acc = 0.0
+                    for m in range(a_ptr[i], a_ptr[i + 1]):
+                        j = a_par[m]
+                        acc += W[i, j] * gamma[j] * W[c, j]
+                    A[i, c] = om[i] * h * acc * K[c]
+                A[i, i] += 1.0
+            _solve(A, r, n)
+            for j in range(P):
+                th_old[j] = theta[j]
             for i in range(n):
                 w = h * K[i] * r[i]
                 # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
@@ -126,6 +154,16 @@ def observer_kernel(  # noqa: PLR0917
                     theta[j] = lo[j]
                 elif theta[j] > hi[j]:
                     theta[j] = hi[j]
+            for i in range(n):  # r_k of the projected θ̂_k (the same r_k if none was hit)
+                ad = 0.0
+                for m in range(a_ptr[i], a_ptr[i + 1]):
+                    j = a_par[m]
+                    ad += W[i, j] * (theta[j] - th_old[j])
+                    W[i, j] = 0.0
+                rk = r0[i] - om[i] * ad
+                integ[i] += (rk - r0[i]) / K[i]
+                r[i] = rk
+                r_out[k, i] = rk
         for i in range(n):
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
@@ -135,3 +173,30 @@ def observer_kernel(  # noqa: PLR0917
             for j in range(P):
                 th_out[j, (k0 + k) // stride] = theta[j]
         tprev[0] = t[k]
+
+
+@njit(cache=True, nogil=True)
+def _solve(A: np.ndarray, b: np.ndarray, n: int) -> None:
+    """Solve ``A x = b`` in place (``b`` becomes x; ``A`` is overwritten): Gaussian
+    elimination with partial pivoting. A = I + C G K with G ⪰ 0 and C, K diagonal
+    positive has eigenvalues ≥ 1, so it is never singular."""
+    for c in range(n):
+        piv = c
+        for i in range(c + 1, n):
+            if abs(A[i, c]) > abs(A[piv, c]):
+                piv = i
+        if piv != c:
+            for j in range(n):
+                A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            b[c], b[piv] = b[piv], b[c]
+        for i in range(c + 1, n):
+            f = A[i, c] / A[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    A[i, j] -= f * A[c, j]
+                b[i] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        x = b[c]
+        for j in range(c + 1, n):
+            x -= A[c, j] * b[j]
+        b[c] = x / A[c, c]

@@ -47,7 +47,8 @@ KH_MAX = 0.5
 #: the discretisation, as recorded in every result (see :mod:`fdi_replay.observers`)
 INTEGRATION = (
     "exact for the sample period: u held, α̂ trapezoid mean, p̂ linear, "
-    "r_k = e^(−K h) r_(k−1) + (1 − e^(−K h)) d_k; parameter update explicit Euler"
+    "r_k = e^(−K h) r_(k−1) + (1 − e^(−K h)) d_k; parameter update solved jointly with "
+    "r_k, implicit in θ_α (explicit in θ_p), then projected"
 )
 
 

@@ -4,8 +4,10 @@ Written independently of the compiled core (matrix products on whole regressor
 rows, the model's own ``momentum``/``alpha`` for the nominal scheme, a bisection
 for the finite-difference look-back) but with the same discretisation, written in
 the other exact form — ``r_k = e^{−Kh} r_{k−1} + (1 − e^{−Kh}) d_k`` from the
-previous p̂ where the core carries the integral I — so tests can hold the compiled
-core to it within 1e-9. Slow: for tests and benchmarks.
+previous p̂ where the core carries the integral I — and the coupled update of
+(9)/(12)/(15) built column by column from the update map and solved with
+``numpy.linalg.solve`` where the core eliminates by hand, so tests can hold the
+compiled core to it within 1e-9. Slow: for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -83,6 +85,36 @@ def reference_run(
             out: FloatArray = np.clip(th + h * layout.gamma * dth, layout.lo, layout.hi)
             return out
 
+        def coupled(
+            k: int, th: FloatArray, r0: FloatArray, ah: FloatArray, *, h: float, s0: int
+        ) -> tuple[FloatArray, FloatArray]:
+            # r_k = r⁰_k − (1 − e^{−Kh}) Y_α,k Δθ̂_α with Δθ̂ = h Γ (Y_αᵀ; Dᵀ) K r_k:
+            # the linear map of Δθ̂_α onto Y_α,k Δθ̂_α, one column per joint's r
+            c = -np.expm1(-K * h)
+            G = np.empty((n, n))
+            for m in range(n):
+                e_m = np.zeros(n)
+                e_m[m] = 1.0
+                d_alpha = update_alpha(k, th, h * K * e_m)
+                G[:, m] = estimates(k, d_alpha)[1]
+            r = np.linalg.solve(np.eye(n) + c[:, None] * G, r0)
+            new = update(k, th, K * r, h, s0)
+            # the residual of the projected θ̂_k (the solved r_k if no bound was hit)
+            r = r0 - c * (estimates(k, new)[1] - ah)
+            return r, new
+
+        def update_alpha(k: int, th: FloatArray, Kr_h: FloatArray) -> FloatArray:
+            # h Γ_α Y_αᵀ K r on the θ̂_α entries only (zero on θ̂_p), no projection
+            dth = np.zeros_like(th)
+            if layout.scheme == "adaptive":
+                dth[nP:] = Ya_all[k].T @ Kr_h
+            else:
+                for i, rc in enumerate(rows):
+                    o = offsets[i]
+                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_all[k, i, list(rc.alpha)] * Kr_h[i]
+            out: FloatArray = layout.gamma * dth
+            return out
+
     held = 0
     for s0, s1 in segments:
         if adapt:
@@ -106,7 +138,7 @@ def reference_run(
                     r = r - K * (ph - p_prev)
                 # (the integral of (4) is then I = p̂ + r/K; r needs only p̂_{k−1})
                 if adapt:
-                    theta = update(k, theta, K * r, h, s0)
+                    r, theta = coupled(k, theta, r, ah, h=h, s0=s0)
             r_out[k] = r
             p_prev = ph
             if adapt:
