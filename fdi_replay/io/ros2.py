@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 import tempfile
 from collections.abc import Iterator
@@ -30,8 +31,9 @@ class SqliteReader(BaseReader):
         self, path: str | Path, *, msg_dir: str | Path | None = None, strict: bool = False
     ) -> None:
         super().__init__(path, msg_dir=msg_dir, strict=strict)
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
         try:
-            self._db = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True)
+            self._db = self._connect()
             rows = self._db.execute(
                 "SELECT id, name, type, serialization_format FROM topics"
             ).fetchall()
@@ -43,10 +45,15 @@ class SqliteReader(BaseReader):
                 )
             }
         except sqlite3.Error as err:
+            self.close()
             raise LogReadError(
                 f"{self.path}: not a readable rosbag2 sqlite3 file ({err})"
             ) from None
+        except OSError as err:
+            self.close()
+            raise LogReadError(f"{self.path}: cannot read the sqlite3 bag ({err})") from None
         except (TypeError, ValueError, OverflowError):  # NULL or text where numbers belong
+            self.close()
             raise LogReadError(
                 f"{self.path}: the sqlite3 bag's messages table holds non-numeric "
                 "timestamps or topic ids; the bag is damaged"
@@ -62,9 +69,34 @@ class SqliteReader(BaseReader):
             )
             self._ids.setdefault(str(name), []).append(int(tid))
 
+    def _connect(self) -> sqlite3.Connection:
+        """Open the database so that nothing is created or changed beside it.
+
+        ``mode=ro`` alone still creates ``-shm``/``-wal`` files next to a WAL-mode
+        database. Without pending WAL content the file is opened ``immutable=1``
+        (no locks, no side files); a non-empty ``-wal`` beside it (a recorder that
+        did not checkpoint, or one still writing) holds messages the main file
+        lacks, so both are copied into a private temporary folder and read there.
+        """
+        src = self.path.resolve()
+        wal = src.with_name(src.name + "-wal")
+        if wal.is_file() and wal.stat().st_size > 0:
+            self._tmp = tempfile.TemporaryDirectory(prefix="fdi-replay-")
+            copy = Path(self._tmp.name) / src.name
+            shutil.copyfile(src, copy)
+            shutil.copyfile(wal, copy.with_name(copy.name + "-wal"))
+            return sqlite3.connect(f"{copy.as_uri()}?mode=ro", uri=True)
+        return sqlite3.connect(f"{src.as_uri()}?mode=ro&immutable=1", uri=True)
+
     def close(self) -> None:
-        """Close the database."""
-        self._db.close()
+        """Close the database (and remove a private copy)."""
+        db = getattr(self, "_db", None)
+        if db is not None:
+            db.close()
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            tmp.cleanup()
+            self._tmp = None
 
     def _batches(self, topics: set[str]) -> Iterator[Batch]:
         names = {tid: t for t in topics for tid in self._ids.get(t, [])}
