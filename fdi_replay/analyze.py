@@ -15,11 +15,18 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+from fdi_replay.cliopts import (
+    READING_OPTIONS,
+    add_out_argument,
+    add_quiet_argument,
+    add_reading_arguments,
+    reading_values,
+    robot_help,
+)
 from fdi_replay.config import (
     Settings,
     load_config,
     parse_floats,
-    parse_joint_map,
     parse_schemes,
     parse_window,
     settings_from,
@@ -39,9 +46,9 @@ MAX_LISTED = 10
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``fdi-replay LOG``; every default is stated in its help."""
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.description = textwrap.fill(
-        "Replay a robot log (MCAP, ROS 1 .bag, ROS 2 bag folder), estimate joint velocities "
+        "Replay a robot log (MCAP, ROS 1 .bag, ROS 2 bag folder or .db3, CSV/Parquet), "
+        "estimate joint velocities "
         "from positions, run the generalized-momentum residual generators and report "
         "actuator fault events per joint.",
         width=79,
@@ -69,12 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="report formats, comma separated: html, png (one file per figure), json "
         "(<log stem>.events.json); e.g. --format html,png,json (default: none, summary only)",
     )
-    out.add_argument(
-        "--out",
-        metavar="DIR",
-        default=_S,
-        help="folder for the report files (default: reports/)",
-    )
+    add_out_argument(out, metavar="DIR", help="folder for the report files (default: reports/)")
     out.add_argument(
         "--export",
         metavar="FILE",
@@ -82,13 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write the time series (q, q̇, u, r, thresholds, θ̂) to FILE: .csv, .parquet "
         "or .mcap (default: no export)",
     )
-    out.add_argument(
-        "-q",
-        "--quiet",
-        action="store_true",
-        default=_S,
-        help="no progress bar and no summary on stdout (default: off)",
-    )
+    add_quiet_argument(out, "no progress bar on stderr and no summary on stdout")
     out.add_argument(
         "--fail-on-fault",
         action="store_true",
@@ -104,12 +100,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="residual generator: nominal (4), adaptive (7)(9)(12), adapt-detect (14)-(15), "
         "or all; comma lists allowed (default: adapt-detect)",
     )
-    ana.add_argument(
-        "--robot",
-        metavar="pendubot|FILE.toml",
-        default=_S,
-        help="robot model: a built-in name or a robot TOML file (default: pendubot)",
-    )
+    ana.add_argument("--robot", metavar="NAME|FILE", default=_S, help=robot_help())
     ana.add_argument(
         "--K",
         metavar="K",
@@ -168,47 +159,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="TOML file with any of these settings; command-line options win (default: none)",
     )
 
-    sig = parser.add_argument_group("reading the log")
-    sig.add_argument(
-        "--position-topic",
-        dest="position_topic",
-        metavar="TOPIC",
-        default=_S,
-        help="topic with joint positions (default: found automatically, e.g. /joint_states)",
-    )
-    sig.add_argument(
-        "--command-topic",
-        dest="command_topic",
-        metavar="TOPIC",
-        default=_S,
-        help="topic with commanded torques (default: found automatically)",
-    )
-    sig.add_argument(
-        "--joints",
-        metavar="LIST",
-        default=_S,
-        help="the log's joint names for the model's joints, in model order, comma separated "
-        "(default: the log uses the model's joint names)",
-    )
-    sig.add_argument(
-        "--joint-map",
-        dest="joint_map",
-        metavar="MODEL=LOG,...",
-        default=_S,
-        help="which log joint is which model joint, e.g. joint1=shoulder (default: same names)",
-    )
-    sig.add_argument(
-        "--time",
-        choices=("header", "log"),
-        default=_S,
-        help="time stamps from the message header or the recorder's log time (default: header)",
-    )
-    sig.add_argument(
-        "--start", metavar="S", default=_S, help="analyse from S seconds (default: log start)"
-    )
-    sig.add_argument(
-        "--end", metavar="S", default=_S, help="analyse up to S seconds (default: log end)"
-    )
+    sig = add_reading_arguments(parser)
     sig.add_argument(
         "--rate",
         metavar="HZ",
@@ -220,12 +171,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("backward", "central", "savgol", "lowpass"),
         default=_S,
         help="numerical differentiation of positions (default: backward, as in the paper)",
-    )
-    sig.add_argument(
-        "--strict",
-        action="store_true",
-        default=_S,
-        help="refuse damaged logs instead of analysing what was recovered (default: off)",
     )
 
 
@@ -280,10 +225,6 @@ _CONVERTERS: dict[str, Any] = {
     "theta0_scale": lambda v: _float("--theta0-scale", v),
     "calibrate": lambda v: parse_window("--calibrate", v),
     "scheme": parse_schemes,
-    "joint_map": parse_joint_map,
-    "joints": lambda v: tuple(x.strip() for x in v.split(",") if x.strip()),
-    "start": lambda v: _float("--start", v),
-    "end": lambda v: _float("--end", v),
     "rate": lambda v: _float("--rate", v),
     "formats": _formats,
 }
@@ -291,9 +232,9 @@ _CONVERTERS: dict[str, Any] = {
 
 def settings_from_args(args: argparse.Namespace) -> Settings:
     """Settings from ``--config`` (if any) and the options given explicitly."""
-    given: dict[str, Any] = {}
+    given: dict[str, Any] = reading_values(args)
     for key, value in vars(args).items():
-        if key in ("log", "config"):
+        if key in ("log", "config") or key in READING_OPTIONS:
             continue
         conv = _CONVERTERS.get(key)
         given[key] = conv(value) if conv is not None else value

@@ -1,6 +1,7 @@
 """Command-line entry point: ``fdi-replay LOG [options]`` and its subcommands.
 
-``main(argv) -> int`` holds no analysis logic: each subcommand lives in its own
+``fdi-replay analyze LOG`` is the same as ``fdi-replay LOG``. ``main(argv) -> int``
+holds no analysis logic: each subcommand lives in its own
 module exposing ``add_arguments(parser)`` and ``run(args) -> int``. The tool's
 own errors become one line on stderr and a non-zero exit; Ctrl-C exits 130.
 """
@@ -15,6 +16,7 @@ from collections.abc import Sequence
 from typing import Protocol, cast
 
 from fdi_replay import __version__
+from fdi_replay.cliopts import HelpFormatter
 from fdi_replay.errors import FdiReplayError
 
 __all__ = ["console_main", "main"]
@@ -58,10 +60,13 @@ def _top_help(available: dict[str, tuple[str, str]]) -> str:
     lines = [
         f"fdi-replay {__version__} — replay robot logs and find actuator faults",
         "",
-        "usage: fdi-replay LOG [--report] [options]     analyse a log (see fdi-replay LOG --help)",
+        "usage: fdi-replay LOG [--report] [options]     analyse a log (same as 'analyze LOG')",
         "       fdi-replay COMMAND [options]",
         "",
+        "Logs: MCAP, ROS 1 .bag, ROS 2 bag folders or .db3, CSV/Parquet.",
+        "",
         "commands:",
+        f"  {'analyze':<10} {ANALYZE[1]}",
     ]
     lines += [f"  {name:<10} {text}" for name, (_, text) in available.items()]
     lines += ["", "Run 'fdi-replay COMMAND --help' for a command's options."]
@@ -79,7 +84,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args_in[0] == "--version":
             print(f"fdi-replay {__version__}")
             return 0
-        if args_in[0] in available:
+        if args_in[0] == "analyze":
+            module, text = ANALYZE
+            rest = args_in[1:]
+            prog = "fdi-replay analyze"
+        elif args_in[0] in available:
             name = args_in[0]
             module, text = available[name]
             rest = args_in[1:]
@@ -92,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser = argparse.ArgumentParser(
             prog=prog,
             description=text,
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+            formatter_class=HelpFormatter,
         )
         command.add_arguments(parser)
         ns = parser.parse_args(rest)

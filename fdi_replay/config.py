@@ -78,6 +78,7 @@ class Settings:
     end: float | None = None
     rate: float | None = None
     velocity: str | None = None
+    msg_dir: str | None = None
     strict: bool = False
     # outputs
     report: bool = False
@@ -278,6 +279,7 @@ _CONVERT: dict[str, Any] = {
     "end": lambda v: _as_float("--end", v),
     "rate": lambda v: _as_float("--rate", v),
     "velocity": lambda v: _as_str("--velocity", v),
+    "msg_dir": lambda v: _as_str("--msg-dir", v),
     "strict": lambda v: _as_bool("--strict", v),
     "report": lambda v: _as_bool("--report", v),
     "formats": _formats,
@@ -419,7 +421,7 @@ def config_from_mapping(
 
 
 def _resolve_paths(values: dict[str, Any], base: Path) -> None:
-    for key in ("truth", "out", "export"):
+    for key in ("truth", "out", "export", "msg_dir"):
         v = values.get(key)
         if isinstance(v, str) and v and not Path(v).is_absolute():
             values[key] = str(base / v)

@@ -193,6 +193,7 @@ def analyze_log(
             "end_s": settings.end,
             "rate_hz": settings.rate,
             "strict": settings.strict,
+            "msg_dir": settings.msg_dir,
         },
         stages.get("signals", {}),
         "signals",

@@ -551,7 +551,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "paths",
         nargs="*",
         default=["sample_logs"],
-        help="folders of logs with *.expected.json, expectation files, or logs",
+        metavar="PATH",
+        help="folders of logs with *.expected.json, expectation files, or logs "
+        "(default: sample_logs)",
     )
     parser.add_argument(
         "--format", choices=("table", "json"), default="table", help="output format on stdout"
@@ -562,7 +564,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write expectations derived from each log's .truth.json (new ones, and "
         "truth-derived ones that changed; never from the tool's output) and show the diff",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    from fdi_replay.cliopts import add_quiet_argument
+
+    add_quiet_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -576,7 +580,7 @@ def run(args: argparse.Namespace) -> int:
     cases = find_cases(args.paths)
     expectations = [load_expectation(p) for p in cases]
     outcomes: list[RunOutcome] = []
-    with Progress(len(expectations), "regress", quiet=args.quiet) as bar:
+    with Progress(len(expectations), "regress", quiet=getattr(args, "quiet", False)) as bar:
         for exp in expectations:
             outcomes.extend(replay(exp, quiet=True))
             bar.update()

@@ -104,19 +104,34 @@ def identify_signals(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``fdi-replay identify``."""
-    parser.add_argument("log", help="a fault-free log (MCAP, ROS 1 .bag, ROS 2 bag folder, CSV)")
+    from fdi_replay.cliopts import (
+        add_out_argument,
+        add_quiet_argument,
+        add_reading_arguments,
+        robot_help,
+    )
+
     parser.add_argument(
-        "--robot",
-        default="pendubot",
-        help="prior model: built-in robot name or robot TOML file",
+        "log",
+        metavar="LOG",
+        help="a fault-free log (MCAP, ROS 1 .bag, ROS 2 bag folder or .db3, CSV/Parquet; "
+        "read only)",
+    )
+    parser.add_argument("--robot", metavar="NAME|FILE", default="pendubot", help=robot_help())
+    add_out_argument(
+        parser, metavar="FILE", required=True, help="robot TOML file to write (identified model)"
     )
     parser.add_argument(
-        "-o", "--output", required=True, help="robot TOML file to write (identified model)"
+        "--report", metavar="DIR", help="also write an HTML/PNG report into DIR (default: none)"
     )
-    parser.add_argument("--report", metavar="DIR", help="also write an HTML/PNG report into DIR")
+    add_quiet_argument(parser, "no summary on stdout")
     d = IdentifySettings()
     parser.add_argument(
-        "--window", type=float, default=d.window_s, help="window length of the equations [s]"
+        "--window",
+        type=float,
+        metavar="S",
+        default=d.window_s,
+        help="window length of the equations [s]",
     )
     parser.add_argument(
         "--velocity",
@@ -125,17 +140,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="velocities: zero-phase local quadratic fit, backward differences, or the log's",
     )
     parser.add_argument(
-        "--smooth", type=float, default=d.smooth_s, help="half-width of the velocity fit [s]"
+        "--smooth",
+        type=float,
+        metavar="S",
+        default=d.smooth_s,
+        help="half-width of the velocity fit [s]",
     )
     parser.add_argument(
         "--max-rel-se",
         type=float,
+        metavar="F",
         default=d.max_rel_se,
-        help="keep a coefficient only if its relative standard error is at most this",
+        help="keep a coefficient only if its relative standard error is at most F",
     )
     parser.add_argument(
         "--latency",
         type=float,
+        metavar="S",
         default=d.latency_s,
         help="delay between a logged command and the torque it produces [s]",
     )
@@ -144,38 +165,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="do not hold inertias > 0 and friction ≥ 0",
     )
-    g = parser.add_argument_group("signals")
-    g.add_argument("--position-topic", help="JointState topic with positions")
-    g.add_argument("--command-topic", help="topic (or /topic.field) with commanded torques")
-    g.add_argument(
-        "--joint-map",
-        default="",
-        metavar="MODEL=LOG,...",
-        help="which log joint is which model joint, e.g. joint1=shoulder (default: same names)",
-    )
-    g.add_argument("--time", choices=("header", "log"), default="header", help="time base")
-    g.add_argument("--start", type=float, help="use the log from this time on [s]")
-    g.add_argument("--end", type=float, help="use the log up to this time [s]")
+    add_reading_arguments(parser)
 
 
 def _signal_options(args: argparse.Namespace, model: RobotModel) -> SignalOptions:
-    from fdi_replay.config import parse_joint_map
+    from fdi_replay.cliopts import reading_values
+    from fdi_replay.config import Settings
     from fdi_replay.io import SignalOptions
+    from fdi_replay.pipeline import _joint_map
 
-    joint_map = parse_joint_map(args.joint_map)
-    for robot in joint_map:
-        if robot not in model.joint_names:
-            known = ", ".join(model.joint_names)
-            msg = f"--joint-map: {robot!r} is not a joint of robot {model.name} ({known})"
-            raise UsageError(msg)
+    given = reading_values(args)
+    joints = tuple(model.joint_names)
+    names = Settings(
+        joints=given.get("joints"), joint_map=given.get("joint_map", {})
+    )  # the analysis's own --joints/--joint-map rules
     return SignalOptions(
-        position_topic=args.position_topic,
-        command_topic=args.command_topic,
-        joints=tuple(model.joint_names),
-        joint_map=joint_map,
-        time_base=args.time,
-        start_s=args.start,
-        end_s=args.end,
+        position_topic=given.get("position_topic"),
+        command_topic=given.get("command_topic"),
+        joints=joints,
+        joint_map=_joint_map(names, joints),
+        time_base=given.get("time") or "header",
+        start_s=given.get("start"),
+        end_s=given.get("end"),
+        msg_dir=given.get("msg_dir"),
+        strict=bool(given.get("strict", False)),
     )
 
 
@@ -200,13 +213,14 @@ def run(args: argparse.Namespace) -> int:
         latency_s=args.latency,
     )
     settings.check()
-    out = Path(args.output)
+    out = Path(args.out)
     if out.is_dir():
         raise UsageError(f"-o {out}: is a folder; give a file name such as my_robot.toml")
     prior = load_prior(args.robot)
     from fdi_replay.io import load_signals
 
-    signals = load_signals(args.log, _signal_options(args, prior))
+    quiet = bool(getattr(args, "quiet", False))
+    signals = load_signals(args.log, _signal_options(args, prior), quiet=quiet)
     result = identify_signals(prior, signals, settings)
     result.provenance = {
         "log": str(args.log),
@@ -216,12 +230,14 @@ def run(args: argparse.Namespace) -> int:
     }
     model = identified_model(prior, result, label=out.stem or f"{prior.name}-identified")
     write_robot_file(out, model, result)
-    _print_summary(result, out)
+    if not quiet:
+        _print_summary(result, out)
     if args.report:
         from fdi_replay.identify.report import write_report
 
         page = write_report(result, args.report)
-        print(f"report: {page}")
+        if not quiet:
+            print(f"report: {page}")
     return 0
 
 

@@ -11,7 +11,9 @@ import argparse
 import datetime as _dt
 import json
 import sys
+import textwrap
 
+from fdi_replay.cliopts import add_reading_arguments, reading_values
 from fdi_replay.errors import FdiReplayError
 from fdi_replay.io.base import BaseReader
 from fdi_replay.io.load import (
@@ -27,13 +29,23 @@ from fdi_replay.io.table import TableReader
 __all__ = ["add_arguments", "run"]
 
 
+#: a rate above this is not a recording rate: the time stamps are synthetic or broken
+MAX_RATE_HZ = 1e5
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``fdi-replay info``."""
-    parser.add_argument("log", help="MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3, CSV/Parquet")
-    parser.add_argument("--position-topic", help="JointState topic with positions")
-    parser.add_argument("--command-topic", help="command topic (or /topic.field)")
-    parser.add_argument("--msg-dir", help="folder of .msg files for custom message types")
-    parser.add_argument("--json", action="store_true", help="print a JSON object instead")
+    parser.description = textwrap.fill(
+        "Describe a log (MCAP, ROS 1 .bag, ROS 2 bag folder or .db3, CSV/Parquet): format, "
+        "time span, topics with message counts and rates, and the position and command "
+        "signals an analysis would use. Reads only the log's index where it has one.",
+        width=79,
+    )
+    parser.add_argument("log", metavar="LOG", help="the log file or ROS 2 bag folder (read only)")
+    add_reading_arguments(parser, window=False)
+    parser.add_argument(
+        "--json", action="store_true", help="print a JSON object instead of the table"
+    )
 
 
 def _clean(text: object) -> str:
@@ -61,6 +73,20 @@ def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
         "topics": [t.as_dict() for t in reader.topics.values()],
         "quality": [q.message for q in reader.quality],
     }
+    notes: list[str] = []
+    dense = []
+    for t in out["topics"]:  # type: ignore[attr-defined]
+        rate = t["rate_hz"]
+        if isinstance(rate, float) and rate > MAX_RATE_HZ:
+            dense.append(
+                f"{t['name']} ({t['count']} in {(t['end_ns'] - t['start_ns']) * 1e-3:g} µs)"
+            )
+            t["rate_hz"] = None
+    if dense:
+        notes.append(
+            f"no rate shown for {', '.join(dense)}: messages closer together than "
+            f"1/{MAX_RATE_HZ:g} s are not a recording rate (synthetic or broken time stamps)"
+        )
     if isinstance(reader, TableReader):
         try:
             joints, _, _, _, _, pcols, ccols = _table_streams(reader, options)
@@ -69,12 +95,13 @@ def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
             out["time_column"] = options.time_column or reader.time_column
         except FdiReplayError as err:
             out["signals_error"] = str(err)
+        out["notes"] = notes
         return out
-    notes: list[str] = []
     try:
         pos = choose_position_topic(reader, options, notes)
     except FdiReplayError as err:
         out["signals_error"] = str(err)
+        out["notes"] = notes
         return out
     out["positions"] = {"topic": pos, "joints": list(first_joint_names(reader, pos))}
     try:
@@ -90,12 +117,38 @@ def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
     return out
 
 
+def topic_table(topics: list[dict[str, object]]) -> list[str]:
+    """One aligned line per topic: name, type, encoding, messages, rate (``-``: none)."""
+    rows = []
+    for t in topics:
+        rate = t["rate_hz"]
+        rows.append(
+            (
+                _clean(t["name"]),
+                _clean(t["msgtype"]),
+                _clean(t["encoding"]),
+                f"{t['count']} msgs",
+                f"{rate:.2f} Hz" if isinstance(rate, float) else "-",
+            )
+        )
+    widths = [max((len(r[k]) for r in rows), default=0) for k in range(5)]
+    return [
+        f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]:<{widths[2]}}  "
+        f"{r[3]:>{widths[3]}}  {r[4]:>{widths[4]}}".rstrip()
+        for r in rows
+    ]
+
+
 def run(args: argparse.Namespace) -> int:
     """Print the description of ``args.log``."""
+    given = reading_values(args)
     options = SignalOptions(
-        position_topic=args.position_topic, command_topic=args.command_topic, msg_dir=args.msg_dir
+        position_topic=given.get("position_topic"),
+        command_topic=given.get("command_topic"),
+        msg_dir=given.get("msg_dir"),
+        strict=bool(given.get("strict", False)),
     )
-    with open_log(args.log, msg_dir=args.msg_dir) as reader:
+    with open_log(args.log, msg_dir=options.msg_dir, strict=options.strict) as reader:
         info = describe(reader, options)
     if args.json:
         print(json.dumps(info, indent=2))
@@ -110,15 +163,8 @@ def run(args: argparse.Namespace) -> int:
     topics = info["topics"]
     assert isinstance(topics, list)
     w(f"topics ({len(topics)}):\n")
-    width = max((len(_clean(t["name"])) for t in topics), default=5)
-    for t in topics:
-        rate = t["rate_hz"]
-        rate_s = f"{rate:10.2f} Hz" if isinstance(rate, float) else f"{'-':>10}   "
-        w(
-            f"  {_clean(t['name']):<{width}}  {_clean(t['msgtype']):<36} "
-            f"{_clean(t['encoding']):<6} "
-            f"{t['count']:>9} msgs {rate_s}\n"
-        )
+    for line in topic_table(topics):
+        w(f"  {line}\n")
     for key, label in (("positions", "positions"), ("commands", "commands")):
         sig = info.get(key)
         if isinstance(sig, dict):

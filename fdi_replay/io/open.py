@@ -29,6 +29,17 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         storage = [f.name for f in p.iterdir() if f.name.endswith(_STORAGE_SUFFIXES)]
         if storage:
             return "ros2-folder"  # the folder reader explains the missing metadata.yaml
+        below = sorted(
+            str(sub)
+            for sub in p.iterdir()
+            if not sub.name.startswith(".") and (sub / "metadata.yaml").is_file()
+        )
+        if below:
+            shown = ", ".join(below[:5]) + (f" and {len(below) - 5} more" if len(below) > 5 else "")
+            raise LogFormatError(
+                f"{p}: a folder that is not a ROS 2 bag itself (no metadata.yaml); the bag "
+                f"folder(s) below it: {shown}; pass one of those"
+            )
         raise LogFormatError(
             f"{p}: a folder that is not a ROS 2 bag (no metadata.yaml, no .db3/.mcap files)"
         )

@@ -55,7 +55,7 @@ from fdi_replay.errors import ConfigError
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.robots.planar2r import G, PlanarTwoR
 
-__all__ = ["builtin_robots", "load_robot", "parse_robot"]
+__all__ = ["builtin_names", "builtin_robots", "load_robot", "parse_robot"]
 
 _TOP = {"robot", "physical", "coefficients", "friction", "meta"}
 _ROBOT = {"name", "kind", "joints", "actuated"}
@@ -77,10 +77,17 @@ def builtin_robots() -> dict[str, Path]:
     return dict(sorted(out.items()))
 
 
+def builtin_names() -> list[str]:
+    """Every name ``--robot`` accepts besides a file: the TOML built-ins and ``panda``."""
+    return sorted([*builtin_robots(), "panda"])
+
+
 def load_robot(spec: str | Path) -> RobotModel:
     """A built-in robot by name (e.g. ``"pendubot"``, ``"panda"``), a TOML robot file,
     or a URDF (``*.urdf``, needs the ``urdf`` extra)."""
     key = str(spec)
+    if key.lower().endswith(".urdf") and not Path(key).is_file():
+        raise ConfigError(f"--robot {key}: no such file (a URDF file was expected there)")
     if key.lower().endswith(".urdf") or key == "panda":
         from fdi_replay.robots.urdf import load_urdf, panda_arm
 
@@ -91,8 +98,11 @@ def load_robot(spec: str | Path) -> RobotModel:
     else:
         path = Path(key)
         if not path.is_file():
-            names = ", ".join(builtins)
-            raise ConfigError(f"unknown robot {key!r}: not a built-in ({names}) and no such file")
+            names = ", ".join(builtin_names())
+            raise ConfigError(
+                f"unknown robot {key!r}: not a built-in ({names}) and no such file "
+                "(give a robot .toml or .urdf file)"
+            )
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
