@@ -1,9 +1,9 @@
 """Command-line options for choosing and aligning signals, shared by every subcommand.
 
-``add_signal_arguments(parser)`` adds ``--position-topic``, ``--command-topic``,
-``--joints``, ``--joint-map``, ``--command-joints``, ``--time``, ``--start``,
-``--end``, ``--rate``, ``--max-gap``, ``--msg-dir``, ``--strict`` and the table
-column options; ``signal_options_from_args(args)`` turns them into
+``add_signal_arguments(parser)`` adds the commands' shared reading options
+(defined once, in :mod:`fdi_replay.cliopts`) plus ``--command-joints``,
+``--rate``, ``--max-gap`` and the table column options;
+``signal_options_from_args(args)`` turns them into
 :class:`~fdi_replay.io.load.SignalOptions` (UsageError on malformed values).
 """
 
@@ -41,44 +41,32 @@ def parse_joint_map(text: str | None) -> dict[str, str]:
 
 
 def add_signal_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the signal-selection options to ``parser``."""
-    g = parser.add_argument_group("signals")
+    """Add the shared reading options (:mod:`fdi_replay.cliopts`) and the finer ones."""
+    from fdi_replay.cliopts import add_reading_arguments
+
+    g = add_reading_arguments(parser, title="signals")
     g.add_argument(
-        "--position-topic", help="JointState topic with positions (default /joint_states)"
+        "--command-joints",
+        metavar="LIST",
+        help="robot joints of a Float64MultiArray command's entries, in order",
     )
-    g.add_argument(
-        "--command-topic",
-        help="command topic: JointState (effort), Float64MultiArray (data) or /topic.field "
-        "(default /joint_commands)",
-    )
-    g.add_argument("--joints", help="robot joint names in model order, comma-separated")
-    g.add_argument("--joint-map", help="robot_joint=log_joint,... when the log names differ")
-    g.add_argument(
-        "--command-joints", help="robot joints of a Float64MultiArray command's entries, in order"
-    )
-    g.add_argument(
-        "--time",
-        dest="time_base",
-        choices=("header", "log"),
-        default="header",
-        help="time base: header stamps (when set) or log (receive) time",
-    )
-    g.add_argument("--start", type=float, help="start of the window, s from the log start")
-    g.add_argument("--end", type=float, help="end of the window, s from the log start")
-    g.add_argument("--rate", type=float, help="resample onto a uniform grid at this rate (Hz)")
+    g.add_argument("--rate", type=float, metavar="HZ", help="resample onto a uniform grid at HZ")
     g.add_argument(
         "--max-gap",
         type=float,
+        metavar="S",
         default=0.05,
-        help="gaps longer than this (s) split the log; observers restart after them",
+        help="gaps longer than S split the log; observers restart after them",
     )
-    g.add_argument("--msg-dir", help="folder of .msg files for custom message types")
     g.add_argument(
-        "--strict", action="store_true", help="refuse damaged logs instead of recovering"
+        "--time-column", metavar="NAME", help="CSV/Parquet: time column (s, or ns if *_ns)"
     )
-    g.add_argument("--time-column", help="CSV/Parquet: time column (s, or ns if named *_ns)")
-    g.add_argument("--position-columns", help="CSV/Parquet: position columns in joint order")
-    g.add_argument("--command-columns", help="CSV/Parquet: command columns in joint order")
+    g.add_argument(
+        "--position-columns", metavar="LIST", help="CSV/Parquet: position columns in joint order"
+    )
+    g.add_argument(
+        "--command-columns", metavar="LIST", help="CSV/Parquet: command columns in joint order"
+    )
 
 
 def signal_options_from_args(args: argparse.Namespace) -> SignalOptions:
@@ -87,19 +75,22 @@ def signal_options_from_args(args: argparse.Namespace) -> SignalOptions:
     def get(name: str, default: Any = None) -> Any:
         return getattr(args, name, default)
 
+    from fdi_replay.cliopts import reading_values
+
+    given = reading_values(args)
     opts = SignalOptions(
-        position_topic=get("position_topic"),
-        command_topic=get("command_topic"),
-        joints=_names(get("joints"), "--joints"),
-        joint_map=parse_joint_map(get("joint_map")),
+        position_topic=given.get("position_topic"),
+        command_topic=given.get("command_topic"),
+        joints=given.get("joints"),
+        joint_map=given.get("joint_map", {}),
         command_joint_order=_names(get("command_joints"), "--command-joints"),
-        time_base=get("time_base", "header"),
-        start_s=get("start"),
-        end_s=get("end"),
+        time_base=given.get("time") or "header",
+        start_s=given.get("start"),
+        end_s=given.get("end"),
         rate_hz=get("rate"),
         max_gap_s=get("max_gap", 0.05),
-        msg_dir=get("msg_dir"),
-        strict=bool(get("strict", False)),
+        msg_dir=given.get("msg_dir"),
+        strict=bool(given.get("strict", False)),
         time_column=get("time_column"),
         position_columns=_names(get("position_columns"), "--position-columns"),
         command_columns=_names(get("command_columns"), "--command-columns"),
