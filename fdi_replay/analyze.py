@@ -33,7 +33,14 @@ from fdi_replay.config import (
 )
 from fdi_replay.errors import UsageError
 
-__all__ = ["EXIT_FAULT", "add_arguments", "run", "settings_from_args", "summary_lines"]
+__all__ = [
+    "EXIT_FAULT",
+    "add_arguments",
+    "given_values",
+    "run",
+    "settings_from_args",
+    "summary_lines",
+]
 
 #: exit code for ``--fail-on-fault`` when a fault was detected
 EXIT_FAULT = 3
@@ -44,8 +51,12 @@ _S = argparse.SUPPRESS
 MAX_LISTED = 10
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``fdi-replay LOG``; every default is stated in its help."""
+def add_arguments(parser: argparse.ArgumentParser, *, batch: bool = False) -> None:
+    """Options of ``fdi-replay LOG``; every default is stated in its help.
+
+    ``batch=True`` leaves out what only one log can take (``--report``: a batch
+    always writes each log's report; ``--truth``: each log has its own).
+    """
     parser.description = textwrap.fill(
         "Replay a robot log (MCAP, ROS 1 .bag, ROS 2 bag folder or .db3, CSV/Parquet), "
         "estimate joint velocities "
@@ -62,12 +73,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", metavar="LOG", help="the log file or ROS 2 bag folder (read only)")
 
     out = parser.add_argument_group("output")
-    out.add_argument(
-        "--report",
-        action="store_true",
-        default=_S,
-        help="write the HTML report <out>/<log stem>.html, same as --format html (default: off)",
-    )
+    if not batch:
+        out.add_argument(
+            "--report",
+            action="store_true",
+            default=_S,
+            help="write the HTML report <out>/<log stem>.html, same as --format html "
+            "(default: off)",
+        )
     out.add_argument(
         "--format",
         dest="formats",
@@ -147,12 +160,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="calibrate thresholds on the fault-free window A..B seconds, e.g. 0:2 "
         "(default: no calibration)",
     )
-    ana.add_argument(
-        "--truth",
-        metavar="FILE",
-        default=_S,
-        help="ground-truth JSON (default: <log stem>.truth.json beside the log, if present)",
-    )
+    if not batch:
+        ana.add_argument(
+            "--truth",
+            metavar="FILE",
+            default=_S,
+            help="ground-truth JSON (default: <log stem>.truth.json beside the log, if present)",
+        )
     ana.add_argument(
         "--config",
         metavar="FILE",
@@ -230,16 +244,21 @@ _CONVERTERS: dict[str, Any] = {
 }
 
 
-def settings_from_args(args: argparse.Namespace) -> Settings:
-    """Settings from ``--config`` (if any) and the options given explicitly."""
+def given_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The options given explicitly on the command line, converted (``Settings`` fields)."""
     given: dict[str, Any] = reading_values(args)
     for key, value in vars(args).items():
         if key in ("log", "config") or key in READING_OPTIONS:
             continue
         conv = _CONVERTERS.get(key)
         given[key] = conv(value) if conv is not None else value
+    return given
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """Settings from ``--config`` (if any) and the options given explicitly."""
     config = load_config(args.config) if getattr(args, "config", None) else {}
-    return settings_from(config, given)
+    return settings_from(config, given_values(args))
 
 
 def summary_lines(result: Any) -> list[str]:

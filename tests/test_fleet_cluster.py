@@ -23,7 +23,7 @@ pytest.importorskip("distributed")
 
 from fdi_replay.cli import main
 from fdi_replay.fleet.engine import open_client
-from fdi_replay.fleet.summary import SEVERITY
+from fdi_replay.fleet.summary import MIN_RATE_HOURS, SEVERITY
 from fdi_replay.fleet.worker import RECORD
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
@@ -136,16 +136,20 @@ def test_tables_agree_and_rates_are_per_hour(first_run: Path) -> None:
     events = pd.read_parquet(first_run / "events.parquet")
     joints = pd.read_csv(first_run / "joints.csv")
     hours = sum(r["duration_s"] for r in doc["logs"] if r["status"] != "error") / 3600
+    assert hours < MIN_RATE_HOURS  # seconds of log: counts, no rates
     for _, j in joints.iterrows():
         ev = events[(events.joint == j["joint"]) & (events.scheme == j["scheme"])]
         assert j["fault_events"] == int((ev.level == "fault").sum())
         assert j["hours"] == pytest.approx(hours)
-        assert j["faults_per_hour"] == pytest.approx(j["fault_events"] / hours)
+        assert pd.isna(j["faults_per_hour"]) and pd.isna(j["warnings_per_hour"])
 
 
 def test_results_are_small_records(first_run: Path) -> None:
     for rec in (first_run / "logs").glob(f"*/{RECORD}"):
         data = json.loads(rec.read_text())
+        if data["status"] == "error":  # a cached failure: its error line, nothing else
+            assert data["error"] and "n_samples" not in data
+            continue
         assert data["n_samples"] > 4000
         assert rec.stat().st_size < 20_000  # events and findings, not thousands of samples
 
@@ -159,7 +163,13 @@ def test_rerun_skips_up_to_date_logs_and_redoes_changed_ones(
     ok = [r for r in doc["logs"] if r["status"] != "error"]
     assert len(ok) == 4 and all(r["cached"] for r in ok)
     assert {p: p.stat().st_mtime_ns for p in reports} == reports
-    assert doc["totals"]["failed"] == 2  # bad logs are tried again, and fail again
+    assert doc["totals"]["failed"] == 2  # bad logs: their cached failure, not tried again
+    failed = [r for r in doc["logs"] if r["status"] == "error"]
+    assert [r["status"] for r in doc["logs"][:2]] == ["error", "error"]  # failed logs first
+    assert all(r["cached"] for r in failed)
+    assert _batch(cluster, str(fleet), "--out", str(first_run), "--retry-failed") == 1
+    failed = [r for r in _summary(first_run)["logs"] if r["status"] == "error"]
+    assert len(failed) == 2 and not any(r["cached"] for r in failed)
 
     # new content under the same name: only that log is analysed again
     changed = fleet / "b" / "experiment1.mcap"
@@ -169,7 +179,7 @@ def test_rerun_skips_up_to_date_logs_and_redoes_changed_ones(
     by_log = {r["log"]: r for r in doc["logs"]}
     assert not by_log[str(changed)]["cached"]
     assert by_log[str(changed)]["duration_s"] == pytest.approx(4.0)  # experiment2 is 4 s
-    assert sum(1 for r in doc["logs"] if r["cached"]) == 3
+    assert sum(1 for r in doc["logs"] if r["cached"] and r["status"] != "error") == 3
 
     # a log whose record never got written (batch interrupted): analysed again, alone
     lost = next(r for r in doc["logs"] if r["log"].endswith("experiment2_ros1.bag"))
@@ -206,3 +216,21 @@ def test_local_cluster_path_and_stdout(
     assert lines[-1] == f"summary: {first_run / 'summary.html'}"
     assert _summary(first_run)["workers"] == 1
     assert os.path.isfile(first_run / "summary.html")
+
+
+def test_a_mixed_robot_folder_is_one_batch_with_exit_0(
+    cluster: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """panda_faults.mcap needs --robot panda: its <stem>.fdi.toml says so, beside a Pendubot log."""
+    pytest.importorskip("pinocchio")
+    folder = tmp_path_factory.mktemp("mixed")
+    for name in ("panda_faults.mcap", "panda_faults.truth.json", "panda_faults.fdi.toml"):
+        shutil.copy(SAMPLES / name, folder / name)
+    _copy("experiment1.mcap", folder)
+    out = tmp_path_factory.mktemp("mixed_out")
+    assert _batch(cluster, str(folder), "--out", str(out)) == 0
+    logs = {r["name"]: r for r in _summary(out)["logs"]}
+    assert logs["panda_faults"]["robot"] != logs["experiment1"]["robot"]
+    assert len(logs["panda_faults"]["joints"].split(",")) == 7
+    truth = json.loads((folder / "panda_faults.truth.json").read_text())
+    assert {f["joint"] for f in truth["faults"]} <= set(logs["panda_faults"]["faults"])

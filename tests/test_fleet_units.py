@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -20,6 +22,7 @@ from fdi_replay.fleet import command as fleet_command
 from fdi_replay.fleet.cache import cache_key, content_hash
 from fdi_replay.fleet.discover import find_logs, log_names
 from fdi_replay.fleet.summary import (
+    MIN_RATE_HOURS,
     SEVERITY,
     joints_table,
     log_status,
@@ -188,9 +191,9 @@ def _fleet() -> list[dict[str, Any]]:
 def test_logs_sorted_by_severity() -> None:
     rows = logs_table(_fleet())
     assert [r["name"] for r in rows] == [
-        "two_faults",  # most fault events first
+        "bad",  # a log that could not be analysed comes first: nothing is known about it
+        "two_faults",  # then the most fault events
         "one_fault",
-        "bad",
         "warned",
         "gappy",
         "clean",
@@ -198,8 +201,8 @@ def test_logs_sorted_by_severity() -> None:
     assert [r["rank"] for r in rows] == list(range(1, 7))
     ranks = [SEVERITY[r["status"]] for r in rows]
     assert ranks == sorted(ranks, reverse=True)
-    assert rows[1]["faults_by_joint"] == "j1: bias ×1"
-    assert rows[1]["warnings_by_joint"] == "j2: total ×1"
+    assert rows[2]["faults_by_joint"] == "j1: bias ×1"
+    assert rows[2]["warnings_by_joint"] == "j2: total ×1"
     assert rows[4]["quality_first"] == "gap of 2 s"
     assert log_status(_fleet()[4]) == "error"
 
@@ -221,6 +224,18 @@ def test_joint_rates_are_events_per_hour_of_logs_with_that_joint() -> None:
     t = totals(fleet)
     assert (t["logs"], t["analysed"], t["failed"], t["with_faults"]) == (7, 6, 1, 3)
     assert t["hours"] == pytest.approx((6000 + 3600) / 3600)
+
+
+def test_joints_with_less_than_an_hour_of_log_get_counts_not_rates() -> None:
+    short = [_rec("short", 86.0, [_event("j1", "fault", "bias")] * 5)]  # 0.024 h
+    (row,) = [r for r in joints_table(short) if r["joint"] == "j1"]
+    assert row["fault_events"] == 5 and row["hours"] == pytest.approx(86 / 3600)
+    assert math.isnan(row["faults_per_hour"]) and math.isnan(row["warnings_per_hour"])
+    page = render_html(logs_table(short), joints_table(short), totals(short), {})
+    assert "209.3" not in page  # 5 / 0.0239 h would be shown as 209.3 faults/h
+    longer = [_rec("long", MIN_RATE_HOURS * 3600, [_event("j1", "fault", "bias")] * 5)]
+    (row,) = [r for r in joints_table(longer) if r["joint"] == "j1"]
+    assert row["faults_per_hour"] == pytest.approx(5 / MIN_RATE_HOURS)
 
 
 def test_html_escapes_log_strings_and_links_relatively() -> None:
@@ -259,7 +274,8 @@ def test_write_summary_files_agree(tmp_path: Path) -> None:
 
     doc = json.loads((tmp_path / "summary.json").read_text(), parse_constant=no_nan)
     assert [r["name"] for r in doc["logs"]] == [r["name"] for r in logs_table(fleet)]
-    assert doc["logs"][0]["faults"] == {"j1": {"bias": 1}, "j2": {"total": 1}}
+    assert doc["logs"][0]["status"] == "error"  # failed logs first
+    assert doc["logs"][1]["faults"] == {"j1": {"bias": 1}, "j2": {"total": 1}}
     csv = pd.read_csv(tmp_path / "logs.csv")
     pq = pd.read_parquet(tmp_path / "logs.parquet")
     assert list(csv["name"]) == list(pq["name"]) == [r["name"] for r in doc["logs"]]
@@ -286,8 +302,11 @@ def test_batch_takes_every_single_log_option(tmp_path: Path) -> None:
     fleet_command.add_arguments(batch)
     single_opts = {s for a in single._actions for s in a.option_strings}
     batch_opts = {s for a in batch._actions for s in a.option_strings}
-    assert single_opts <= batch_opts
-    assert {"--workers", "--scheduler", "--rerun"} <= batch_opts
+    # --report (a batch always writes each log's report) and --truth (each log has its own)
+    # belong to one log only
+    assert single_opts - {"--report", "--truth"} <= batch_opts
+    assert not {"--report", "--truth"} & batch_opts
+    assert {"--workers", "--scheduler", "--rerun", "--retry-failed", "--log-timeout"} <= batch_opts
 
     a = _touch(tmp_path / "a" / "x.mcap")
     b = _touch(tmp_path / "b" / "x.mcap")
@@ -295,7 +314,8 @@ def test_batch_takes_every_single_log_option(tmp_path: Path) -> None:
     assert args.log == [str(a), str(b)]
     from fdi_replay.analyze import settings_from_args
 
-    given = {k: v for k, v in vars(args).items() if k not in ("workers", "scheduler", "rerun")}
+    fleet_only = ("workers", "scheduler", "rerun", "retry_failed", "log_timeout")
+    given = {k: v for k, v in vars(args).items() if k not in fleet_only}
     settings = settings_from_args(argparse.Namespace(**given))
     tasks = fleet_command.make_tasks(args.log, settings)
     assert settings.K == (40.0,)
@@ -313,7 +333,7 @@ def test_batch_takes_every_single_log_option(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--truth", "t.json"], "--truth"),
+        (["--log-timeout", "0"], "--log-timeout must be a positive number"),
         (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers"),
         (["--workers", "0"], "--workers"),
         (["--scheduler", "nonsense://x"], "--scheduler nonsense://x: cannot connect"),
@@ -397,7 +417,84 @@ def test_process_log_records_caches_and_reports_errors(tmp_path: Path) -> None:
     bad = _touch(src / "bad.mcap", b"\x89MCAP0\r\n" + b"\x00garbage" * 10)
     err = process_log(_task(bad, out))
     assert err["status"] == "error" and "bad.mcap" in err["error"]
-    assert "\n" not in err["error"]
-    assert not (log_folder(out, "bad") / RECORD).exists()
+    assert "\n" not in err["error"] and not err["cached"]
+    # the failure is cached with the log's content hash: reported again, not retried ...
+    assert json.loads((log_folder(out, "bad") / RECORD).read_text())["key"] == err["key"]
+    again = process_log(_task(bad, out))
+    assert again["cached"] and again["status"] == "error" and again["error"] == err["error"]
+    # ... unless asked, or the content changed
+    assert not process_log(_task(bad, out, retry_failed=True))["cached"]
+    _touch(bad, b"\x89MCAP0\r\n" + b"\x00other" * 10)
+    changed_bad = process_log(_task(bad, out))
+    assert not changed_bad["cached"] and changed_bad["key"] != err["key"]
     missing = process_log(_task(src / "gone.mcap", out))
     assert missing["status"] == "error" and "gone.mcap" in missing["error"]
+
+
+# ----------------------------------------------------------------------------- per-log settings
+
+
+def test_sample_logs_carry_their_own_settings() -> None:
+    """The project's sample folder as one batch: the Panda log gets its expectation's settings."""
+    tasks = {t.name: t for t in fleet_command.make_tasks([str(SAMPLES)], Settings())}
+    expected = json.loads((SAMPLES / "panda_faults.expected.json").read_text())["settings"]
+    panda = tasks["panda_faults"].settings
+    assert panda.robot == expected["robot"] == "panda"
+    assert list(panda.gamma or ()) == expected["gamma"]
+    assert list(panda.threshold or ()) == expected["threshold"]
+    assert tasks["panda_faults"].settings_from == (str(SAMPLES / "panda_faults.fdi.toml"),)
+    others = [t for n, t in tasks.items() if n != "panda_faults"]
+    assert len(others) == 16 and all(t.settings.robot == "pendubot" for t in others)
+    assert tasks["panda_faults"].settings_key != others[0].settings_key
+
+
+def test_logs_tables_and_beside_files_layer_under_the_command_line(tmp_path: Path) -> None:
+    from fdi_replay.fleet.perlog import load_batch_config
+
+    arm = _touch(tmp_path / "arm" / "run1.mcap")
+    other = _touch(tmp_path / "misc" / "run2.mcap")
+    bag = tmp_path / "arm" / "bagrun"
+    _touch(bag / "metadata.yaml", b"")
+    (tmp_path / "arm" / "run1.fdi.toml").write_text("K = 30.0\n[detect]\nmin_duration_s = 0.01\n")
+    (tmp_path / "arm" / "bagrun.fdi.toml").write_text("threshold = 0.5\n")
+    cfg = tmp_path / "batch.toml"
+    cfg.write_text(
+        'scheme = "nominal"\nK = 60.0\n'
+        '[[logs]]\nmatch = "arm/*"\nK = 45.0\ngamma = 0.02\n'
+        '[[logs]]\nmatch = ["nothing*", "run2.mcap"]\nstart = 1.0\n'
+    )
+    top, rules = load_batch_config(cfg)
+    from fdi_replay.config import settings_from
+
+    base = settings_from(top, {"gamma": (0.05,)})  # --gamma on the command line
+    tasks = fleet_command.make_tasks(
+        [str(arm), str(other), str(bag)], base, rules=rules, locked=frozenset({"gamma"})
+    )
+    t1, t2, t3 = tasks
+    assert t1.settings.K == (30.0,)  # beside file > [[logs]] > top of --config
+    assert t1.settings.gamma == (0.05,)  # the command line wins over every file
+    assert t1.settings.stages["detect"] == {"min_duration_s": 0.01}
+    assert t1.settings.scheme == ("nominal",)
+    assert t2.settings.K == (60.0,) and t2.settings.start == 1.0
+    assert t3.settings.K == (45.0,) and t3.settings.threshold == (0.5,)
+    assert t1.settings_from == (f"{cfg} [[logs]] table 1", str(tmp_path / "arm" / "run1.fdi.toml"))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[[logs]]\nK = 1.0\n", "needs match"),
+        ('[[logs]]\nmatch = "*"\nout = "x"\n', "apply to the whole batch"),
+        ('[[logs]]\nmatch = "*"\nKK = 1.0\n', "unknown setting"),
+        ("logs = 3\n", "[[logs]] tables"),
+    ],
+)
+def test_bad_logs_tables_are_one_clear_error(tmp_path: Path, text: str, message: str) -> None:
+    from fdi_replay.errors import ConfigError
+    from fdi_replay.fleet.perlog import load_batch_config
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(message)) as err:
+        load_batch_config(cfg)
+    assert str(cfg) in str(err.value)

@@ -14,6 +14,7 @@ import dataclasses
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -22,14 +23,26 @@ from fdi_replay import __version__
 from fdi_replay.config import Settings
 from fdi_replay.errors import UsageError
 from fdi_replay.fleet.discover import find_logs, log_names
+from fdi_replay.fleet.perlog import LogRule, apply_overrides, load_batch_config, log_overrides
 from fdi_replay.fleet.worker import LogTask
 
-__all__ = ["EXIT_FAILED", "EXIT_FAULT", "add_arguments", "exit_code", "make_tasks", "run"]
+__all__ = [
+    "DEFAULT_LOG_TIMEOUT_S",
+    "EXIT_FAILED",
+    "EXIT_FAULT",
+    "add_arguments",
+    "exit_code",
+    "make_tasks",
+    "run",
+    "settings_key",
+]
 
 #: some logs could not be analysed
 EXIT_FAILED = 1
 #: ``--fail-on-fault`` and a fault was detected (same code as the single-log command)
 EXIT_FAULT = 3
+#: default ``--log-timeout``: generous (a 1 kHz log of hours takes minutes)
+DEFAULT_LOG_TIMEOUT_S = 3600.0
 
 _EXPORT_SUFFIXES = (".csv", ".parquet", ".mcap")
 #: options of the single-log command whose help reads differently for a batch
@@ -39,13 +52,14 @@ _HELP = {
     "out": "folder for the fleet summary (summary.html, .json, logs/joints/events .csv and "
     ".parquet) and, in logs/<name>/, each log's report and cached result (default: reports/)",
     "formats": "each log's report formats, comma separated: html, png, json (default: html)",
-    "report": "write each log's HTML report (on by default in a batch)",
+    "config": "TOML file with any of these settings for every log, plus [[logs]] tables "
+    "(match = GLOB, then settings) for the logs they match; a <stem>.fdi.toml beside a log "
+    "adds that log's own; command-line options win (default: none)",
     "export": "also export each log's time series; the suffix of FILE (.csv, .parquet, "
     ".mcap) picks the format, written as logs/<name>/<stem><suffix> (default: no export)",
     "quiet": "no progress bar on stderr and no summary on stdout (default: off)",
     "fail_on_fault": "exit with code 3 when a fault is detected in any log, for CI "
     "(a failed log's code 1 wins) (default: off)",
-    "truth": "not for batches: each log's <stem>.truth.json beside it is used",
 }
 
 
@@ -53,12 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The single-log command's options, LOG made repeatable, plus the fleet options."""
     from fdi_replay import analyze
 
-    analyze.add_arguments(parser)
+    analyze.add_arguments(parser, batch=True)
     parser.description = (
         "Analyse many logs in parallel on Dask: a local cluster of worker processes, or an "
         "existing cluster with --scheduler. Each log gets its own report; the fleet summary "
-        "lists the logs by severity, with event counts and rates per joint. Rerunning skips "
-        "logs whose results are up to date, so an interrupted batch resumes."
+        "lists failed logs first, then by severity, with event counts per joint (and rates "
+        "from an hour of log on). Rerunning skips logs whose results are up to date, and "
+        "logs that failed on the same content, so an interrupted batch resumes."
     )
     parser.epilog = (
         "exit codes: 0 all logs analysed, 1 some logs failed (listed in the summary), "
@@ -94,6 +109,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="analyse every log again, ignoring the results cached under --out "
         "(default: skip logs whose results are up to date)",
     )
+    fleet.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="analyse again the logs that failed before with the same content and settings "
+        "(default: their cached failure is reported again)",
+    )
+    fleet.add_argument(
+        "--log-timeout",
+        type=float,
+        metavar="S",
+        default=DEFAULT_LOG_TIMEOUT_S,
+        help="time limit for one log in seconds; a log that takes longer is reported as "
+        "failed and its worker restarted, so one hung log cannot stall the batch "
+        f"(default: {DEFAULT_LOG_TIMEOUT_S:g})",
+    )
 
 
 def _export_suffix(value: str | None) -> str | None:
@@ -119,9 +149,17 @@ def make_tasks(
     settings: Settings,
     *,
     rerun: bool = False,
+    retry_failed: bool = False,
     command: str = "",
+    rules: Sequence[LogRule] = (),
+    locked: frozenset[str] = frozenset(),
 ) -> list[LogTask]:
-    """The batch's logs as worker tasks (discovery, names, settings and cache-key parts)."""
+    """The batch's logs as worker tasks (discovery, names, settings and cache-key parts).
+
+    Each log's settings are ``settings`` plus its own (:mod:`fdi_replay.fleet.perlog`:
+    matching ``rules`` and a ``<stem>.fdi.toml`` beside it), except the ``locked``
+    keys, which were given on the command line.
+    """
     out = Path(settings.out).resolve()
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {settings.out}: exists and is not a folder")
@@ -129,38 +167,51 @@ def make_tasks(
     export_suffix = _export_suffix(settings.export)
     logs = find_logs(inputs, exclude=[out / "logs"])
     names = log_names(logs)
-    robot = settings.robot
-    if Path(robot).is_file():  # a robot file: the same file for workers in other folders
-        robot = str(Path(robot).resolve())
-    per_log = dataclasses.replace(
-        settings,
-        robot=robot,
-        quiet=True,
-        out=str(out),
-        report=False,
-        formats=(),
-        export=None,
-        fail_on_fault=False,
-    )
-    key = per_log.to_dict()
+    tasks = []
+    for p, name in zip(logs, names, strict=True):
+        overrides, sources = log_overrides(p, rules)
+        own = apply_overrides(settings, overrides, locked)
+        robot = own.robot
+        if Path(robot).is_file():  # a robot file: the same file for workers in other folders
+            robot = str(Path(robot).resolve())
+        per_log = dataclasses.replace(
+            own,
+            robot=robot,
+            quiet=True,
+            out=str(out),
+            report=False,
+            formats=(),
+            export=None,
+            fail_on_fault=False,
+        )
+        tasks.append(
+            LogTask(
+                log=str(p),
+                path=str(p.resolve()),
+                name=name,
+                out=str(out),
+                settings=per_log,
+                formats=formats,
+                export_suffix=export_suffix,
+                settings_key=settings_key(per_log, formats, export_suffix),
+                rerun=rerun,
+                retry_failed=retry_failed,
+                command=command,
+                settings_from=tuple(sources),
+            )
+        )
+    return tasks
+
+
+def settings_key(
+    settings: Settings, formats: tuple[str, ...], export: str | None
+) -> dict[str, Any]:
+    """The settings part of a log's cache key (what changes its results and files)."""
+    key = settings.to_dict()
     for k in ("out", "quiet", "report", "formats", "export", "fail_on_fault"):
         key.pop(k, None)
-    key["outputs"] = {"formats": list(formats), "export": export_suffix}
-    return [
-        LogTask(
-            log=str(p),
-            path=str(p.resolve()),
-            name=name,
-            out=str(out),
-            settings=per_log,
-            formats=formats,
-            export_suffix=export_suffix,
-            settings_key=key,
-            rerun=rerun,
-            command=command,
-        )
-        for p, name in zip(logs, names, strict=True)
-    ]
+    key["outputs"] = {"formats": list(formats), "export": export}
+    return key
 
 
 def exit_code(records: list[dict[str, Any]], fail_on_fault: bool) -> int:
@@ -174,7 +225,8 @@ def exit_code(records: list[dict[str, Any]], fail_on_fault: bool) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run the batch; write the summary; return the exit code."""
-    from fdi_replay.analyze import settings_from_args
+    from fdi_replay.analyze import given_values
+    from fdi_replay.config import settings_from
     from fdi_replay.fleet.engine import open_client, require_distributed, run_tasks
     from fdi_replay.fleet.summary import write_summary
     from fdi_replay.progress import Progress
@@ -185,11 +237,11 @@ def run(args: argparse.Namespace) -> int:
     workers = given.pop("workers", None)
     scheduler = given.pop("scheduler", None)
     rerun = bool(given.pop("rerun", False))
-    if "truth" in given:
-        raise UsageError(
-            "--truth names one log's ground truth; a batch uses each log's own "
-            "<stem>.truth.json beside it"
-        )
+    retry_failed = bool(given.pop("retry_failed", False))
+    log_timeout = float(given.pop("log_timeout", DEFAULT_LOG_TIMEOUT_S))
+    config_path = given.pop("config", None)
+    if not (log_timeout > 0 and log_timeout < float("inf")):
+        raise UsageError(f"--log-timeout must be a positive number of seconds, got {log_timeout}")
     if workers is not None and scheduler:
         raise UsageError(
             "--workers sizes the local cluster; with --scheduler the cluster's own workers run "
@@ -197,9 +249,19 @@ def run(args: argparse.Namespace) -> int:
         )
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
-    settings = settings_from_args(argparse.Namespace(**given))
+    explicit = given_values(argparse.Namespace(**given))
+    top, rules = load_batch_config(config_path) if config_path else ({}, [])
+    settings = settings_from(top, explicit)
     command = "fdi-replay " + shlex.join(sys.argv[1:]) if sys.argv[1:] else ""
-    tasks = make_tasks(inputs, settings, rerun=rerun, command=command)
+    tasks = make_tasks(
+        inputs,
+        settings,
+        rerun=rerun,
+        retry_failed=retry_failed,
+        command=command,
+        rules=rules,
+        locked=frozenset(explicit),
+    )
     out = Path(tasks[0].out)
     t0 = time.monotonic()
     with open_client(workers, scheduler) as client:
@@ -211,7 +273,7 @@ def run(args: argparse.Namespace) -> int:
                 bar.label = f"batch {int(bar.done) + 1}/{total} logs"
                 bar.update()
 
-            records = run_tasks(client, tasks, on_done)
+            records = run_tasks(client, tasks, on_done, log_timeout_s=log_timeout)
     primary = "adapt-detect" if "adapt-detect" in settings.scheme else settings.scheme[0]
     meta = {
         "version": __version__,
@@ -221,7 +283,8 @@ def run(args: argparse.Namespace) -> int:
         "workers": n_workers,
         "elapsed_s": time.monotonic() - t0,
         "schemes": [primary],
-        "settings": tasks[0].settings_key,
+        "settings": settings_key(settings, _formats(settings), _export_suffix(settings.export)),
+        "log_timeout_s": log_timeout,
     }
     written = write_summary(records, out, meta)
     if not settings.quiet:

@@ -14,11 +14,12 @@ import logging
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from fdi_replay.errors import UsageError
-from fdi_replay.fleet.worker import LogTask, process_log
+from fdi_replay.fleet.worker import LogTask, process_log, store_record, task_key
 
 __all__ = ["FLEET_HINT", "default_workers", "open_client", "require_distributed", "run_tasks"]
 
@@ -111,33 +112,104 @@ def run_tasks(
     client: Any,
     tasks: Sequence[LogTask],
     on_done: Callable[[dict[str, Any]], None] | None = None,
+    *,
+    log_timeout_s: float | None = None,
+    fn: Callable[[LogTask], dict[str, Any]] = process_log,
 ) -> list[dict[str, Any]]:
     """Run ``tasks`` on the cluster; return their records in the order of ``tasks``.
 
-    Larger logs are submitted first (the batch then ends with short tasks, keeping
-    all workers busy). A task whose worker died (e.g. killed for memory) becomes
-    an error record for that log; the batch goes on.
+    Larger logs go first (the batch then ends with short tasks, keeping all
+    workers busy). At most one task per worker thread is in flight, so a task's
+    submission time is close to its start: one that runs longer than
+    ``log_timeout_s`` becomes an error record (cached like any failure) and its
+    worker is restarted, freeing the slot. A task whose worker died (killed, out
+    of memory) is retried by Dask on another worker; when it cannot finish, it
+    becomes an error record for that log. The batch goes on either way.
     """
     dist = require_distributed()
     order = sorted(range(len(tasks)), key=lambda i: -_size(tasks[i].path))
-    futures = [client.submit(process_log, tasks[i], pure=False) for i in order]
-    index = {f.key: i for f, i in zip(futures, order, strict=True)}
+    pending = list(order)
     records: list[dict[str, Any] | None] = [None] * len(tasks)
+    running: dict[Any, tuple[int, float]] = {}  # future -> (task index, submitted at)
+
+    def finish(i: int, rec: dict[str, Any]) -> None:
+        records[i] = rec
+        if on_done is not None:
+            on_done(rec)
+
     try:
-        for fut in dist.as_completed(futures):
-            i = index[fut.key]
+        while pending or running:
+            slots = max(1, _threads(client))
+            while pending and len(running) < slots:
+                i = pending.pop(0)
+                running[client.submit(fn, tasks[i], pure=False)] = (i, time.monotonic())
+            wait_s = 1.0
+            if log_timeout_s is not None:
+                oldest = min(t0 for _, t0 in running.values())
+                wait_s = max(0.05, min(wait_s, oldest + log_timeout_s - time.monotonic()))
             try:
-                rec = fut.result()
-            except Exception as err:
-                rec = _lost(tasks[i], err)
-            records[i] = rec
-            fut.release()
-            if on_done is not None:
-                on_done(rec)
+                done = dist.wait(list(running), timeout=wait_s, return_when="FIRST_COMPLETED").done
+            except dist.TimeoutError:
+                done = set()
+            except TimeoutError:
+                done = set()
+            for fut in done:
+                i, _ = running.pop(fut)
+                try:
+                    rec = fut.result()
+                except Exception as err:
+                    rec = _lost(tasks[i], err)
+                fut.release()
+                finish(i, rec)
+            if log_timeout_s is not None:
+                now = time.monotonic()
+                late = [f for f, (_, t0) in running.items() if now - t0 > log_timeout_s]
+                if late:
+                    _stop(client, late)
+                for fut in late:
+                    i, _ = running.pop(fut)
+                    finish(i, _timed_out(tasks[i], log_timeout_s))
     finally:
-        for f in futures:
+        for f in running:
             f.cancel()
     return [r if r is not None else _lost(tasks[i], None) for i, r in enumerate(records)]
+
+
+def _threads(client: Any) -> int:
+    workers = client.scheduler_info().get("workers", {})
+    return sum(int(w.get("nthreads", 1)) for w in workers.values())
+
+
+def _stop(client: Any, futures: list[Any]) -> None:
+    """Cancel ``futures`` and restart the workers running them (a hung task holds its thread)."""
+    keys = {f.key for f in futures}
+    try:
+        busy = [w for w, ks in client.processing().items() if keys & set(ks)]
+    except Exception:  # the scheduler may be gone; the futures are cancelled below anyway
+        busy = []
+    for f in futures:
+        f.cancel()
+    if busy:
+        with contextlib.suppress(Exception):  # no nanny: the worker cannot be restarted
+            client.restart_workers(busy, timeout=60)
+
+
+def _timed_out(task: LogTask, limit_s: float) -> dict[str, Any]:
+    rec: dict[str, Any] = {
+        "log": task.log,
+        "path": task.path,
+        "name": task.name,
+        "status": "error",
+        "error": f"{task.log}: not finished within --log-timeout {limit_s:g} s; stopped "
+        "(its worker was restarted)",
+        "cached": False,
+        "timed_out": True,
+    }
+    key = task_key(task)
+    if key is not None:
+        rec["key"] = key
+        store_record(task, rec)
+    return rec
 
 
 def _lost(task: LogTask, err: BaseException | None) -> dict[str, Any]:

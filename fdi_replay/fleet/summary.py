@@ -3,13 +3,15 @@
 Written into ``--out`` (all through :mod:`fdi_replay.atomic`):
 
 * ``summary.html`` — totals, the logs sorted by severity (each linking to its
-  report), per-joint event counts and rates (events per hour of log);
+  report), per-joint event counts, and rates (events per hour of log) for the
+  joints with at least ``MIN_RATE_HOURS`` of log (below that a rate is noise);
 * ``summary.json`` — the same, plus each log's events and data-quality findings;
 * ``logs.csv``/``.parquet``, ``joints.csv``/``.parquet``, ``events.csv``/``.parquet``.
 
-Severity, most severe first: ``fault`` (a fault-level event), ``error`` (the log
-could not be analysed), ``warning`` (warning-level events only), ``quality``
-(data-quality problems only), ``ok``.
+Severity, most severe first: ``error`` (the log could not be analysed: listed
+first, since nothing is known about it), ``fault`` (a fault-level event),
+``warning`` (warning-level events only), ``quality`` (data-quality problems only),
+``ok``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from fdi_replay.atomic import atomic_path, atomic_write_text
 from fdi_replay.results import FAULT_KINDS
 
 __all__ = [
+    "MIN_RATE_HOURS",
     "SEVERITY",
     "events_table",
     "joints_table",
@@ -39,7 +42,9 @@ __all__ = [
 ]
 
 #: status → rank (higher is more severe)
-SEVERITY = {"fault": 4, "error": 3, "warning": 2, "quality": 1, "ok": 0}
+SEVERITY = {"error": 5, "fault": 4, "warning": 2, "quality": 1, "ok": 0}
+#: hours of log a joint needs before its events are given as a rate per hour
+MIN_RATE_HOURS = 1.0
 
 
 def _primary_events(rec: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -147,7 +152,8 @@ def joints_table(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Per scheme and joint across the fleet: event counts and rates per hour of log.
 
     The hours are those of the analysed logs that have the joint, so rates of
-    robots with different joints are not diluted by each other's logs.
+    robots with different joints are not diluted by each other's logs. Below
+    ``MIN_RATE_HOURS`` of log the rates are NaN (the counts stand alone).
     """
     hours: dict[str, float] = {}
     nlogs: Counter[str] = Counter()
@@ -186,8 +192,9 @@ def joints_table(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         }
         for kind in FAULT_KINDS:
             row[f"fault_{kind}"] = c[f"fault_{kind}"]
-        row["faults_per_hour"] = c["fault"] / h if h > 0 else math.nan
-        row["warnings_per_hour"] = c["warning"] / h if h > 0 else math.nan
+        rated = h >= MIN_RATE_HOURS
+        row["faults_per_hour"] = c["fault"] / h if rated else math.nan
+        row["warnings_per_hour"] = c["warning"] / h if rated else math.nan
         rows.append(row)
     return rows
 
@@ -404,7 +411,8 @@ def render_html(
     parts.append("</table>")
     parts += [
         "<h2>Joints across the fleet</h2>",
-        "<p>Rates are events per hour of analysed log that has the joint.</p>",
+        f"<p>Rates are events per hour of analysed log that has the joint, given from "
+        f"{MIN_RATE_HOURS:g} h of such log on; below that only the counts are shown.</p>",
         "<table><tr><th>scheme</th><th>joint</th><th>logs</th><th>hours</th>"
         "<th>logs with faults</th><th>fault events</th>"
         + "".join(f"<th>{k}</th>" for k in FAULT_KINDS)
@@ -417,9 +425,9 @@ def render_html(
             f"<td class='num'>{j['logs_with_faults']}</td>"
             f"<td class='num'>{j['fault_events']}</td>"
             + "".join(f"<td class='num'>{j[f'fault_{k}']}</td>" for k in FAULT_KINDS)
-            + f"<td class='num'>{_num(j['faults_per_hour'], '.1f')}</td>"
+            + f"<td class='num'>{_num(j['faults_per_hour'], '.1f') or '—'}</td>"
             f"<td class='num'>{j['warning_events']}</td>"
-            f"<td class='num'>{_num(j['warnings_per_hour'], '.1f')}</td></tr>"
+            f"<td class='num'>{_num(j['warnings_per_hour'], '.1f') or '—'}</td></tr>"
         )
     parts.append("</table>")
     parts.append(

@@ -23,7 +23,15 @@ from fdi_replay.config import Settings
 from fdi_replay.errors import FdiReplayError
 from fdi_replay.fleet.cache import cache_key, content_hash
 
-__all__ = ["RECORD", "LogTask", "jsonable", "log_folder", "process_log"]
+__all__ = [
+    "RECORD",
+    "LogTask",
+    "jsonable",
+    "log_folder",
+    "process_log",
+    "store_record",
+    "task_key",
+]
 
 #: the per-log record (and cache entry), inside the log's folder
 RECORD = "fleet-record.json"
@@ -44,7 +52,9 @@ class LogTask:
     export_suffix: str | None = None
     settings_key: dict[str, Any] = field(default_factory=dict)
     rerun: bool = False
+    retry_failed: bool = False
     command: str = ""
+    settings_from: tuple[str, ...] = ()  # per-log settings files and [[logs]] tables used
 
 
 def log_folder(out: str | Path, name: str) -> Path:
@@ -100,8 +110,10 @@ def _cached(task: LogTask, key: str) -> dict[str, Any] | None:
         rec = json.loads(record_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if not isinstance(rec, dict) or rec.get("key") != key or rec.get("status") != "ok":
+    if not isinstance(rec, dict) or rec.get("key") != key:
         return None
+    if rec.get("status") != "ok":  # a failure on this content: reported again unless retried
+        return None if task.retry_failed else rec
     files = rec.get("files", [])
     if not isinstance(files, list) or not all((Path(task.out) / str(f)).is_file() for f in files):
         return None
@@ -143,10 +155,25 @@ def process_log(task: LogTask) -> dict[str, Any]:
             "error": _one_line(f"{task.log}: internal error ({type(err).__name__}: {err})"),
         }
     rec.update(base, key=key, cached=False, elapsed_s=time.perf_counter() - t0)
-    if rec["status"] == "ok":
-        folder = log_folder(task.out, task.name)
-        atomic_write_text(folder / RECORD, json.dumps(rec, indent=1, allow_nan=True) + "\n")
+    if task.settings_from:
+        rec["settings_from"] = list(task.settings_from)
+    if key is not None:  # failures too: a rerun reports them again unless --retry-failed
+        store_record(task, rec)
     return rec
+
+
+def store_record(task: LogTask, rec: dict[str, Any]) -> None:
+    """Write ``rec`` as the log's cached record (``<out>/logs/<name>/fleet-record.json``)."""
+    folder = log_folder(task.out, task.name)
+    atomic_write_text(folder / RECORD, json.dumps(rec, indent=1, allow_nan=True) + "\n")
+
+
+def task_key(task: LogTask) -> str | None:
+    """The cache key of ``task`` (None when its log cannot be read)."""
+    try:
+        return _key(task) if Path(task.path).exists() else None
+    except (OSError, FdiReplayError):
+        return None
 
 
 def _analyse(task: LogTask) -> dict[str, Any]:
