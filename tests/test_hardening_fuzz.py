@@ -3,8 +3,8 @@
 The fuzz tests mutate the stored sample logs (MCAP, ROS 1 bag, ROS 2 sqlite3
 bag folder and its storage file) and read them through ``load_signals``: the
 result must be signals or an :class:`FdiReplayError` — never another
-exception, never a hang (a hard per-example alarm), within a fixed total time
-budget for the whole fuzz.
+exception, never a hang (a hard per-example alarm) — over a fixed number of
+seeded mutations, with the properties of ``tests/fuzzing.py`` asserted on each.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 
+import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from fuzzing import Recipe, mutate, read_checked, snapshot, unzstd
 
 from fdi_replay.errors import FdiReplayError, LogReadError
 from fdi_replay.io import load_signals
@@ -34,9 +34,9 @@ from fdi_replay.signals import Signals
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_logs"
-#: seconds for all fuzz kinds together, and for one example at most (a hang)
-FUZZ_BUDGET_S = 24.0
+#: seconds for one example at most (a hang)
 EXAMPLE_LIMIT_S = 20.0
+CORPUS = Path(__file__).resolve().parent / "corpus"
 #: the stored samples as they are, and their messages rewritten uncompressed without CRCs
 #: (so that edits reach the record and message parsers instead of failing a checksum)
 KINDS = ("mcap", "ros1", "ros2-folder", "ros2-db3", "mcap-plain", "mcap-unchunked", "ros1-plain")
@@ -80,23 +80,23 @@ def _topics_of(sig: Signals, n: int) -> dict[str, list[JS | F64Array]]:
     }
 
 
-@pytest.fixture(scope="module")
-def fuzz_clock() -> dict[str, float]:
-    return {"start": time.monotonic()}
-
-
-edits = st.lists(
-    st.tuples(st.floats(0, 1), st.binary(min_size=1, max_size=8)), min_size=1, max_size=6
-)
+#: seeded mutations per kind: the same inputs on every machine, however fast
+N_MUTATIONS = 25
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_fuzzed_sample_logs_read_or_fail_cleanly(
-    kind: str, tmp_path: Path, fuzz_clock: dict[str, float]
-) -> None:
-    """Byte edits, huge little-endian numbers and cuts anywhere in a valid sample log."""
-    stop_at = fuzz_clock["start"] + FUZZ_BUDGET_S * (KINDS.index(kind) + 1) / len(KINDS)
-    if kind.endswith("-plain"):
+def test_fuzzed_sample_logs_read_or_fail_cleanly(kind: str, tmp_path: Path) -> None:
+    """Byte edits, huge declared sizes and cuts, seeded; every read keeps the properties.
+
+    See ``tests/fuzzing.py``: signals that are finite and time-ordered (with a loss
+    finding when the log was cut), or one FdiReplayError; no file appears or changes
+    beside the log, and the stored samples stay as they are.
+    """
+    import zstandard
+
+    samples_before = snapshot(SAMPLES)
+    recompress = False
+    if kind.endswith("-plain") or kind == "mcap-unchunked":
         sig = load_signals(SAMPLES / "experiment1.mcap", quiet=True)
         topics = _topics_of(sig, 1000)
         if kind == "mcap-plain":
@@ -108,57 +108,58 @@ def test_fuzzed_sample_logs_read_or_fail_cleanly(
         else:
             made = write_ros1_bag(tmp_path / "src.bag", topics, compression="none")
         base = made.read_bytes()
-        target = read_path = tmp_path / f"log{made.suffix}"
-    elif kind == "ros2-folder":
-        folder = tmp_path / "bag"
+        made.unlink()
+        target = read_path = tmp_path / "case" / f"log{made.suffix}"
+    elif kind == "ros2-folder":  # structure-aware: mutate the database, then recompress it
+        folder = tmp_path / "case" / "bag"
         shutil.copytree(SAMPLES / "experiment1_ros2", folder)
         target = folder / "experiment1_ros2.db3.zstd"
-        base = target.read_bytes()
+        base = unzstd(target.read_bytes())
         read_path = folder
+        recompress = True
     else:
         source = {"mcap": "experiment1.mcap", "ros1": "experiment1_ros1.bag"}.get(kind)
         base = (SAMPLES / source).read_bytes() if source else _db3_bytes()
-        target = tmp_path / ("log.mcap" if kind == "mcap" else "log.bag" if source else "x.db3")
-        read_path = target
+        name = "log.mcap" if kind == "mcap" else "log.bag" if source else "x.db3"
+        target = read_path = tmp_path / "case" / name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(zstandard.ZstdCompressor().compress(base) if recompress else base)
+    intact = load_signals(read_path, quiet=True).n_samples
+    rng = np.random.default_rng(KINDS.index(kind) + 1900)
     outcomes: dict[str, int] = {}
-
-    @settings(
-        max_examples=200,
-        deadline=None,  # the alarm below is the hard bound; the machine is shared
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow],
-    )
-    @given(
-        changes=edits,
-        big=st.one_of(st.none(), st.tuples(st.floats(0, 1), st.sampled_from([4, 8]))),
-        cut=st.one_of(st.none(), st.floats(0, 1)),
-    )
-    def one(
-        changes: list[tuple[float, bytes]], big: tuple[float, int] | None, cut: float | None
-    ) -> None:
-        if time.monotonic() > stop_at:
-            return
-        data = bytearray(base)
-        for where, blob in changes:
-            at = min(int(where * len(data)), len(data) - 1)
-            data[at : at + len(blob)] = blob
-        if big is not None:  # a declared size/count of ~2^31 or ~2^63
-            at = min(int(big[0] * len(data)), len(data) - big[1])
-            data[at : at + big[1]] = b"\xf0\xff\xff\x7f" if big[1] == 4 else b"\xf0" + b"\xff" * 7
-        if cut is not None:
-            data = data[: int(cut * len(data))]
-        target.write_bytes(bytes(data))
+    for k in range(N_MUTATIONS):
+        data, cut = mutate(base, rng)
+        target.write_bytes(zstandard.ZstdCompressor().compress(data) if recompress else data)
+        before = snapshot(target.parent)
         with time_limit(EXAMPLE_LIMIT_S):
-            try:
-                load_signals(read_path, quiet=True)
-                outcomes["read"] = outcomes.get("read", 0) + 1
-            except FdiReplayError:
-                outcomes["refused"] = outcomes.get("refused", 0) + 1
+            # sqlite keeps no end marker: a cut database may still be whole up to its pages
+            got = read_checked(read_path, cut=cut and not kind.startswith("ros2"), intact=intact)
+        assert snapshot(target.parent) == before, f"{kind} #{k}: files changed beside the log"
+        outcomes[got.kind] = outcomes.get(got.kind, 0) + 1
+    print(f"fuzz {kind}: {N_MUTATIONS} mutations, {outcomes}")
+    assert sum(outcomes.values()) == N_MUTATIONS
+    assert snapshot(SAMPLES) == samples_before
 
-    one()
-    print(f"fuzz {kind}: {outcomes}")
-    assert sum(outcomes.values()) >= 3  # the budget let the fuzz actually run
+
+def test_corpus_findings_stay_fixed(tmp_path: Path) -> None:
+    """Every stored finding (tests/corpus/*.json) reads cleanly, with a bounded allocation."""
+    entries = sorted(CORPUS.glob("*.json"))
+    assert entries, "tests/corpus holds the fuzz findings"
+    for entry in entries:
+        recipe = Recipe.load(entry)
+        path = tmp_path / entry.stem / f"input{recipe.suffix}"
+        path.parent.mkdir()
+        path.write_bytes(recipe.build())
+        before = snapshot(path.parent)
+        tracemalloc.start()
+        try:
+            with time_limit(EXAMPLE_LIMIT_S):
+                read_checked(path, cut=recipe.cut is not None and recipe.suffix != ".db3")
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        assert peak < MAX_PEAK, f"{entry.name}: {peak} bytes allocated"
+        assert snapshot(path.parent) == before, entry.name
 
 
 def test_unchunked_mcap_with_a_too_short_message_record_does_not_hang(tmp_path: Path) -> None:
@@ -367,7 +368,7 @@ def test_atheris_harness_runs_clean(tmp_path: Path) -> None:
         [
             sys.executable,
             str(ROOT / "benchmarks" / "fuzz_atheris.py"),
-            "-max_total_time=4",
+            "-runs=60",  # a fixed number of inputs, whatever the machine's speed
             "-timeout=20",
             "-seed=7",
             f"-artifact_prefix={tmp_path}/",
@@ -379,8 +380,11 @@ def test_atheris_harness_runs_clean(tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "Done" in proc.stderr
-    assert not list(tmp_path.glob("crash-*"))
+    assert "Done 60 runs" in proc.stderr
+    # every input went through the properties of tests/fuzzing.py
+    counts = [ln for ln in proc.stderr.splitlines() if ln.startswith("fuzz_atheris: ")]
+    assert counts and int(counts[-1].split()[1]) == 60, proc.stderr[-2000:]
+    assert not list(tmp_path.glob("crash-*")) and not list(tmp_path.glob("oom-*"))
 
 
 # -- Ctrl-C on a real long run ----------------------------------------------------------------

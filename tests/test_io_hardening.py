@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shutil
 import struct
@@ -10,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from fuzzing import mutate, read_checked, snapshot
 
 from fdi_replay.cli import main
 from fdi_replay.errors import (
@@ -308,26 +306,25 @@ def _base(kind: str, tmp: Path) -> bytes:
     return _BASES[kind]
 
 
-@settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-@given(
-    kind=st.sampled_from(["mcap-nocrc", "mcap-zstd", "ros1", "ros1-noindex"]),
-    edits=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), min_size=1, max_size=8),
-    cut=st.one_of(st.none(), st.floats(0, 1)),
-)
-def test_fuzz_mutated_logs(
-    tmp_path: Path, kind: str, edits: list[tuple[float, int]], cut: float | None
-) -> None:
-    data = bytearray(_base(kind, tmp_path))
-    for where, value in edits:
-        data[min(int(where * len(data)), len(data) - 1)] = value
-    if cut is not None:
-        data = data[: int(cut * len(data))]
-    p = tmp_path / ("f.mcap" if kind.startswith("mcap") else "f.bag")
-    p.write_bytes(bytes(data))
-    with contextlib.suppress(FdiReplayError):
-        load_signals(p, quiet=True)
+@pytest.mark.parametrize("kind", ["mcap-nocrc", "mcap-zstd", "ros1", "ros1-noindex"])
+def test_fuzz_mutated_logs(tmp_path: Path, kind: str) -> None:
+    """A fixed number of seeded mutations; each read keeps the properties of tests/fuzzing.py."""
+    base = _base(kind, tmp_path)
+    case = tmp_path / "case"
+    case.mkdir()
+    p = case / ("f.mcap" if kind.startswith("mcap") else "f.bag")
+    p.write_bytes(base)
+    intact = load_signals(p, quiet=True).n_samples
+    rng = np.random.default_rng(["mcap-nocrc", "mcap-zstd", "ros1", "ros1-noindex"].index(kind))
+    seen: dict[str, int] = {}
+    for _ in range(40):
+        data, cut = mutate(base, rng)
+        p.write_bytes(data)
+        before = snapshot(case)
+        got = read_checked(p, cut=cut, intact=intact)
+        assert snapshot(case) == before
+        seen[got.kind] = seen.get(got.kind, 0) + 1
+    assert sum(seen.values()) == 40
 
 
 def test_cli_info_on_a_good_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
