@@ -13,6 +13,7 @@ import argparse
 import dataclasses
 import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from datetime import UTC, datetime
@@ -68,19 +69,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from fdi_replay import analyze
 
     analyze.add_arguments(parser, batch=True)
-    parser.description = (
+    parser.description = textwrap.fill(
         "Analyse many logs in parallel on Dask: a local cluster of worker processes, or an "
         "existing cluster with --scheduler. Each log gets its own report; the fleet summary "
         "lists failed logs first, then by severity, with event counts per joint (and rates "
         "from an hour of log on). Rerunning skips logs whose results are up to date, and "
-        "logs that failed on the same content, so an interrupted batch resumes."
+        "logs that failed on the same content, so an interrupted batch resumes.",
+        width=79,
     )
-    parser.epilog = (
-        "exit codes: 0 all logs analysed, 1 some logs failed (listed in the summary), "
-        "3 a fault was detected with --fail-on-fault, 2 bad options, 130 interrupted.\n"
-        "Needs the fleet extra: pip install 'fdi-replay[fleet]'. With --scheduler, the "
-        "workers must see the logs and --out at the same paths (a shared file system) and "
-        "have fdi-replay installed."
+    parser.epilog = "\n".join(
+        textwrap.fill(para, width=79)
+        for para in (
+            "exit codes: 0 all logs analysed, 1 some logs failed (listed in the summary), "
+            "3 a fault was detected with --fail-on-fault, 2 bad options, 130 interrupted.",
+            "Needs the fleet extra: pip install 'fdi-replay[fleet]'. With --scheduler, the "
+            "workers must see the logs and --out at the same paths (a shared file system) and "
+            "have fdi-replay installed.",
+        )
     )
     for action in parser._actions:
         if action.dest == "log":
