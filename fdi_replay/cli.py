@@ -76,8 +76,8 @@ def _top_help(available: dict[str, tuple[str, str]]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI and return the exit code."""
     args_in = list(sys.argv[1:] if argv is None else argv)
-    available = _available()
     try:
+        available = _available()  # imports the subcommands' packages: Ctrl-C may land here
         if not args_in or args_in[0] in ("-h", "--help"):
             print(_top_help(available))
             return 0 if args_in else 2
