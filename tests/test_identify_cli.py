@@ -60,8 +60,8 @@ def test_identify_writes_a_robot_file_and_report(
     prior = tmp_path / "guess.toml"
     prior.write_text(PRIOR, encoding="utf-8")
     out = tmp_path / "my_robot.toml"
-    rc = main(["identify", str(healthy_log), "--robot", str(prior), "-o", str(out),
-               "--report", str(tmp_path / "rep")])  # fmt: skip
+    rc = main(["identify", str(healthy_log), "--method", "window", "--robot", str(prior),
+               "-o", str(out), "--report", str(tmp_path / "rep")])  # fmt: skip
     assert rc == 0
     text = capsys.readouterr().out
     assert "wrote" in text and "fit joint1" in text

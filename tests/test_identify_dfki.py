@@ -22,8 +22,8 @@ pytestmark = pytest.mark.skipif(not HEALTHY.is_file(), reason="shared real logs 
 
 def test_identification_agrees_with_the_labs_own(tmp_path: Path) -> None:
     out = tmp_path / "dfki_identified.toml"
-    rc = main(["identify", str(HEALTHY), "--robot", "dfki_pendubot", "--window", "0.2",
-               "-o", str(out)])  # fmt: skip
+    rc = main(["identify", str(HEALTHY), "--method", "window", "--robot", "dfki_pendubot",
+               "--window", "0.2", "-o", str(out)])  # fmt: skip
     assert rc == 0
     model = load_robot(out)
     lab = load_robot("dfki_pendubot").coefficients()
