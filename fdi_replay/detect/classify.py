@@ -234,10 +234,10 @@ def classify(
         if best_sat is None or rms_s < best_sat[1]:
             best_sat = (s, rms_s)
     if best_sat is not None:
+        fit["rms_saturation"] = best_sat[1]
         gain = (rms**2 - best_sat[1] ** 2) / max(min(rms_g, best_sat[1]) ** 2 / n_eff, 1e-30)
         if gain > _SIGNIFICANT:
             fit["saturation"] = best_sat[0]
-            fit["rms_saturation"] = best_sat[1]
             kind, rms = "saturation", best_sat[1]
 
     fit.update(rms=rms, r2=r2(rms))

@@ -22,6 +22,8 @@ __all__ = [
 
 #: 1/Φ⁻¹(3/4): makes the median absolute deviation a consistent estimate of σ
 _MAD_TO_SIGMA = 1.4826
+#: √(π/2): makes the mean absolute deviation a consistent estimate of σ
+_MEAN_AD_TO_SIGMA = 1.2533
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -143,11 +145,16 @@ def track_baseline(
 
 def robust_scale(x: FloatArray) -> float:
     """σ̂ = 1.4826 · median |x − median x|: the noise scale of ``x``, robust to a fault
-    (or any excursion) covering less than half of the samples."""
+    (or any excursion) covering less than half of the samples; at least 1.2533 · mean
+    |x − median x|, which a quantized signal cannot collapse to 0."""
     if x.size == 0:
         return 0.0
     med = float(np.median(x))
-    return _MAD_TO_SIGMA * float(np.median(np.abs(x - med)))
+    dev = np.abs(x - med)
+    # the MAD collapses to 0 on a quantized or mostly constant signal (more than half
+    # of the deviations exactly 0); the mean absolute deviation (×√(π/2), Gaussian-
+    # consistent) then keeps the scale of the rest
+    return max(_MAD_TO_SIGMA * float(np.median(dev)), _MEAN_AD_TO_SIGMA * float(np.mean(dev)))
 
 
 def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, float]:
