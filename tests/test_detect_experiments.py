@@ -128,14 +128,18 @@ def test_fault_free_logs_have_no_fault_events_after_2s(name: str, scheme: str) -
     assert late == []
 
 
-def test_nominal_defaults_differ_only_in_window_and_threshold() -> None:
+def test_nominal_defaults_differ_only_in_window_and_baseline() -> None:
     adaptive = defaults_for("adapt-detect")
     assert NOMINAL_DEFAULTS.window_s is not None and adaptive.window_s is not None
     assert NOMINAL_DEFAULTS.window_s < adaptive.window_s
     # the default leaves the window to the scheme; detect() resolves it the same way
     assert DEFAULTS.window_s is None
     assert DEFAULTS.for_scheme("nominal") == NOMINAL_DEFAULTS
+    assert NOMINAL_DEFAULTS.baseline_tau_s == 0.0  # the exact model's residual has no level
+    assert adaptive.baseline_tau_s is not None and adaptive.baseline_tau_s > 0
     assert (
-        NOMINAL_DEFAULTS.with_changes(window_s=DEFAULTS.window_s, threshold=DEFAULTS.threshold)
+        NOMINAL_DEFAULTS.with_changes(
+            window_s=DEFAULTS.window_s, baseline_tau_s=DEFAULTS.baseline_tau_s
+        )
         == DEFAULTS
     )

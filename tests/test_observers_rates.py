@@ -198,17 +198,18 @@ def _log_at(folder: Path, rate: float) -> Path:
     return log
 
 
-def test_a_rate_too_slow_for_K_is_an_informational_quality_finding(tmp_path: Path) -> None:
+def test_a_rate_too_slow_for_K_is_a_data_quality_finding(tmp_path: Path) -> None:
     """Experiment 1 logged at 50 Hz: K = 50 gives K·h = 1 > 0.5, so the log gets a
     finding naming K, the rate and the largest K it supports (0.5/h = 25 /s); at
-    1 kHz (K·h = 0.05) there is none. The finding describes the run, not damage."""
+    1 kHz (K·h = 0.05) there is none. It is listed with the data-quality problems
+    (the report's headline and the summary name it), not as a mere note."""
     from fdi_replay.config import Settings
     from fdi_replay.pipeline import analyze_log
     from fdi_replay.report.html import INFO_KINDS
 
     slow = analyze_log(_log_at(tmp_path, 50.0), Settings(scheme=("nominal",), quiet=True))
     (f,) = [q for q in slow.signals.quality if q.kind == "observer_rate"]
-    assert f.kind in INFO_KINDS
+    assert f.kind not in INFO_KINDS
     assert "K = 50 /s at 50 Hz" in f.message and "K ≤ 25 /s" in f.message
     assert f.count == 2  # both joints run with K = 50
     rec = slow.outcomes[0].result.settings["K_rate"]

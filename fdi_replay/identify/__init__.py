@@ -129,6 +129,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--K",
         type=float,
+        metavar="K",
         default=None,
         help="observer gain the profile is fitted for and the analysis then uses [1/s]"
         " (default: chosen from 5, 10, 20, 50 — the one that detects the smallest fault"
@@ -137,6 +138,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--margin",
         type=float,
+        metavar="F",
         default=1.25,
         help="fault threshold over the healthy residual's 99.9th percentile (default: 1.25)",
     )
