@@ -17,7 +17,9 @@ import argparse
 import base64
 import contextlib
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -91,6 +93,7 @@ class Browser:
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
+            start_new_session=True,  # its helpers (zygote, renderers) end with it
         )
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + self.timeout_s
@@ -128,14 +131,27 @@ class Browser:
                 self._ws.close()
             self._ws = None
         if self._proc is not None:
-            self._proc.terminate()
+            self._signal_group(signal.SIGTERM)
             try:
                 self._proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                self._proc.kill()
+                self._signal_group(signal.SIGKILL)
                 self._proc.wait(timeout=10)
+            # helpers still writing into the profile must be gone before it is removed
+            self._signal_group(signal.SIGKILL)
             self._proc = None
-        self._dir.cleanup()
+        for _ in range(20):
+            try:
+                self._dir.cleanup()
+                break
+            except OSError:  # a helper's last file landed while removing: try again
+                time.sleep(0.1)
+
+    def _signal_group(self, sig: signal.Signals) -> None:
+        if self._proc is None:
+            return
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self._proc.pid, sig)
 
     # -- protocol ---------------------------------------------------------------------
     def send(self, method: str, **params: Any) -> dict[str, Any]:
