@@ -51,6 +51,7 @@ log above the fault threshold; one in a thousand within the margin).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -170,7 +171,7 @@ def lag_K(t: FloatArray, x: FloatArray, K: float, hold: str = "zoh") -> FloatArr
     return y
 
 
-def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]]:
+def _columns(log: LogData, K: float, vs: float) -> FloatArray:
     """A (N_used, 2, P): the filtered regressor of each coefficient, per joint."""
     shape = PlanarTwoR(1.0, 1.0, 1.0, 1.0, 1.0, (1.0, 1.0), (1.0, 1.0), a6=1.0,
                        coulomb_velocity=vs)  # fmt: skip
@@ -198,7 +199,7 @@ def _columns(log: LogData, K: float, vs: float) -> tuple[FloatArray, list[slice]
                 dp = np.zeros(b - a)
                 dp[1:] = np.diff(colp[:, j]) / np.where(h > 0, h, np.inf)
                 A[a:b, i, j] = lag_K(t, cola[:, j], K, "trapezoid") + lag_K(t, dp, K, "given")
-    return A, []
+    return A
 
 
 def _used(log: LogData, skip_s: float) -> FloatArray:
@@ -272,8 +273,6 @@ def identify_profile(
         raise UsageError("identify: give at least one healthy log")
     if s.K is not None:
         return _identify_at(logs, prior, s)
-    import dataclasses
-
     tries = [_identify_at(logs, prior, dataclasses.replace(s, K=K)) for K in K_GRID]
     u_all = np.concatenate([log.u for log in logs])
     scale = np.sqrt(np.mean(u_all * u_all, axis=0))
@@ -290,7 +289,7 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
         [prior.a1, prior.a2, prior.a3, prior.a4, prior.a5, prior.a6,
          prior.fv[0], prior.fc[0], prior.fv[1], prior.fc[1], 0.0, 0.0, 0.0]
     )  # fmt: skip
-    cols = [_columns(log, s.K, s.coulomb_velocity)[0] for log in logs]
+    cols = [_columns(log, s.K, s.coulomb_velocity) for log in logs]
     used = [_used(log, s.skip_s) for log in logs]
     if sum(int(m.sum()) for m in used) < 50:
         raise UsageError(
@@ -318,34 +317,31 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
     # ACTUATOR_K at least, where the residual resolves a few milliseconds (a heavily
     # filtered residual barely tells a 10 ms delay from none)
     k_act = max(float(s.K), ACTUATOR_K)
-    cols_act = (
-        cols if k_act == s.K else [_columns(log, k_act, s.coulomb_velocity)[0] for log in logs]
-    )
+    cols_act = cols if k_act == s.K else [_columns(log, k_act, s.coulomb_velocity) for log in logs]
     n_eff = max(used_s * k_act / 2.0, 2.0)
     grid = [(float(d), float(tau)) for d in s.delays_s for tau in s.lags_s]
     targets = {(i, k): [_target(log, i, *k, k_act) for log in logs] for i in range(2) for k in grid}
     best = [(0.0, 0.0), (0.0, 0.0)]
-    for _sweep in range(1):
-        for i in range(2):
-            scores: dict[tuple[float, float], float] = {}
-            for k in grid:
-                trial = list(best)
-                trial[i] = k
-                ys = [
-                    np.column_stack([targets[(j, trial[j])][n] for j in range(2)])
-                    for n in range(len(logs))
-                ]
-                A, y = stack(ys, cols=cols_act)
-                theta, _, _ = _solve(A, y, prior_theta, s.prior_weight)
-                Ai, yi = stack(ys, (i,), cols=cols_act)
-                e = yi - Ai @ theta
-                scores[k] = float(e @ e)
-            # the simplest actuator whose residual is not significantly worse than the
-            # best one: within SIGNIFICANT noise variances of one effective sample
-            top = min(scores, key=lambda k: scores[k])
-            tol = SIGNIFICANT * scores[top] / n_eff
-            simple = sorted(scores, key=lambda k: (k[1] > 0, k[0] + k[1]))
-            best[i] = next(k for k in simple if scores[k] <= scores[top] + tol)
+    for i in range(2):
+        scores: dict[tuple[float, float], float] = {}
+        for k in grid:
+            trial = list(best)
+            trial[i] = k
+            ys = [
+                np.column_stack([targets[(j, trial[j])][n] for j in range(2)])
+                for n in range(len(logs))
+            ]
+            A, y = stack(ys, cols=cols_act)
+            theta, _, _ = _solve(A, y, prior_theta, s.prior_weight)
+            Ai, yi = stack(ys, (i,), cols=cols_act)
+            e = yi - Ai @ theta
+            scores[k] = float(e @ e)
+        # the simplest actuator whose residual is not significantly worse than the
+        # best one: within SIGNIFICANT noise variances of one effective sample
+        top = min(scores, key=lambda k: scores[k])
+        tol = SIGNIFICANT * scores[top] / n_eff
+        simple = sorted(scores, key=lambda k: (k[1] > 0, k[0] + k[1]))
+        best[i] = next(k for k in simple if scores[k] <= scores[top] + tol)
     ys = [np.column_stack([_target(log, j, *best[j], s.K) for j in range(2)]) for log in logs]
     A, y = stack(ys)
     # the data decide; where they do not determine a physical inertia matrix (a weakly
@@ -421,8 +417,6 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
         threshold_model=thresholds,
         analysis={"K": s.K, "velocity": s.velocity, "window_s": s.window_s},
     )
-    import dataclasses
-
     model = dataclasses.replace(model, profile=profile)
     model.extras["theta0_scale"] = 1.0
     return Profile(
@@ -443,8 +437,6 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
 
 
 def _model_of(prior: PlanarTwoR, theta: FloatArray, s: ProfileSettings) -> PlanarTwoR:
-    import dataclasses
-
     v = dict(zip(NAMES, (float(x) for x in theta), strict=True))
     model = dataclasses.replace(
         prior,
