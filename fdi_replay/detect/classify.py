@@ -37,6 +37,7 @@ commanded torque.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,9 +45,10 @@ from numpy.typing import NDArray
 from fdi_replay.detect.filters import lowpass, moving_average
 from fdi_replay.results import FaultKind
 
-__all__ = ["MIN_R2", "classify"]
+__all__ = ["MIN_R2", "classify", "lstsq_many"]
 
 FloatArray = NDArray[np.float64]
+Method = Literal["batched", "reference"]
 
 _SMOOTH_S = 0.05  # the fit's moving average [s] (at least the detection's)
 _SIGNIFICANT = 4.0  # excess over the best fit, in noise variances per independent sample
@@ -59,12 +61,14 @@ _ONSET_STEPS = 31
 _MAX_FIT_S = 60.0  # a long event is classified on its first minute
 _TOTAL_BAND = (0.8, 1.2)  # c in this band reads as total failure
 _MIN_SAMPLES = 10
+_BATCH_VALUES = 1 << 21  # candidate columns × samples fitted at once (16 MB per array)
 
 
 def _lag(t: FloatArray, f: FloatArray, K: float) -> FloatArray:
-    """L[f]: (5) ẋ = K(f − x), x(t₀) = 0, exact for f held over each interval."""
+    """L[f] along axis 0: (5) ẋ = K(f − x), x(t₀) = 0, exact for f held over each interval."""
     # the low-pass starts at its first input: prepend a zero input at t₀ (Δt = 0)
-    y = lowpass(np.concatenate(([t[0]], t)), np.concatenate(([0.0], f)), 1.0 / K)
+    zero = np.zeros((1, *f.shape[1:]))
+    y = lowpass(np.concatenate(([t[0]], t)), np.concatenate((zero, f)), 1.0 / K)
     return y[1:]
 
 
@@ -72,6 +76,28 @@ def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
     coef = np.asarray(np.linalg.lstsq(A, y, rcond=None)[0], dtype=np.float64)
     e = y - A @ coef
     return coef, float(np.sqrt(np.mean(e * e)))
+
+
+def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Least squares of ``y`` (n,) on each of the G designs ``A`` (G, n, p) at once.
+
+    Returns the coefficients (G, p) and the rms of each fit's residual (G,). Singular
+    values below ``eps·max(n, p)·s_max`` are dropped, as :func:`numpy.linalg.lstsq`
+    does with ``rcond=None``, so a rank-deficient design gets the minimum-norm solution.
+    """
+    n, p = A.shape[1], A.shape[2]
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    cut = np.finfo(np.float64).eps * max(n, p) * s[:, :1]
+    inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > cut)
+    coef = np.einsum("gqp,gq->gp", Vt, inv * np.einsum("gnq,n->gq", U, y))
+    e = y[None, :] - np.einsum("gnp,gp->gn", A, coef)
+    return coef, np.sqrt(np.mean(e * e, axis=1))
+
+
+def _chunks(n_rows: int, n_cols: int) -> list[slice]:
+    """Column ranges of at most ``_BATCH_VALUES`` values for ``n_rows`` rows each."""
+    step = max(1, _BATCH_VALUES // max(n_rows, 1))
+    return [slice(k, min(k + step, n_cols)) for k in range(0, n_cols, step)]
 
 
 def classify(
@@ -86,6 +112,7 @@ def classify(
     window_samples: int = 1,
     lowpass_tau_s: float = 0.0,
     trim_s: float | None = None,
+    method: Method = "batched",
 ) -> tuple[FaultKind, dict[str, float]]:
     """Fault type and fit of the event on samples ``[start, stop)`` of one joint.
 
@@ -94,7 +121,8 @@ def classify(
     filter; the fit smooths r and every candidate alike with a moving average of at
     least ``_SMOOTH_S`` (and the low-pass), skipping the filter's start-up samples.
     ``trim_s`` (default ``2/K`` plus the filter length) is left out at the end; an
-    event longer than a minute is classified on its first minute. Returns the kind
+    event longer than a minute is classified on its first minute. ``method``: the
+    candidates fitted together (``batched``) or one by one (``reference``). Returns the kind
     and a dict with ``b``, ``c``, ``r2``, ``rms`` (of the chosen model), ``rms_bias``,
     ``rms_partial``, ``rms_total``, ``rms_general`` (b + c·u), ``f_bias``/``f_cu``
     (excess of each model over the general one in units of the noise variance per
@@ -141,16 +169,28 @@ def classify(
     ones = np.ones(n)
     k_max = min(n // 3, round(_ONSET_S / dt))
     n_eff = max(1.0, (n - skip) / m)  # roughly independent samples after smoothing
-    rms_at: dict[int, float] = {}
-    for k in np.unique(np.linspace(0, k_max, _ONSET_STEPS).astype(int)) if k_max > 0 else [0]:
-        H = (np.arange(n) >= k).astype(np.float64)
-        A = np.column_stack([smooth(_lag(t, H, K)), smooth(_lag(t, H * uu, K)), free])
-        rms_at[int(k)] = _lstsq(A, y)[1]
-    best_k = min(rms_at, key=lambda k: rms_at[k])
+    ks = (
+        np.unique(np.linspace(0, k_max, _ONSET_STEPS).astype(np.int64))
+        if k_max > 0
+        else np.zeros(1, dtype=np.int64)
+    )
+    rows = np.arange(n)
+    rms_at = np.empty(ks.shape[0])
+    if method == "reference":
+        for j, k in enumerate(ks):
+            H = (rows >= k).astype(np.float64)
+            A = np.column_stack([smooth(_lag(t, H, K)), smooth(_lag(t, H * uu, K)), free])
+            rms_at[j] = _lstsq(A, y)[1]
+    else:  # all onsets at once: columns H_k and H_k·u, one batched fit
+        for sl in _chunks(n, ks.shape[0]):
+            H = (rows[:, None] >= ks[None, sl]).astype(np.float64)  # (n, G)
+            LH, LHu = smooth(_lag(t, H, K)), smooth(_lag(t, H * uu[:, None], K))
+            A = np.stack([LH, LHu, np.broadcast_to(free[:, None], LH.shape)], axis=-1)
+            rms_at[sl] = lstsq_many(np.ascontiguousarray(A.transpose(1, 0, 2)), y)[1]
+    j_best = int(np.argmin(rms_at))  # the first minimum, as over the grid in order
     # a later onset only when it explains r significantly better than "from the start"
-    gain = (rms_at[0] ** 2 - rms_at[best_k] ** 2) / max(rms_at[best_k] ** 2 / n_eff, 1e-30)
-    if gain < _SIGNIFICANT:
-        best_k = 0
+    gain = (rms_at[0] ** 2 - rms_at[j_best] ** 2) / max(rms_at[j_best] ** 2 / n_eff, 1e-30)
+    best_k = int(ks[j_best]) if gain >= _SIGNIFICANT else 0
     H_on = (np.arange(n) >= best_k).astype(np.float64)
     L1 = smooth(_lag(t, ones * H_on, K))
     Lu = smooth(_lag(t, uu * H_on, K))
@@ -225,14 +265,27 @@ def classify(
     levels = np.concatenate(
         [np.quantile(au, np.linspace(0.05, 0.95, 19)), float(au.min()) * np.linspace(0.2, 1, 17)]
     )
-    for level in levels:
-        s = float(level)
-        if s <= 0:
-            continue
-        Ls = smooth(_lag(t, (uu - np.clip(uu, -s, s)) * H_on, K))
-        _, rms_s = _lstsq(free[:, None], y - Ls)
-        if best_sat is None or rms_s < best_sat[1]:
-            best_sat = (s, rms_s)
+    levels = levels[levels > 0]
+    if levels.size and method == "reference":
+        for level in levels:
+            s = float(level)
+            Ls = smooth(_lag(t, (uu - np.clip(uu, -s, s)) * H_on, K))
+            _, rms_s = _lstsq(free[:, None], y - Ls)
+            if best_sat is None or rms_s < best_sat[1]:
+                best_sat = (s, rms_s)
+    elif levels.size:  # all levels at once; y − L[u − clip(u, ±s)] = r₀·free in closed form
+        rms_l = np.empty(levels.size)
+        ff = float(free @ free)
+        for sl in _chunks(n, levels.size):
+            lv = levels[None, sl]
+            E = y[:, None] - smooth(
+                _lag(t, (uu[:, None] - np.clip(uu[:, None], -lv, lv)) * H_on[:, None], K)
+            )
+            if ff > 0:
+                E = E - np.outer(free, (free @ E) / ff)
+            rms_l[sl] = np.sqrt(np.mean(E * E, axis=0))
+        j = int(np.argmin(rms_l))
+        best_sat = (float(levels[j]), float(rms_l[j]))
     if best_sat is not None:
         fit["rms_saturation"] = best_sat[1]
         gain = (rms**2 - best_sat[1] ** 2) / max(min(rms_g, best_sat[1]) ** 2 / n_eff, 1e-30)

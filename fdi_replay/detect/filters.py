@@ -46,7 +46,11 @@ def lowpass(t_s: FloatArray, x: FloatArray, tau_s: float) -> FloatArray:
     if tau_s <= 0 or x.shape[0] < 2:
         return y
     a = 1.0 - np.exp(-np.diff(t_s) / tau_s)
-    _lowpass_loop(a, y)
+    if y.ndim == 2:
+        y = np.ascontiguousarray(y)
+        _lowpass_columns(a, y)
+    else:
+        _lowpass_loop(a, y)
     return y
 
 
@@ -55,13 +59,24 @@ def _lowpass_loop_py(a: FloatArray, y: FloatArray) -> None:
         y[k] = y[k - 1] + a[k - 1] * (y[k] - y[k - 1])
 
 
+def _lowpass_columns_py(a: FloatArray, y: FloatArray) -> None:
+    """The loop of :func:`lowpass` over the columns of a 2-D ``y`` (row-major)."""
+    for k in range(1, y.shape[0]):
+        ak = a[k - 1]
+        for j in range(y.shape[1]):
+            y[k, j] = y[k - 1, j] + ak * (y[k, j] - y[k - 1, j])
+
+
 _lowpass_loop: Callable[[FloatArray, FloatArray], None]
-try:  # the loop is tiny; compile it where numba is available
+_lowpass_columns: Callable[[FloatArray, FloatArray], None]
+try:  # the loops are tiny; compile them where numba is available
     from numba import njit
 
     _lowpass_loop = njit(cache=True)(_lowpass_loop_py)
+    _lowpass_columns = njit(cache=True)(_lowpass_columns_py)
 except ImportError:  # pragma: no cover - numba is a dependency
     _lowpass_loop = _lowpass_loop_py
+    _lowpass_columns = _lowpass_columns_py
 
 
 def filter_signal(
