@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.detect.classify import MIN_R2, classify
 from fdi_replay.detect.events import intervals
-from fdi_replay.detect.filters import filter_signal, lowpass, window_samples
+from fdi_replay.detect.filters import filter_signal, window_samples
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
@@ -278,7 +278,12 @@ def detect(
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
     # the noise scales of the residual around its slow level when that is followed
-    rf_scales = rf - lowpass(t_s, rf, tau_b) if tracked else rf
+    # (per segment: the slow level restarts where the observers do)
+    rf_scales = (
+        rf - filter_signal(t_s, rf, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
+        if tracked
+        else rf
+    )
     h_f, info = fault_thresholds(
         t_s,
         rf_scales,

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = ["filter_signal", "lowpass", "moving_average", "window_samples"]
@@ -54,29 +55,19 @@ def lowpass(t_s: FloatArray, x: FloatArray, tau_s: float) -> FloatArray:
     return y
 
 
-def _lowpass_loop_py(a: FloatArray, y: FloatArray) -> None:
+@njit(cache=True)
+def _lowpass_loop(a: FloatArray, y: FloatArray) -> None:  # pragma: no cover - compiled
     for k in range(1, y.shape[0]):
         y[k] = y[k - 1] + a[k - 1] * (y[k] - y[k - 1])
 
 
-def _lowpass_columns_py(a: FloatArray, y: FloatArray) -> None:
+@njit(cache=True)
+def _lowpass_columns(a: FloatArray, y: FloatArray) -> None:  # pragma: no cover - compiled
     """The loop of :func:`lowpass` over the columns of a 2-D ``y`` (row-major)."""
     for k in range(1, y.shape[0]):
         ak = a[k - 1]
         for j in range(y.shape[1]):
             y[k, j] = y[k - 1, j] + ak * (y[k, j] - y[k - 1, j])
-
-
-_lowpass_loop: Callable[[FloatArray, FloatArray], None]
-_lowpass_columns: Callable[[FloatArray, FloatArray], None]
-try:  # the loops are tiny; compile them where numba is available
-    from numba import njit
-
-    _lowpass_loop = njit(cache=True)(_lowpass_loop_py)
-    _lowpass_columns = njit(cache=True)(_lowpass_columns_py)
-except ImportError:  # pragma: no cover - numba is a dependency
-    _lowpass_loop = _lowpass_loop_py
-    _lowpass_columns = _lowpass_columns_py
 
 
 def filter_signal(

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from fdi_replay.detect.settings import DetectSettings, per_joint
@@ -79,7 +80,8 @@ def _decay(
     return w
 
 
-def _track_py(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+@njit(cache=True)
+def _track(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     t: FloatArray,
     x: FloatArray,
     h_w: FloatArray,
@@ -105,15 +107,6 @@ def _track_py(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
         if not alarm and k > 0:
             b += (1.0 - np.exp(-(t[k] - t[k - 1]) / tau)) * (x[k] - b)
         out[k] = b
-
-
-_track: Callable[[FloatArray, FloatArray, FloatArray, BoolArray, float, float, FloatArray], None]
-try:  # a tiny sequential loop; compiled where numba is available
-    from numba import njit
-
-    _track = njit(cache=True)(_track_py)
-except ImportError:  # pragma: no cover - numba is a dependency
-    _track = _track_py
 
 
 def track_baseline(
