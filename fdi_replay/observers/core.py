@@ -14,7 +14,7 @@ from fdi_replay.observers._kernel import observer_kernel
 from fdi_replay.observers.layout import IntArray, Layout, build_layout
 from fdi_replay.observers.settings import ObserverSettings
 from fdi_replay.results import SCHEMES, ResidualResult, Scheme
-from fdi_replay.robots.base import FloatArray, RobotModel
+from fdi_replay.robots.base import FloatArray, RobotModel, regressors
 
 __all__ = [
     "DEFAULT_BLOCK",
@@ -178,20 +178,20 @@ def _compiled_run(
     g = np.zeros(n)
     tprev = np.zeros(1)
     held = 0  # samples before `held` have their θ̂ written
+    adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
     for s0, s1 in segs:
         if store and held < s0:
             th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
         for a in range(s0, s1, block_size):
             b = min(a + block_size, s1)
-            Ya = model.Y_alpha(q[a:b], qd[a:b])
-            if layout.adapt:
+            if adapt_p:
                 j = lag_index(t, T, s0, a, b)
                 j0 = int(j.min())
-                Yp_ext = model.Y_p(q[j0:b], qd[j0:b])
-                Yp = Yp_ext[a - j0 :]
+                Yp_ext, Ya_ext = regressors(model, q[j0:b], qd[j0:b])
+                Yp, Ya = Yp_ext[a - j0 :], Ya_ext[a - j0 :]
                 D = finite_difference(t, Yp, Yp_ext[j - j0], a, j)
-            else:
-                Yp = model.Y_p(q[a:b], qd[a:b])
+            else:  # D only feeds θ̂_p (12)/(15), which stays put when Γ_p = 0
+                Yp, Ya = regressors(model, q[a:b], qd[a:b])
                 D = Yp
             observer_kernel(
                 t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,

@@ -20,7 +20,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DynamicsModel", "FloatArray", "RobotModel", "RowColumns", "nonzero_columns"]
+__all__ = [
+    "DynamicsModel",
+    "FloatArray",
+    "RobotModel",
+    "RowColumns",
+    "nonzero_columns",
+    "regressors",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -138,3 +145,13 @@ def nonzero_columns(
         p=tuple(int(k) for k in np.flatnonzero(yp > tol)),
         alpha=tuple(int(k) for k in np.flatnonzero(ya > tol)),
     )
+
+
+def regressors(model: RobotModel, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(Y_p, Y_α)`` of ``model``: in one pass where the model offers one (a URDF arm's
+    kernel shares the kinematics of both), else with two calls."""
+    both = getattr(model, "regressors", None)
+    if callable(both):
+        Yp, Ya = both(q, qd)
+        return np.asarray(Yp, dtype=np.float64), np.asarray(Ya, dtype=np.float64)
+    return model.Y_p(q, qd), model.Y_alpha(q, qd)
