@@ -29,7 +29,14 @@ the commanded torque barely varies in the window, so L[1] and L[u] are collinear
 noise dominates — bias is chosen by parsimony and ``fit["ambiguous"] = 1``.
 ``fit["mixed"] = 1`` when both are significantly worse than b + c·u together (e.g. a
 fault seen through a model error that scales with u). Saturation is chosen when its
-fit is significantly better than the chosen one. A best r2 below 0.5 gives
+fit is significantly better than the chosen one; when it is no worse, by how the event
+ended: over the quiet after the event (at most 0.5 s, before any next event on the
+joint) each model is continued with its window coefficients, and saturation wins when
+it fits that tail significantly better and explains at least half of the chosen
+model's misfit there (``tail_s``, ``rms_tail``, ``rms_tail_saturation``). Where |u|
+varies little in the window, u − s·sign u and c·u fit alike, but a saturation's
+residual returns to zero where |u| falls below its limit while u goes on, which a
+bias or a partial loss (without an end of its own) does not. A best r2 below 0.5 gives
 ``unknown``. On a passive joint (no actuator) any fault is a total failure of the
 commanded torque.
 """
@@ -61,6 +68,7 @@ _ONSET_STEPS = 31
 _MAX_FIT_S = 60.0  # a long event is classified on its first minute
 _TOTAL_BAND = (0.8, 1.2)  # c in this band reads as total failure
 _MIN_SAMPLES = 10
+_TAIL_S = 0.5  # the quiet after an event compared, at most (before any next event)
 _BATCH_VALUES = 1 << 21  # candidate columns × samples fitted at once (16 MB per array)
 
 
@@ -94,6 +102,44 @@ def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     return coef, np.sqrt(np.mean(e * e, axis=1))
 
 
+def _tail_rms(
+    t: FloatArray,
+    r: FloatArray,
+    u: FloatArray,
+    *,
+    first: int,
+    onset: int,
+    K: float,
+    m: int,
+    skip: int,
+    lowpass_tau_s: float,
+    level: float,
+    bias: bool,
+    coef: float,
+    r0_c: float,
+    r0_s: float,
+) -> tuple[float, float, int]:
+    """rms, over the samples from ``first`` on (after the event), of the smoothed r
+    against the chosen model and against saturation at ``level``, both continued
+    with the coefficients fitted inside the window; and the number of samples."""
+
+    def smooth(x: FloatArray) -> FloatArray:
+        return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
+
+    H = (np.arange(t.shape[0]) >= onset).astype(np.float64)
+    free = smooth(np.exp(-K * (t - t[0])))
+    pred_c = coef * smooth(_lag(t, H if bias else u * H, K)) + r0_c * free
+    pred_s = smooth(_lag(t, (u - np.clip(u, -level, level)) * H, K)) + r0_s * free
+    y = smooth(r)
+    k = max(first - skip, 0)
+    e_c, e_s = y[k:] - pred_c[k:], y[k:] - pred_s[k:]
+    return (
+        float(np.sqrt(np.mean(e_c * e_c))),
+        float(np.sqrt(np.mean(e_s * e_s))),
+        int(e_c.shape[0]),
+    )
+
+
 def _chunks(n_rows: int, n_cols: int) -> list[slice]:
     """Column ranges of at most ``_BATCH_VALUES`` values for ``n_rows`` rows each."""
     step = max(1, _BATCH_VALUES // max(n_rows, 1))
@@ -113,6 +159,7 @@ def classify(
     lowpass_tau_s: float = 0.0,
     trim_s: float | None = None,
     method: Method = "batched",
+    tail_stop: int | None = None,
 ) -> tuple[FaultKind, dict[str, float]]:
     """Fault type and fit of the event on samples ``[start, stop)`` of one joint.
 
@@ -122,7 +169,9 @@ def classify(
     least ``_SMOOTH_S`` (and the low-pass), skipping the filter's start-up samples.
     ``trim_s`` (default ``2/K`` plus the filter length) is left out at the end; an
     event longer than a minute is classified on its first minute. ``method``: the
-    candidates fitted together (``batched``) or one by one (``reference``). Returns the kind
+    candidates fitted together (``batched``) or one by one (``reference``).
+    ``tail_stop``: end of the quiet samples after the event (before any next one),
+    the evidence of how it ended (see the module's note on saturation). Returns the kind
     and a dict with ``b``, ``c``, ``r2``, ``rms`` (of the chosen model), ``rms_bias``,
     ``rms_partial``, ``rms_total``, ``rms_general`` (b + c·u), ``f_bias``/``f_cu``
     (excess of each model over the general one in units of the noise variance per
@@ -135,6 +184,7 @@ def classify(
     t_all = np.asarray(t_s, dtype=np.float64)
     start = max(0, int(start))
     stop = min(int(stop), t_all.shape[0])
+    event_stop = stop
     dt = (
         float(np.median(np.diff(t_all[start : min(stop, start + 1001)])))
         if stop - start > 1
@@ -196,9 +246,9 @@ def classify(
     Lu = smooth(_lag(t, uu * H_on, K))
     energy = float(np.sqrt(np.mean(y * y)))
 
-    (b, _), rms_b = _lstsq(np.column_stack([L1, free]), y)
-    (c, _), rms_p = _lstsq(np.column_stack([Lu, free]), y)
-    _, rms_t = _lstsq(free[:, None], y - Lu)
+    (b, r0_b), rms_b = _lstsq(np.column_stack([L1, free]), y)
+    (c, r0_p), rms_p = _lstsq(np.column_stack([Lu, free]), y)
+    (r0_t,), rms_t = _lstsq(free[:, None], y - Lu)
     _, rms_g = _lstsq(np.column_stack([L1, Lu, free]), y)
     # how much u varies: correlation of L[1] and L[u] after removing the free response
     res1 = L1 - free * float(free @ L1) / float(free @ free)
@@ -292,6 +342,33 @@ def classify(
         if gain > _SIGNIFICANT:
             fit["saturation"] = best_sat[0]
             kind, rms = "saturation", best_sat[1]
+        elif tail_stop is not None and -gain < _SIGNIFICANT and kind != "saturation":
+            # as good as the chosen model inside the window: decide by how the event
+            # ended. A saturation stops loading the joint where |u| falls below its
+            # limit; a bias or a c·u fault would go on (or need an end of its own)
+            unit = kind == "total" and rms_t <= rms_p  # the c = 1 fit, not c's own
+            r0_c = r0_b if kind == "bias" else (r0_t if unit else r0_p)
+            tail_end = min(int(tail_stop), event_stop + round(_TAIL_S / dt))
+            if tail_end - event_stop >= max(_MIN_SAMPLES, m):
+                sat_f = uu - np.clip(uu, -best_sat[0], best_sat[0])
+                ((r0_s,), _) = _lstsq(free[:, None], y - smooth(_lag(t, sat_f * H_on, K)))
+                tail = _tail_rms(
+                    t_all[start:tail_end], np.asarray(r[start:tail_end], dtype=np.float64),
+                    np.asarray(u[start:tail_end], dtype=np.float64),
+                    first=event_stop - start, onset=best_k, K=K, m=m, skip=skip,
+                    lowpass_tau_s=lowpass_tau_s, level=best_sat[0],
+                    bias=kind == "bias", coef=1.0 if unit else float(b if kind == "bias" else c),
+                    r0_c=float(r0_c), r0_s=float(r0_s),
+                )  # fmt: skip
+                rms_tc, rms_ts, n_tail = tail
+                fit.update(tail_s=n_tail * dt, rms_tail=rms_tc, rms_tail_saturation=rms_ts)
+                tail_gain = (rms_tc**2 - rms_ts**2) / max(rms_g**2 / max(1.0, n_tail / m), 1e-30)
+                # significant, and saturation explains at least half of the misfit the
+                # chosen model leaves after the event (the evidence bar, as R² ≥ 0.5)
+                explains = rms_tc > 0 and 1.0 - (rms_ts / rms_tc) ** 2 >= MIN_R2
+                if tail_gain > _SIGNIFICANT and explains:
+                    fit["saturation"] = best_sat[0]
+                    kind, rms = "saturation", best_sat[1]
 
     fit.update(rms=rms, r2=r2(rms))
     if fit["r2"] < MIN_R2:

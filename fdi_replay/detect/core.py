@@ -338,7 +338,11 @@ def detect(
             ):
                 start, stop = s0 + iv.start, s0 + iv.stop
                 confirm = s0 + (iv.fault_confirm if iv.fault_confirm >= 0 else iv.confirm)
-                found.append(_Found(start, stop, iv.fault_confirm >= 0, confirm, m, s0))
+                found.append(_Found(start, stop, iv.fault_confirm >= 0, confirm, m, s0, s1))
+        for k, f in enumerate(found):
+            # the quiet after an event, up to the next one: evidence of how it ended
+            nxt = found[k + 1] if k + 1 < len(found) else None
+            f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
         ctx = _JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
         fits = [ctx.classify(f) for f in found]
         found, fits = _merge_fragments(found, fits, ctx)
@@ -421,6 +425,8 @@ class _Found:
     confirm: int
     m: int  # moving-average window [samples] of its segment
     seg_start: int
+    seg_stop: int
+    tail: int = -1  # end of the samples after it that belong to no other event
 
 
 def _init_fraction(result: ResidualResult) -> float:
@@ -456,6 +462,7 @@ class _JointFit:
             K=self.K,
             window_samples=f.m,
             lowpass_tau_s=self.settings.lowpass_tau_s,
+            tail_stop=f.tail if f.tail > f.stop else None,
         )
 
 
@@ -479,7 +486,7 @@ def _merge_fragments(
         typed = pfit[0] != "unknown"
         same = f.seg_start == p.seg_start and gap <= settings.fragment_gap_s
         if p.fault and f.fault and typed and same:
-            union = _Found(p.start, f.stop, True, p.confirm, p.m, p.seg_start)
+            union = _Found(p.start, f.stop, True, p.confirm, p.m, p.seg_start, f.seg_stop, f.tail)
             kind, ufit = ctx.classify(union)
             if kind == pfit[0] and ufit.get("r2", 0.0) >= MIN_R2:
                 out_f[-1], out_k[-1] = union, (kind, ufit)
