@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi_replay.config import Settings
-from fdi_replay.detect import classify, core
+from fdi_replay.detect import assemble, classify
 from fdi_replay.pipeline import analyze_log
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
@@ -29,20 +29,20 @@ LOGS = [
 def record_windows() -> list[tuple[Any, ...]]:
     """Every (args, kwargs) the detector classifies on the sample logs."""
     calls: list[tuple[Any, ...]] = []
-    original = core.classify
+    original = assemble.classify
 
     def spy(*args: Any, **kwargs: Any) -> Any:
         calls.append((args, kwargs))
         return original(*args, **kwargs)
 
-    core.classify = spy  # type: ignore[assignment]
+    assemble.classify = spy  # type: ignore[assignment]
     try:
         for name in LOGS:
             analyze_log(
                 SAMPLES / f"{name}.mcap", Settings(scheme=("nominal", "adaptive", "adapt-detect"))
             )
     finally:
-        core.classify = original
+        assemble.classify = original
     return calls
 
 

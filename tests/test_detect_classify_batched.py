@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fdi_replay.config import Settings
-from fdi_replay.detect import classify, core
+from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.classify import lstsq_many
 from fdi_replay.pipeline import analyze_log
 
@@ -34,7 +34,7 @@ def test_lstsq_many_matches_numpy_lstsq_also_rank_deficient() -> None:
 
 def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tuple]:
     with monkeypatch.context() as m:
-        m.setattr(core, "classify", functools.partial(classify, method=method))
+        m.setattr(assemble, "classify", functools.partial(classify, method=method))
         result = analyze_log(log, Settings(scheme=("nominal", "adaptive", "adapt-detect")))
     return [
         (e.scheme, e.joint, e.start_s, e.end_s, e.level, e.kind, dict(e.fit))

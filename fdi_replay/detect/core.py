@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.classify import MIN_R2, classify
+from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, window_samples
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
@@ -21,7 +21,7 @@ from fdi_replay.detect.thresholds import (
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult
+from fdi_replay.results import Event, JointMismatch, ResidualResult
 
 __all__ = ["STARTUP_S", "Detection", "detect", "envelope", "observer_gains"]
 
@@ -310,7 +310,7 @@ def detect(
     events: list[Event] = []
     mismatch: list[JointMismatch] = []
     for i, joint in enumerate(joints):
-        found: list[_Found] = []
+        found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
         # need before an offset present from the start shows
@@ -338,14 +338,14 @@ def detect(
             ):
                 start, stop = s0 + iv.start, s0 + iv.stop
                 confirm = s0 + (iv.fault_confirm if iv.fault_confirm >= 0 else iv.confirm)
-                found.append(_Found(start, stop, iv.fault_confirm >= 0, confirm, m, s0, s1))
+                found.append(Found(start, stop, iv.fault_confirm >= 0, confirm, m, s0, s1))
         for k, f in enumerate(found):
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
-        ctx = _JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
+        ctx = JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
         fits = [ctx.classify(f) for f in found]
-        found, fits = _merge_fragments(found, fits, ctx)
+        found, fits = merge_fragments(found, fits, ctx)
         live_all = ~blanked
         frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0
         # an event that is already on at the first analysed sample has no onset
@@ -368,7 +368,7 @@ def detect(
             whole = frac > 0.5
             drop = set(range(len(found))) if whole else set(from_start)
             mismatch.append(
-                _mismatch(joint, rf_raw[live_all, i], frac, len(drop), result.scheme, whole=whole)
+                mismatch_of(joint, rf_raw[live_all, i], frac, len(drop), result.scheme, whole=whole)
             )
             found = [f for k, f in enumerate(found) if k not in drop]
             fits = [x for k, x in enumerate(fits) if k not in drop]
@@ -392,7 +392,7 @@ def detect(
                     kind=kind,
                     fit=fit,
                     scheme=result.scheme,
-                    candidate=_candidate(fit) if kind == "unknown" else "",
+                    candidate=candidate(fit) if kind == "unknown" else "",
                 )
             )
     events.sort(key=lambda e: (e.start_s, joints.index(e.joint)))
@@ -415,20 +415,6 @@ def detect(
     )
 
 
-@dataclass
-class _Found:
-    """One threshold interval of one joint before it becomes an :class:`Event`."""
-
-    start: int
-    stop: int
-    fault: bool
-    confirm: int
-    m: int  # moving-average window [samples] of its segment
-    seg_start: int
-    seg_stop: int
-    tail: int = -1  # end of the samples after it that belong to no other event
-
-
 def _init_fraction(result: ResidualResult) -> float:
     raw = result.settings.get("init_fraction", 1.0)
     try:
@@ -436,89 +422,3 @@ def _init_fraction(result: ResidualResult) -> float:
     except (TypeError, ValueError):
         return 1.0
     return f if math.isfinite(f) and f > 0 else 1.0
-
-
-@dataclass(frozen=True)
-class _JointFit:
-    """What classifying an interval of one joint needs."""
-
-    t_s: FloatArray
-    r: FloatArray
-    u: FloatArray
-    actuated: bool
-    K: float
-    settings: DetectSettings
-
-    def classify(self, f: _Found) -> tuple[FaultKind, dict[str, float]]:
-        """Type and fit of ``f`` on the raw residual from its start, with the detection
-        filter repeated inside the fit."""
-        return classify(
-            self.t_s,
-            self.r,
-            self.u,
-            f.start,
-            f.stop,
-            actuated=self.actuated,
-            K=self.K,
-            window_samples=f.m,
-            lowpass_tau_s=self.settings.lowpass_tau_s,
-            tail_stop=f.tail if f.tail > f.stop else None,
-        )
-
-
-def _merge_fragments(
-    found: list[_Found],
-    fits: list[tuple[FaultKind, dict[str, float]]],
-    ctx: _JointFit,
-) -> tuple[list[_Found], list[tuple[FaultKind, dict[str, float]]]]:
-    """One fault, one event: join an event and the next one on the same joint when they
-    are at most ``fragment_gap_s`` apart (same segment), both reached the fault level
-    and one fault explains both — the union's fit keeps the first one's type with
-    R² ≥ 0.5. A fault that scales
-    with u (partial, total, saturation) leaves its threshold wherever u crosses zero."""
-    t_s, settings = ctx.t_s, ctx.settings
-    if len(found) < 2 or settings.fragment_gap_s <= 0:
-        return found, fits
-    out_f, out_k = [found[0]], [fits[0]]
-    for f, fit in zip(found[1:], fits[1:], strict=True):
-        p, pfit = out_f[-1], out_k[-1]
-        gap = float(t_s[f.start] - t_s[p.stop - 1])
-        typed = pfit[0] != "unknown"
-        same = f.seg_start == p.seg_start and gap <= settings.fragment_gap_s
-        if p.fault and f.fault and typed and same:
-            union = _Found(p.start, f.stop, True, p.confirm, p.m, p.seg_start, f.seg_stop, f.tail)
-            kind, ufit = ctx.classify(union)
-            if kind == pfit[0] and ufit.get("r2", 0.0) >= MIN_R2:
-                out_f[-1], out_k[-1] = union, (kind, ufit)
-                continue
-        out_f.append(f)
-        out_k.append(fit)
-    return out_f, out_k
-
-
-def _candidate(fit: Mapping[str, float]) -> str:
-    """The best-fitting type of an event whose fit did not reach the evidence bar."""
-    rms = {
-        "bias": fit.get("rms_bias"),
-        "partial": fit.get("rms_partial"),
-        "total": fit.get("rms_total"),
-        "saturation": fit.get("rms_saturation"),
-    }
-    have = {k: float(v) for k, v in rms.items() if v is not None and math.isfinite(float(v))}
-    return min(have, key=lambda k: have[k]) if have else ""
-
-
-def _mismatch(
-    joint: str, rf: FloatArray, fraction: float, n_events: int, scheme: str, *, whole: bool
-) -> JointMismatch:
-    size = float(np.median(rf)) if rf.size else 0.0
-    what = "off from the first analysed sample (no fault onset)" + (
-        f" and beyond its warning threshold {fraction:.0%} of the time" if whole else ""
-    )
-    advice = (
-        f"the residual of {joint} is {what}, typically {size:+.3g} N·m: the robot model does"
-        " not fit this joint, so this is not reported as a fault"
-        f" ({n_events} event(s) set aside). Identify the robot from a healthy log"
-        " (fdi-replay identify HEALTHY_LOG -o robot.toml) and analyse with --robot robot.toml"
-    )
-    return JointMismatch(joint=joint, size=size, fraction=fraction, advice=advice, scheme=scheme)
