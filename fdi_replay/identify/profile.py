@@ -57,10 +57,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import filter_signal, lowpass
+from fdi_replay.detect.filters import lowpass
 from fdi_replay.errors import ModelError, UsageError
+from fdi_replay.identify.profile_thresholds import healthy_residuals, threshold_model
+from fdi_replay.identify.profile_toml import profile_toml
 from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.planar2r import PlanarTwoR
 from fdi_replay.robots.profile import ActuatorModel, RobotProfile, delayed, lagged
@@ -90,7 +91,6 @@ SIGNIFICANT = 10.0
 
 #: coefficient order of θ (offsets o1, o2 last)
 NAMES = ("a1", "a2", "a3", "a4", "a5", "a6", "Fv1", "Fc1", "Fv2", "Fc2", "o1", "o2", "beta2")
-_TERMS = ("c0", "c_qd", "c_qdd", "c_u", "c_du", "c_qddh")
 
 
 @dataclass(frozen=True)
@@ -408,7 +408,7 @@ def _identify_at(logs: Sequence[LogData], prior: PlanarTwoR, s: ProfileSettings)
         offset=(float(theta[10]), float(theta[11])),
         gain=(1.0, 1.0 - float(theta[12])),
     )
-    thresholds, h_median = _threshold_model(logs, model, actuator, s)
+    thresholds, h_median = threshold_model(logs, model, actuator, s)
     # the smallest step fault (5) brings over the median threshold within DETECT_WITHIN_S
     reach = 1.0 - math.exp(-float(s.K) * max(DETECT_WITHIN_S - s.window_s / 2, 1e-3))
     sensitivity = {j: h / reach for j, h in h_median.items()}
@@ -458,150 +458,3 @@ def _model_of(prior: PlanarTwoR, theta: FloatArray, s: ProfileSettings) -> Plana
         )
         raise ModelError(msg)
     return model
-
-
-def healthy_residuals(
-    log: LogData, model: PlanarTwoR, actuator: ActuatorModel, s: ProfileSettings
-) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
-    """(r̄, blanked mask, u_a) of the analysis's nominal residual on one healthy log."""
-    from fdi_replay.detect.thresholds import blank_mask
-    from fdi_replay.observers import ObserverSettings, run_observer
-    from fdi_replay.robots.profile import apply_actuator
-
-    ua = apply_actuator(log.t_s, log.u, actuator, log.segments)
-    res = run_observer(
-        model, log.t_s, log.q, log.qd, ua, scheme="nominal",
-        settings=ObserverSettings(K=float(s.K or 50.0)), segments=log.segments,
-    )  # fmt: skip
-    rf = filter_signal(
-        log.t_s, res.r, window_s=s.window_s, lowpass_tau_s=0.0, segments=log.segments
-    )
-    blanked = blank_mask(log.t_s, log.segments, max(0.1, 3.0 / float(s.K or 50.0)))
-    return rf, blanked, ua
-
-
-def _threshold_model(
-    logs: Sequence[LogData], model: PlanarTwoR, actuator: ActuatorModel, s: ProfileSettings
-) -> tuple[dict[str, dict[str, float]], dict[str, float]]:
-    """Per joint the threshold model's coefficients and its median over the logs."""
-    from fdi_replay.detect.core import threshold_features
-
-    feats: list[list[FloatArray]] = [[], []]
-    target: list[list[FloatArray]] = [[], []]
-    for log in logs:
-        rf, blanked, ua = healthy_residuals(log, model, actuator, s)
-        fx = threshold_features(log.t_s, log.qd, ua, s.window_s, log.segments)
-        live = ~blanked
-        for i in range(2):
-            X = np.column_stack(
-                [np.ones(int(live.sum()))]
-                + [np.abs(fx[i][k][live]) for k in ("qd", "qdd", "u", "du", "qdd_h")]
-            )
-            feats[i].append(X)
-            target[i].append(np.abs(rf[live, i]))
-    out: dict[str, dict[str, float]] = {}
-    median: dict[str, float] = {}
-    for i, joint in enumerate(model.joint_names):
-        X = np.concatenate(feats[i])
-        y = np.concatenate(target[i])
-        c = _nnls(X, y)
-        if c[0] <= 0:
-            c[0] = max(float(np.median(y)), 1e-6)
-        h = X @ c
-        ratio = float(np.quantile(y / np.maximum(h, 1e-12), 0.999))
-        # and no healthy log above the fault threshold, however short (a short or slow
-        # log holds few of the pooled samples)
-        worst = max(
-            float(np.max(yy / np.maximum(XX @ c, 1e-12)))
-            for XX, yy in zip(feats[i], target[i], strict=True)
-            if yy.size
-        )
-        c *= max(s.margin * ratio, worst, 1e-6)
-        out[joint] = {k: float(v) for k, v in zip(_TERMS, c, strict=True) if v > 0 or k == "c0"}
-        median[joint] = float(np.median(X @ c))
-    return out, median
-
-
-def _nnls(X: FloatArray, y: FloatArray, iters: int = 200) -> FloatArray:
-    """Non-negative least squares by projected coordinate descent on scaled columns."""
-    norm = np.sqrt(np.sum(X * X, axis=0))
-    live = norm > 1e-9 * max(float(norm.max()), 1e-300)  # a feature that never varies: 0
-    Xs = X[:, live] / norm[live]
-    c = np.zeros(Xs.shape[1])
-    G = Xs.T @ Xs
-    b = Xs.T @ y
-    for _ in range(iters):
-        for j in range(Xs.shape[1]):
-            c[j] = max(0.0, c[j] + (b[j] - G[j] @ c) / G[j, j])
-    out: FloatArray = np.zeros(X.shape[1])
-    out[live] = c / norm[live]
-    return out
-
-
-def profile_toml(p: Profile, *, name: str, provenance: dict[str, str] | None = None) -> str:
-    """The robot file of an identified profile (loaded by ``--robot FILE``)."""
-    from fdi_replay import __version__
-    from fdi_replay.tomlw import toml_key, toml_string, toml_value
-
-    m = p.model
-    c = m.coefficients()
-    lines = [
-        f"# Robot profile identified by fdi-replay {__version__} from healthy logs",
-        "# (`fdi-replay identify`). Use it with: fdi-replay LOG --robot THIS_FILE",
-        "",
-        "[robot]",
-        'kind = "planar2r"',
-        f"name = {toml_string(name)}",
-        f"joints = {toml_value(list(m.joint_names))}",
-        f"actuated = {toml_value(list(m.actuated))}",
-        "",
-        "[coefficients]",
-        *(f"{k} = {toml_value(float(c[k]))}" for k in ("a1", "a2", "a3", "a4", "a5", "a6")),
-        "",
-        "[friction]",
-        f"viscous = {toml_value([float(c['Fv1']), float(c['Fv2'])])}",
-        f"coulomb = {toml_value([float(c['Fc1']), float(c['Fc2'])])}",
-        f"coulomb_velocity = {toml_value(float(m.coulomb_velocity))}",
-        "",
-        "# the torque each joint receives: gain·lag(command(t − delay)) − offset",
-        "[actuator]",
-        f"delay_s = {toml_value([float(x) for x in p.actuator.delay_s])}",
-        f"lag_s = {toml_value([float(x) for x in p.actuator.lag_s])}",
-        f"offset_Nm = {toml_value([float(x) for x in p.actuator.offset])}",
-        f"gain = {toml_value([p.actuator.gain_of(i) for i in range(2)])}",
-        "",
-        "# what the threshold model was fitted with; the analysis uses it by default",
-        "[analysis]",
-        f"K = {toml_value(float(p.settings.K or 0.0))}",
-        f"velocity = {toml_string(p.settings.velocity)}",
-        f"window_s = {toml_value(float(p.settings.window_s))}",
-    ]
-    for joint, coeffs in p.threshold_model.items():
-        lines += ["", f"[threshold_model.{toml_key(joint)}]"]
-        lines += [f"{k} = {toml_value(float(v))}" for k, v in coeffs.items()]
-    lines += [
-        "",
-        "[meta]",
-        f"written_by = {toml_string(f'fdi-replay {__version__} identify')}",
-        f"method = {toml_string('least squares on the filtered residual (4)-(5)')}",
-        "suggested_theta0_scale = 1.0",
-        f"margin = {toml_value(float(p.settings.margin))}",
-        f"warnings = {toml_value(list(p.warnings))}",
-        "",
-        "[meta.standard_error]",
-        *(f"{toml_key(n)} = {toml_value(float(v))}" for n, v in zip(NAMES, p.se, strict=True)),
-        "",
-        "[meta.prior]",
-        *(f"{toml_key(n)} = {toml_value(float(v))}" for n, v in zip(NAMES, p.prior, strict=True)),
-        "",
-        "[meta.fit]",
-        "# share of each joint's filtered torque the model explains (uncentred R²)",
-        *(f"r2.{toml_key(j)} = {toml_value(float(v))}" for j, v in p.r2.items()),
-        *(f"rms_Nm.{toml_key(j)} = {toml_value(float(v))}" for j, v in p.rms.items()),
-    ]
-    for k, v in (provenance or {}).items():
-        if k == "logs":
-            continue
-        lines.append(f"provenance.{toml_key(k)} = {toml_string(str(v))}")
-    lines.append(f"logs = {toml_value([str(r['log']) for r in p.per_log])}")
-    return "\n".join(lines) + "\n"
