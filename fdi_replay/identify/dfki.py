@@ -88,6 +88,16 @@ def _columns(path: Path) -> dict[str, FloatArray]:
     return {str(c): df[c].to_numpy(dtype=np.float64) for c in df.columns}
 
 
+def _perturbed_run(path: Path) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """t [s from the start], measured q, commanded u and the injected perturbation."""
+    cp = _columns(path)
+    t = cp["time"] - cp["time"][0]
+    q = np.stack([cp["pos_meas1"], cp["pos_meas2"]], axis=1)
+    u = np.stack([cp["tau_con1"], cp["tau_con2"]], axis=1)
+    pert = np.stack([cp["tau_pert1"], cp["tau_pert2"]], axis=1)
+    return t, q, u, pert
+
+
 def command_lag(cmd: FloatArray, meas: FloatArray, max_lag: int = 20) -> tuple[int, float, float]:
     """Lag (samples) that best aligns ``meas`` behind ``cmd``; RMS gap at 0 and at that lag."""
 
@@ -225,11 +235,7 @@ def study(folder: Path, *, window_s: float = 0.2) -> dict[str, Any]:
 
     pulses: list[PulseFinding] = []
     for run in PERTURBED:
-        cp = _columns(folder / run)
-        tp = cp["time"] - cp["time"][0]
-        qp = np.stack([cp["pos_meas1"], cp["pos_meas2"]], axis=1)
-        up = np.stack([cp["tau_con1"], cp["tau_con2"]], axis=1)
-        pert = np.stack([cp["tau_pert1"], cp["tau_pert2"]], axis=1)
+        tp, qp, up, pert = _perturbed_run(folder / run)
         rp = _moving_average(_residual(model, tp, qp, up), tp, SMOOTH_S)
         expected = _moving_average(_lag(-pert, tp), tp, SMOOTH_S)  # u_f = −tau_pert
         for j in range(2):
@@ -270,11 +276,7 @@ def study(folder: Path, *, window_s: float = 0.2) -> dict[str, Any]:
     env_l = np.abs(_moving_average(r_l, t, SMOOTH_S)[late]).max(axis=0)
     separable = 0
     for run in PERTURBED:
-        cp = _columns(folder / run)
-        tp = cp["time"] - cp["time"][0]
-        qp = np.stack([cp["pos_meas1"], cp["pos_meas2"]], axis=1)
-        up = np.stack([cp["tau_con1"], cp["tau_con2"]], axis=1)
-        pert = np.stack([cp["tau_pert1"], cp["tau_pert2"]], axis=1)
+        tp, qp, up, pert = _perturbed_run(folder / run)
         rp = _moving_average(_residual(model_l, tp, qp, up, L), tp, SMOOTH_S)
         expected = _moving_average(_lag(-pert, tp), tp, SMOOTH_S)
         for j in range(2):
