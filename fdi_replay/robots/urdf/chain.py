@@ -33,7 +33,7 @@ def _mcross(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.concatenate([_cross3(wa, wb), _cross3(wa, nb) + _cross3(na, wb)], axis=1)
 
 
-def _to_frame(R: FloatArray, p: FloatArray, m: FloatArray) -> FloatArray:
+def to_frame(R: FloatArray, p: FloatArray, m: FloatArray) -> FloatArray:
     """World motion vector → coordinates of the frame at (R, p): (Rᵀω, Rᵀ(ν + ω × p))."""
     w, nu = m[:, :3], m[:, 3:]
     wl = np.einsum("nji,nj->ni", R, w)
@@ -41,7 +41,7 @@ def _to_frame(R: FloatArray, p: FloatArray, m: FloatArray) -> FloatArray:
     return np.concatenate([wl, nl], axis=1)
 
 
-def _K(u: FloatArray, w: FloatArray) -> FloatArray:
+def inertia_coefficients(u: FloatArray, w: FloatArray) -> FloatArray:
     """Coefficients of uᵀ 𝕀(φ) w in φ (PHI_NAMES order), (N, 10); u, w in the link frame.
 
     uᵀ𝕀w = m ν_u·ν_w + mc·(ν_w × ω_u + ν_u × ω_w) + ω_uᵀ I_o ω_w.
@@ -219,19 +219,21 @@ def standard_regressors(
             acc.append(a + acc[par] if par >= 0 else a)
     for k in range(n):
         Rk, pk = R[:, k], p[:, k]
-        vk = _to_frame(Rk, pk, v[:, k])
-        agk = _to_frame(Rk, pk, ag_w)
+        vk = to_frame(Rk, pk, v[:, k])
+        agk = to_frame(Rk, pk, ag_w)
         cols = slice(10 * k, 10 * k + 10)
         if qdd is not None:
-            agk = agk + _to_frame(Rk, pk, acc[k])
+            agk = agk + to_frame(Rk, pk, acc[k])
         for i in chain.path(k):
-            Sik = _to_frame(Rk, pk, S[:, i])
-            Yp[:, i, cols] = _K(Sik, vk)
+            Sik = to_frame(Rk, pk, S[:, i])
+            Yp[:, i, cols] = inertia_coefficients(Sik, vk)
             if qdd is None:
                 # (3) α_i = g_i − ∂T/∂q_i, ∂T/∂q_i = (v_i × S_i)ᵀ H_i
-                Ya[:, i, cols] = _K(Sik, agk) - _K(_to_frame(Rk, pk, vxS[i]), vk)
+                Ya[:, i, cols] = inertia_coefficients(Sik, agk) - inertia_coefficients(
+                    to_frame(Rk, pk, vxS[i]), vk
+                )
             else:
                 # RNEA: τ_i = S_iᵀ Σ_k (𝕀_k a_k + v_k ×* 𝕀_k v_k), uᵀ(v×*f) = −(v×u)ᵀf
-                vkS = _to_frame(Rk, pk, _mcross(v[:, k], S[:, i]))
-                Ya[:, i, cols] = _K(Sik, agk) - _K(vkS, vk)
+                vkS = to_frame(Rk, pk, _mcross(v[:, k], S[:, i]))
+                Ya[:, i, cols] = inertia_coefficients(Sik, agk) - inertia_coefficients(vkS, vk)
     return Yp, Ya

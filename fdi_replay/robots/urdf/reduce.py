@@ -48,30 +48,30 @@ def _base_reduction(Y: FloatArray, tol: float = 1e-9) -> tuple[tuple[int, ...], 
 
 
 @dataclass(frozen=True)
-class _Reduced:
+class Reduced:
     cols: tuple[int, ...]
     G: FloatArray
     names: tuple[str, ...]
     theta: FloatArray
 
 
-def _reduce(Y: FloatArray, std_names: Sequence[str], theta_std: FloatArray) -> _Reduced:
+def reduce_columns(Y: FloatArray, std_names: Sequence[str], theta_std: FloatArray) -> Reduced:
     kept, G = _base_reduction(Y)
     names = []
     for j, c in enumerate(kept):
         folded = np.count_nonzero(G[j]) > 1
         names.append(std_names[c] + ("+" if folded else ""))
-    return _Reduced(kept, G, tuple(names), G @ theta_std)
+    return Reduced(kept, G, tuple(names), G @ theta_std)
 
 
-def _random_states(chain: Chain, samples: int, seed: int) -> tuple[FloatArray, FloatArray]:
+def random_states(chain: Chain, samples: int, seed: int) -> tuple[FloatArray, FloatArray]:
     rng = np.random.default_rng(seed)
     q = rng.uniform(-math.pi, math.pi, (samples, chain.n))
     qd = rng.uniform(-2.0, 2.0, (samples, chain.n))
     return q, qd
 
 
-def _row_basis(Y: FloatArray, tol: float = 1e-12) -> tuple[tuple[int, ...], tuple[int, ...]]:
+def row_basis(Y: FloatArray, tol: float = 1e-12) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """Non-zero columns of one row's regressor (N, P), and those among them that
     depend linearly on earlier ones within this row (unidentifiable from it)."""
     nz = [c for c in range(Y.shape[1]) if np.abs(Y[:, c]).max() > tol]

@@ -9,8 +9,14 @@ import numpy as np
 
 from fdi_replay.errors import ModelError
 from fdi_replay.robots.base import FloatArray, RowColumns
-from fdi_replay.robots.urdf.chain import _K, PHI_NAMES, Chain, _to_frame, standard_regressors
-from fdi_replay.robots.urdf.reduce import _random_states, _reduce, _Reduced, _row_basis
+from fdi_replay.robots.urdf.chain import (
+    PHI_NAMES,
+    Chain,
+    inertia_coefficients,
+    standard_regressors,
+    to_frame,
+)
+from fdi_replay.robots.urdf.reduce import Reduced, random_states, reduce_columns, row_basis
 
 
 @dataclass(frozen=True)
@@ -31,8 +37,8 @@ class UrdfRobot:
     fc: FloatArray
     source: str = ""
     pin_model: Any = field(default=None, compare=False, repr=False)
-    _p: _Reduced = field(init=False, compare=False, repr=False)
-    _a: _Reduced = field(init=False, compare=False, repr=False)
+    _p: Reduced = field(init=False, compare=False, repr=False)
+    _a: Reduced = field(init=False, compare=False, repr=False)
     _rows: tuple[RowColumns, ...] = field(init=False, compare=False, repr=False)
     _dropped: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = field(
         init=False, compare=False, repr=False
@@ -42,17 +48,17 @@ class UrdfRobot:
         n = self.chain.n
         if not (len(self.log_names) == len(self.actuation) == n == self.fv.size == self.fc.size):
             raise ModelError(f"{self.label}: joint names, actuation and friction need {n} entries")
-        q, qd = _random_states(self.chain, 40 * self.chain.n, 7)
+        q, qd = random_states(self.chain, 40 * self.chain.n, 7)
         Yp, Ya = self.Y_p_standard(q, qd), self.Y_alpha_standard(q, qd)
         std = self.theta_standard()
         names = self.standard_names
-        object.__setattr__(self, "_p", _reduce(Yp, names, std))
-        object.__setattr__(self, "_a", _reduce(Ya, names, std))
+        object.__setattr__(self, "_p", reduce_columns(Yp, names, std))
+        object.__setattr__(self, "_a", reduce_columns(Ya, names, std))
         Yp_b, Ya_b = Yp[:, :, self._p.cols], Ya[:, :, self._a.cols]
         rows, dropped = [], []
         for i in range(n):
-            pc, pd = _row_basis(Yp_b[:, i, :])
-            ac, ad = _row_basis(Ya_b[:, i, :])
+            pc, pd = row_basis(Yp_b[:, i, :])
+            ac, ad = row_basis(Ya_b[:, i, :])
             rows.append(RowColumns(p=pc, alpha=ac))
             dropped.append(
                 (tuple(self._p.names[c] for c in pd), tuple(self._a.names[c] for c in ad))
@@ -216,10 +222,10 @@ class UrdfRobot:
         M = np.zeros((N, n, n))
         for k in range(n):
             path = self.chain.path(k)
-            Sk = {i: _to_frame(R[:, k], p[:, k], S[:, i]) for i in path}
+            Sk = {i: to_frame(R[:, k], p[:, k], S[:, i]) for i in path}
             for a, i in enumerate(path):
                 for j in path[a:]:
-                    m = _K(Sk[i], Sk[j]) @ self.chain.phi[k]
+                    m = inertia_coefficients(Sk[i], Sk[j]) @ self.chain.phi[k]
                     M[:, i, j] += m
                     if i != j:
                         M[:, j, i] += m
