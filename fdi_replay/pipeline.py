@@ -31,7 +31,7 @@ from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
 from fdi_replay.results import Event, Scheme, Truth, load_truth
 from fdi_replay.signals import Signals
 
-__all__ = ["AnalysisResult", "analyze_log", "find_truth", "robot_fit_warnings"]
+__all__ = ["AnalysisResult", "analyze_log", "find_truth", "joint_map_for", "robot_fit_warnings"]
 
 #: a commanded torque this many times off the model's own torque scale (either way)
 #: says the robot model is not this log's robot
@@ -187,7 +187,7 @@ def analyze_log(
     # cheap checks first: a bad truth file or option fails before the log is read
     truth_path = find_truth(log_path, settings.truth)
     truth = load_truth(truth_path) if truth_path is not None else None
-    joint_map = _joint_map(settings, joints)
+    joint_map = joint_map_for(settings, joints)
     sig_opts = _build(
         SignalOptions,
         {
@@ -339,7 +339,7 @@ def analyze_log(
     )
 
 
-def _joint_map(settings: Settings, joints: tuple[str, ...]) -> dict[str, str]:
+def joint_map_for(settings: Settings, joints: tuple[str, ...]) -> dict[str, str]:
     """Model joint → log joint name, from ``--joints`` (in model order) and ``--joint-map``."""
     out: dict[str, str] = {}
     if settings.joints is not None:

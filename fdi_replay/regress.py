@@ -1,4 +1,4 @@
-"""``fdi-replay regress``: replay logs against their expectation files.
+"""Replay logs against their expectation files (``fdi-replay regress``).
 
 Each log ``X`` in a folder may have ``X.expected.json`` beside it (for a bag
 folder ``X/``, beside the folder). An expectation says which settings to run
@@ -43,7 +43,6 @@ Tolerances (:data:`TOLERANCES`), each from the residual dynamics (5),
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import json
 from collections.abc import Iterable, Sequence
@@ -62,8 +61,10 @@ __all__ = [
     "check_run",
     "expectation_from_truth",
     "find_cases",
+    "format_table",
     "load_expectation",
-    "run",
+    "replay",
+    "update",
 ]
 
 FORMAT_VERSION = 1
@@ -268,6 +269,8 @@ def load_expectation(path: str | Path) -> Expectation:
                     settings=dict(rdoc.get("settings", {})),
                 )
             )
+    except ConfigError:  # already says what is wrong (a ValueError too)
+        raise
     except (KeyError, TypeError, ValueError) as err:
         raise ConfigError(f"{path}: malformed expectation ({type(err).__name__}: {err})") from None
     return Expectation(
@@ -508,10 +511,13 @@ def truth_cases(paths: Sequence[str | Path]) -> list[tuple[Path, Path, str]]:
     return out
 
 
-def update(paths: Sequence[str | Path], *, stream: Any) -> int:
-    """Write expectations derived from truth (new or changed ones), printing each diff.
+def update(paths: Sequence[str | Path]) -> list[str]:
+    """Write expectations derived from truth (new or changed ones); return what to show.
 
-    Hand-written expectations (``"source": "hand"``) are never touched."""
+    The text returned is each file's unified diff and one closing line, as lines
+    ending in a newline. Hand-written expectations (``"source": "hand"``) are never
+    touched."""
+    shown: list[str] = []
     changed = 0
     for exp_path, truth_path, log_name in truth_cases(paths):
         old_text = exp_path.read_text(encoding="utf-8") if exp_path.is_file() else ""
@@ -521,12 +527,12 @@ def update(paths: Sequence[str | Path], *, stream: Any) -> int:
             except ValueError as err:
                 raise ConfigError(f"{exp_path}: not valid JSON: {err}") from None
             if source != "truth":
-                print(f"{exp_path.name}: written by hand, left as it is", file=stream)
+                shown.append(f"{exp_path.name}: written by hand, left as it is\n")
                 continue
         new_text = dump(derive(exp_path, truth_path, log_name))
         if new_text != old_text:
             changed += 1
-            stream.writelines(
+            shown.extend(
                 difflib.unified_diff(
                     old_text.splitlines(keepends=True),
                     new_text.splitlines(keepends=True),
@@ -535,61 +541,13 @@ def update(paths: Sequence[str | Path], *, stream: Any) -> int:
                 )
             )
             atomic_write_text(exp_path, new_text)
-    print(f"{changed} expectation file(s) written from truth", file=stream)
-    return 0
+    shown.append(f"{changed} expectation file(s) written from truth\n")
+    return shown
 
 
 def dump(doc: dict[str, Any]) -> str:
     """Stable JSON text of an expectation."""
     return json.dumps(doc, indent=2, sort_keys=False) + "\n"
-
-
-# --- CLI --------------------------------------------------------------------------------------
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``fdi-replay regress``."""
-    parser.add_argument(
-        "paths",
-        nargs="*",
-        default=["sample_logs"],
-        metavar="PATH",
-        help="folders of logs with *.expected.json, expectation files, or logs "
-        "(default: sample_logs)",
-    )
-    parser.add_argument(
-        "--format", choices=("table", "json"), default="table", help="output format on stdout"
-    )
-    parser.add_argument(
-        "--update",
-        action="store_true",
-        help="write expectations derived from each log's .truth.json (new ones, and "
-        "truth-derived ones that changed; never from the tool's output) and show the diff",
-    )
-    from fdi_replay.cliopts import add_quiet_argument
-
-    add_quiet_argument(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the regression; exit 0 only when every run passes."""
-    import sys
-
-    from fdi_replay.progress import Progress
-
-    if args.update:
-        return update(args.paths, stream=sys.stdout)
-    cases = find_cases(args.paths)
-    expectations = [load_expectation(p) for p in cases]
-    outcomes: list[RunOutcome] = []
-    with Progress(len(expectations), "regress", quiet=getattr(args, "quiet", False)) as bar:
-        for exp in expectations:
-            outcomes.extend(replay(exp, quiet=True))
-            bar.update()
-    ok = all(o.passed for o in outcomes)
-    if args.format == "json":
-        print(json.dumps({"passed": ok, "runs": [o.to_dict() for o in outcomes]}, indent=2))
-    else:
-        print(format_table(outcomes))
-    return 0 if ok else 1
 
 
 def format_table(outcomes: Sequence[RunOutcome]) -> str:

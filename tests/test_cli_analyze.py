@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from fdi_replay import analyze
-from fdi_replay.cli import main
+from fdi_replay.cli import analyze, main
 
 
 @pytest.fixture(scope="module")

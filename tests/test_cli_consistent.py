@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from fdi_replay import cli
 from fdi_replay.cli import main
-from fdi_replay.cliopts import READING_OPTIONS, HelpFormatter
-from fdi_replay.io.command import MAX_RATE_HZ, topic_table
+from fdi_replay.cli.info import MAX_RATE_HZ, topic_table
+from fdi_replay.cli.main import ANALYZE, SUBCOMMANDS, load_command
+from fdi_replay.cli.options import READING_OPTIONS, HelpFormatter
 from fdi_replay.robots.loader import builtin_names
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
@@ -34,9 +34,9 @@ DIFFERENT = {"--out", "--format", "--report", "--velocity"}
 
 
 def _parser(name: str) -> argparse.ArgumentParser:
-    module = cli.ANALYZE[0] if name == "analyze" else cli.SUBCOMMANDS[name][0]
+    module = ANALYZE[0] if name == "analyze" else SUBCOMMANDS[name][0]
     parser = argparse.ArgumentParser(prog=f"fdi-replay {name}", formatter_class=HelpFormatter)
-    cli._load(module).add_arguments(parser)
+    load_command(module).add_arguments(parser)
     return parser
 
 
@@ -60,7 +60,7 @@ def test_every_command_takes_the_shared_options_spelled_the_same() -> None:
 
 
 def test_reading_options_parse_alike_and_reach_the_settings() -> None:
-    from fdi_replay.analyze import settings_from_args
+    from fdi_replay.cli.analyze import settings_from_args
 
     argv = ["x.mcap", "--position-topic", "/js", "--command-topic", "/cmd.data",
             "--joints", "a,b", "--joint-map", "joint1=a", "--time", "log", "--start", "1",

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from fdi_replay import __version__
+from fdi_replay.cli import batch as cli_batch
 from fdi_replay.cli import main
 from fdi_replay.config import Settings
 from fdi_replay.errors import UsageError
@@ -289,17 +290,17 @@ def test_write_summary_files_agree(tmp_path: Path) -> None:
 
 def _args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    fleet_command.add_arguments(parser)
+    cli_batch.add_arguments(parser)
     return parser.parse_args(argv)
 
 
 def test_batch_takes_every_single_log_option(tmp_path: Path) -> None:
-    from fdi_replay import analyze
+    from fdi_replay.cli import analyze
 
     single = argparse.ArgumentParser()
     analyze.add_arguments(single)
     batch = argparse.ArgumentParser()
-    fleet_command.add_arguments(batch)
+    cli_batch.add_arguments(batch)
     single_opts = {s for a in single._actions for s in a.option_strings}
     batch_opts = {s for a in batch._actions for s in a.option_strings}
     # --report (a batch always writes each log's report) and --truth (each log has its own)
@@ -312,7 +313,7 @@ def test_batch_takes_every_single_log_option(tmp_path: Path) -> None:
     b = _touch(tmp_path / "b" / "x.mcap")
     args = _args([str(a), str(b), "--K", "40", "--out", str(tmp_path / "out")])
     assert args.log == [str(a), str(b)]
-    from fdi_replay.analyze import settings_from_args
+    from fdi_replay.cli.analyze import settings_from_args
 
     fleet_only = ("workers", "scheduler", "rerun", "retry_failed", "log_timeout")
     given = {k: v for k, v in vars(args).items() if k not in fleet_only}

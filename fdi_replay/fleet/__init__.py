@@ -1,17 +1,24 @@
-"""``fdi-replay batch``: many logs at once on Dask (the optional ``fleet`` extra).
+"""Many logs at once on Dask (the optional ``fleet`` extra; ``fdi-replay batch``).
 
-Modules: :mod:`~fdi_replay.fleet.command` (options, exit codes),
+Modules: :mod:`~fdi_replay.fleet.command` (tasks, cache keys, the run, exit codes),
 :mod:`~fdi_replay.fleet.discover` (which logs, their result folder names),
 :mod:`~fdi_replay.fleet.cache` (content hashes, cache keys),
 :mod:`~fdi_replay.fleet.worker` (one log on a worker → a small record),
 :mod:`~fdi_replay.fleet.engine` (the Dask client and task loop),
-:mod:`~fdi_replay.fleet.summary` (the fleet summary files).
-Importing this package does not import Dask; running a batch without it raises
-a one-line :class:`~fdi_replay.errors.UsageError` naming the extra to install.
+:mod:`~fdi_replay.fleet.summary` (the fleet summary files). The command line is
+:mod:`fdi_replay.cli.batch`. Importing this package does not import Dask; running
+a batch without it raises a one-line :class:`~fdi_replay.errors.UsageError`
+naming the extra to install.
 """
 
 from __future__ import annotations
 
-from fdi_replay.fleet.command import EXIT_FAILED, EXIT_FAULT, add_arguments, make_tasks, run
+from fdi_replay.fleet.command import (
+    EXIT_FAILED,
+    EXIT_FAULT,
+    BatchOptions,
+    make_tasks,
+    run_batch,
+)
 
-__all__ = ["EXIT_FAILED", "EXIT_FAULT", "add_arguments", "make_tasks", "run"]
+__all__ = ["EXIT_FAILED", "EXIT_FAULT", "BatchOptions", "make_tasks", "run_batch"]

@@ -1,21 +1,18 @@
-"""``fdi-replay batch LOG_OR_DIR... [--out DIR] [--workers N | --scheduler ADDRESS] [options]``.
+"""A batch of logs: its tasks, their cache keys, the run on Dask and the exit code.
 
-Takes every option of the single-log command (they are defined once, in
-:mod:`fdi_replay.analyze`) and applies them to each log. Exit codes: 0 every log
-analysed; 1 some log could not be analysed (it is listed in the summary with its
-error); 3 with ``--fail-on-fault`` when every log was analysed and a fault was
-detected in at least one; 2 bad options; 130 interrupted.
+:func:`run_batch` is what ``fdi-replay batch`` (:mod:`fdi_replay.cli.batch`) calls
+with the settings every log shares. Exit codes: 0 every log analysed; 1 some log
+could not be analysed (it is listed in the summary with its error); 3 with
+``--fail-on-fault`` when every log was analysed and a fault was detected in at
+least one.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import shlex
-import sys
-import textwrap
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -24,17 +21,19 @@ from fdi_replay import __version__
 from fdi_replay.config import Settings
 from fdi_replay.errors import UsageError
 from fdi_replay.fleet.discover import find_logs, log_names, safe_resolve
-from fdi_replay.fleet.perlog import LogRule, apply_overrides, load_batch_config, log_overrides
+from fdi_replay.fleet.perlog import LogRule, apply_overrides, log_overrides
 from fdi_replay.fleet.worker import LogTask
 
 __all__ = [
     "DEFAULT_LOG_TIMEOUT_S",
     "EXIT_FAILED",
     "EXIT_FAULT",
-    "add_arguments",
+    "BatchOptions",
     "exit_code",
+    "export_suffix",
     "make_tasks",
-    "run",
+    "report_formats",
+    "run_batch",
     "settings_key",
 ]
 
@@ -46,92 +45,10 @@ EXIT_FAULT = 3
 DEFAULT_LOG_TIMEOUT_S = 3600.0
 
 _EXPORT_SUFFIXES = (".csv", ".parquet", ".mcap")
-#: options of the single-log command whose help reads differently for a batch
-_HELP = {
-    "log": "log files, ROS 2 bag folders, or folders to scan (recursively) for *.mcap, "
-    "*.bag, *.db3 and bag folders; a folder with metadata.yaml is one log",
-    "out": "folder for the fleet summary (summary.html, .json, logs/joints/events .csv and "
-    ".parquet) and, in logs/<name>/, each log's report and cached result (default: reports/)",
-    "formats": "each log's report formats, comma separated: html, png, json (default: html)",
-    "config": "TOML file with any of these settings for every log, plus [[logs]] tables "
-    "(match = GLOB, then settings) for the logs they match; a <stem>.fdi.toml beside a log "
-    "adds that log's own; command-line options win (default: none)",
-    "export": "also export each log's time series; the suffix of FILE (.csv, .parquet, "
-    ".mcap) picks the format, written as logs/<name>/<stem><suffix> (default: no export)",
-    "quiet": "no progress bar on stderr and no summary on stdout (default: off)",
-    "fail_on_fault": "exit with code 3 when a fault is detected in any log, for CI "
-    "(a failed log's code 1 wins) (default: off)",
-}
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The single-log command's options, LOG made repeatable, plus the fleet options."""
-    from fdi_replay import analyze
-
-    analyze.add_arguments(parser, batch=True)
-    parser.description = textwrap.fill(
-        "Analyse many logs in parallel on Dask: a local cluster of worker processes, or an "
-        "existing cluster with --scheduler. Each log gets its own report; the fleet summary "
-        "lists failed logs first, then by severity, with event counts per joint (and rates "
-        "from an hour of log on). Rerunning skips logs whose results are up to date, and "
-        "logs that failed on the same content, so an interrupted batch resumes.",
-        width=79,
-    )
-    parser.epilog = "\n".join(
-        textwrap.fill(para, width=79)
-        for para in (
-            "exit codes: 0 all logs analysed, 1 some logs failed (listed in the summary), "
-            "3 a fault was detected with --fail-on-fault, 2 bad options, 130 interrupted.",
-            "Needs the fleet extra: pip install 'fdi-replay[fleet]'. With --scheduler, the "
-            "workers must see the logs and --out at the same paths (a shared file system) and "
-            "have fdi-replay installed.",
-        )
-    )
-    for action in parser._actions:
-        if action.dest == "log":
-            action.nargs = "+"
-            action.metavar = "LOG_OR_DIR"
-        if action.dest in _HELP:
-            action.help = _HELP[action.dest]
-    fleet = parser.add_argument_group("fleet (Dask)")
-    fleet.add_argument(
-        "--workers",
-        type=int,
-        metavar="N",
-        default=None,
-        help="worker processes of the local Dask cluster, one thread each (default: one per CPU)",
-    )
-    fleet.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        default=None,
-        help="use an existing Dask cluster, e.g. tcp://host:8786, instead of a local one "
-        "(default: start a local cluster)",
-    )
-    fleet.add_argument(
-        "--rerun",
-        action="store_true",
-        help="analyse every log again, ignoring the results cached under --out "
-        "(default: skip logs whose results are up to date)",
-    )
-    fleet.add_argument(
-        "--retry-failed",
-        action="store_true",
-        help="analyse again the logs that failed before with the same content and settings "
-        "(default: their cached failure is reported again)",
-    )
-    fleet.add_argument(
-        "--log-timeout",
-        type=float,
-        metavar="S",
-        default=DEFAULT_LOG_TIMEOUT_S,
-        help="time limit for one log in seconds; a log that takes longer is reported as "
-        "failed and its worker restarted, so one hung log cannot stall the batch "
-        f"(default: {DEFAULT_LOG_TIMEOUT_S:g})",
-    )
-
-
-def _export_suffix(value: str | None) -> str | None:
+def export_suffix(value: str | None) -> str | None:
+    """The export format of ``--export FILE`` (its suffix), checked; ``None``: no export."""
     if not value:
         return None
     suffix = Path(value).suffix.lower() or "." + value.lower().lstrip(".")
@@ -142,7 +59,8 @@ def _export_suffix(value: str | None) -> str | None:
     return suffix
 
 
-def _formats(settings: Settings) -> tuple[str, ...]:
+def report_formats(settings: Settings) -> tuple[str, ...]:
+    """Each log's report formats: those asked for, html first with ``report``; else html."""
     formats = list(settings.formats)
     if settings.report and "html" not in formats:
         formats.insert(0, "html")
@@ -168,8 +86,8 @@ def make_tasks(
     out = Path(settings.out).resolve()
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {settings.out}: exists and is not a folder")
-    formats = _formats(settings)
-    export_suffix = _export_suffix(settings.export)
+    formats = report_formats(settings)
+    suffix = export_suffix(settings.export)
     logs = find_logs(inputs, exclude=[out / "logs"])
     names = log_names(logs)
     tasks = []
@@ -197,8 +115,8 @@ def make_tasks(
                 out=str(out),
                 settings=per_log,
                 formats=formats,
-                export_suffix=export_suffix,
-                settings_key=settings_key(per_log, formats, export_suffix),
+                export_suffix=suffix,
+                settings_key=settings_key(per_log, formats, suffix),
                 rerun=rerun,
                 retry_failed=retry_failed,
                 command=command,
@@ -228,86 +146,84 @@ def exit_code(records: list[dict[str, Any]], fail_on_fault: bool) -> int:
     return 0
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the batch; write the summary; return the exit code."""
-    from fdi_replay.analyze import given_values
-    from fdi_replay.config import settings_from
+@dataclass(frozen=True)
+class BatchOptions:
+    """How a batch runs (not what each log's analysis does: that is the settings)."""
+
+    #: worker processes of a local cluster (``None``: one per CPU)
+    workers: int | None = None
+    #: address of an existing Dask scheduler instead of a local cluster
+    scheduler: str | None = None
+    #: analyse every log again, ignoring cached results
+    rerun: bool = False
+    #: analyse again the logs whose cached result is a failure
+    retry_failed: bool = False
+    #: time limit for one log [s]
+    log_timeout_s: float = DEFAULT_LOG_TIMEOUT_S
+
+    def check(self) -> None:
+        """Raise :class:`UsageError` for options that contradict each other or are out of range."""
+        t = self.log_timeout_s
+        if not (t > 0 and t < float("inf")):
+            raise UsageError(f"--log-timeout must be a positive number of seconds, got {t}")
+        if self.workers is not None and self.scheduler:
+            raise UsageError(
+                "--workers sizes the local cluster; with --scheduler the cluster's own workers "
+                "run the batch (drop one of them)"
+            )
+        if self.workers is not None and self.workers < 1:
+            raise UsageError(f"--workers must be at least 1, got {self.workers}")
+
+
+def run_batch(
+    inputs: list[str],
+    settings: Settings,
+    options: BatchOptions,
+    *,
+    command: str = "",
+    rules: Sequence[LogRule] = (),
+    locked: frozenset[str] = frozenset(),
+    on_start: Callable[[int], None] | None = None,
+    on_done: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[list[dict[str, Any]], list[Path]]:
+    """Analyse every log on Dask and write the fleet summary; ``(records, files written)``.
+
+    ``on_start(n_logs)`` is called once the logs are found, ``on_done(record)`` as each
+    log finishes (for a progress display).
+    """
     from fdi_replay.fleet.engine import open_client, require_distributed, run_tasks
     from fdi_replay.fleet.summary import write_summary
-    from fdi_replay.progress import Progress
 
     require_distributed()
-    given = dict(vars(args))
-    inputs = list(given.pop("log"))
-    workers = given.pop("workers", None)
-    scheduler = given.pop("scheduler", None)
-    rerun = bool(given.pop("rerun", False))
-    retry_failed = bool(given.pop("retry_failed", False))
-    log_timeout = float(given.pop("log_timeout", DEFAULT_LOG_TIMEOUT_S))
-    config_path = given.pop("config", None)
-    if not (log_timeout > 0 and log_timeout < float("inf")):
-        raise UsageError(f"--log-timeout must be a positive number of seconds, got {log_timeout}")
-    if workers is not None and scheduler:
-        raise UsageError(
-            "--workers sizes the local cluster; with --scheduler the cluster's own workers run "
-            "the batch (drop one of them)"
-        )
-    if workers is not None and workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {workers}")
-    explicit = given_values(argparse.Namespace(**given))
-    top, rules = load_batch_config(config_path) if config_path else ({}, [])
-    settings = settings_from(top, explicit)
-    command = "fdi-replay " + shlex.join(sys.argv[1:]) if sys.argv[1:] else ""
+    options.check()
     tasks = make_tasks(
         inputs,
         settings,
-        rerun=rerun,
-        retry_failed=retry_failed,
+        rerun=options.rerun,
+        retry_failed=options.retry_failed,
         command=command,
         rules=rules,
-        locked=frozenset(explicit),
+        locked=locked,
     )
     out = Path(tasks[0].out)
     t0 = time.monotonic()
-    with open_client(workers, scheduler) as client:
+    with open_client(options.workers, options.scheduler) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))
-        total = len(tasks)
-        with Progress(total, f"batch 0/{total} logs", quiet=settings.quiet) as bar:
-
-            def on_done(_rec: dict[str, Any]) -> None:
-                bar.label = f"batch {int(bar.done) + 1}/{total} logs"
-                bar.update()
-
-            records = run_tasks(client, tasks, on_done, log_timeout_s=log_timeout)
+        if on_start is not None:
+            on_start(len(tasks))
+        records = run_tasks(client, tasks, on_done, log_timeout_s=options.log_timeout_s)
     primary = "adapt-detect" if "adapt-detect" in settings.scheme else settings.scheme[0]
     meta = {
         "version": __version__,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "command": command,
-        "scheduler": scheduler or "local",
+        "scheduler": options.scheduler or "local",
         "workers": n_workers,
         "elapsed_s": time.monotonic() - t0,
         "schemes": [primary],
-        "settings": settings_key(settings, _formats(settings), _export_suffix(settings.export)),
-        "log_timeout_s": log_timeout,
+        "settings": settings_key(
+            settings, report_formats(settings), export_suffix(settings.export)
+        ),
+        "log_timeout_s": options.log_timeout_s,
     }
-    written = write_summary(records, out, meta)
-    if not settings.quiet:
-        _print_summary(records, written[0])
-    return exit_code(records, settings.fail_on_fault)
-
-
-def _print_summary(records: list[dict[str, Any]], page: Path) -> None:
-    from fdi_replay.fleet.summary import totals
-
-    t = totals(records)
-    print(
-        f"batch: {t['logs']} log(s), {t['analysed']} analysed ({t['up_to_date']} up to date), "
-        f"{t['failed']} failed; {t['with_faults']} with faults; {t['hours'] * 60:.2f} min of log"
-    )
-    for r in records:
-        if r.get("status") != "ok":
-            err = str(r.get("error") or "failed")
-            log = str(r.get("log"))
-            print(f"  FAILED {err}" if log in err else f"  FAILED {log}: {err}")
-    print(f"summary: {page}")
+    return records, write_summary(records, out, meta)

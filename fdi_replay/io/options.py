@@ -1,7 +1,7 @@
 """Command-line options for choosing and aligning signals, shared by every subcommand.
 
 ``add_signal_arguments(parser)`` adds the commands' shared reading options
-(defined once, in :mod:`fdi_replay.cliopts`) plus ``--command-joints``,
+(defined once, in :mod:`fdi_replay.cli.options`) plus ``--command-joints``,
 ``--rate``, ``--max-gap`` and the table column options;
 ``signal_options_from_args(args)`` turns them into
 :class:`~fdi_replay.io.load.SignalOptions` (UsageError on malformed values).
@@ -41,8 +41,8 @@ def parse_joint_map(text: str | None) -> dict[str, str]:
 
 
 def add_signal_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the shared reading options (:mod:`fdi_replay.cliopts`) and the finer ones."""
-    from fdi_replay.cliopts import add_reading_arguments
+    """Add the shared reading options (:mod:`fdi_replay.cli.options`) and the finer ones."""
+    from fdi_replay.cli.options import add_reading_arguments
 
     g = add_reading_arguments(parser, title="signals")
     g.add_argument(
@@ -75,7 +75,7 @@ def signal_options_from_args(args: argparse.Namespace) -> SignalOptions:
     def get(name: str, default: Any = None) -> Any:
         return getattr(args, name, default)
 
-    from fdi_replay.cliopts import reading_values
+    from fdi_replay.cli.options import reading_values
 
     given = reading_values(args)
     opts = SignalOptions(

@@ -21,7 +21,7 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``fdi-replay simulate``."""
-    from fdi_replay.cliopts import add_out_argument, add_quiet_argument
+    from fdi_replay.cli.options import add_out_argument, add_quiet_argument
 
     parser.add_argument(
         "scenario", metavar="SCENARIO", nargs="?", help="bundled scenario name or a TOML file"

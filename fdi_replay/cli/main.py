@@ -1,37 +1,39 @@
 """Command-line entry point: ``fdi-replay LOG [options]`` and its subcommands.
 
 ``fdi-replay analyze LOG`` is the same as ``fdi-replay LOG``. ``main(argv) -> int``
-holds no analysis logic: each subcommand lives in its own
-module exposing ``add_arguments(parser)`` and ``run(args) -> int``. The tool's
-own errors become one line on stderr and a non-zero exit; Ctrl-C exits 130.
+holds no analysis logic: each subcommand lives in its own module of this package
+exposing ``add_arguments(parser)`` and ``run(args) -> int``, imported only when
+that command runs (``--help`` imports none of them). The tool's own errors become
+one line on stderr and a non-zero exit; Ctrl-C exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import signal
 import sys
 from collections.abc import Sequence
 from typing import Protocol, cast
 
 from fdi_replay import __version__
-from fdi_replay.cliopts import HelpFormatter
+from fdi_replay.cli.options import HelpFormatter
 from fdi_replay.errors import FdiReplayError
 
-__all__ = ["console_main", "main"]
+__all__ = ["ANALYZE", "SUBCOMMANDS", "console_main", "load_command", "main"]
 
-#: subcommand -> (module, one-line help). The module provides add_arguments/run.
+#: subcommand -> (module, one-line help). The module provides add_arguments/run. Every
+#: module is part of this package, so each is always there (an optional extra such as
+#: Dask for ``batch`` is checked when the command runs, with a one-line error).
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "simulate": ("fdi_replay.sim.command", "simulate a robot and write a log with known faults"),
-    "info": ("fdi_replay.io.command", "describe a log: format, topics, rates, joints"),
-    "regress": ("fdi_replay.regress", "replay logs against their expectation files"),
-    "identify": ("fdi_replay.identify", "identify a robot model from a healthy log"),
-    "batch": ("fdi_replay.fleet", "analyse many logs in parallel (Dask)"),
+    "simulate": ("fdi_replay.cli.simulate", "simulate a robot and write a log with known faults"),
+    "info": ("fdi_replay.cli.info", "describe a log: format, topics, rates, joints"),
+    "regress": ("fdi_replay.cli.regress", "replay logs against their expectation files"),
+    "identify": ("fdi_replay.cli.identify", "identify a robot model from a healthy log"),
+    "batch": ("fdi_replay.cli.batch", "analyse many logs in parallel (Dask)"),
 }
 #: the default command (``fdi-replay LOG ...``)
-ANALYZE = ("fdi_replay.analyze", "detect actuator faults in a log (the default command)")
+ANALYZE = ("fdi_replay.cli.analyze", "detect actuator faults in a log (the default command)")
 
 
 class _Command(Protocol):
@@ -40,24 +42,12 @@ class _Command(Protocol):
     def run(self, args: argparse.Namespace) -> int: ...
 
 
-def _load(module: str) -> _Command:
+def load_command(module: str) -> _Command:
+    """Import a command module (only the one that runs)."""
     return cast(_Command, importlib.import_module(module))
 
 
-def _available() -> dict[str, tuple[str, str]]:
-    """Subcommands whose module is installed (optional extras may be absent)."""
-    out = {}
-    for name, (mod, text) in SUBCOMMANDS.items():
-        try:
-            found = importlib.util.find_spec(mod) is not None
-        except ModuleNotFoundError:
-            found = False
-        if found:
-            out[name] = (mod, text)
-    return out
-
-
-def _top_help(available: dict[str, tuple[str, str]]) -> str:
+def _top_help() -> str:
     lines = [
         f"fdi-replay {__version__} — replay robot logs and find actuator faults",
         "",
@@ -69,7 +59,7 @@ def _top_help(available: dict[str, tuple[str, str]]) -> str:
         "commands:",
         f"  {'analyze':<10} {ANALYZE[1]}",
     ]
-    lines += [f"  {name:<10} {text}" for name, (_, text) in available.items()]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in SUBCOMMANDS.items()]
     lines += ["", "Run 'fdi-replay COMMAND --help' for a command's options."]
     return "\n".join(lines)
 
@@ -100,9 +90,8 @@ def _main(argv: Sequence[str] | None) -> int:
     budgets.configure(None)  # no overrides left from an earlier call in this process
     args_in = list(sys.argv[1:] if argv is None else argv)
     try:
-        available = _available()  # imports the subcommands' packages: Ctrl-C may land here
         if not args_in or args_in[0] in ("-h", "--help"):
-            print(_top_help(available))
+            print(_top_help())
             return 0 if args_in else 2
         if args_in[0] == "--version":
             print(f"fdi-replay {__version__}")
@@ -111,16 +100,16 @@ def _main(argv: Sequence[str] | None) -> int:
             module, text = ANALYZE
             rest = args_in[1:]
             prog = "fdi-replay analyze"
-        elif args_in[0] in available:
+        elif args_in[0] in SUBCOMMANDS:
             name = args_in[0]
-            module, text = available[name]
+            module, text = SUBCOMMANDS[name]
             rest = args_in[1:]
             prog = f"fdi-replay {name}"
         else:
             module, text = ANALYZE
             rest = args_in
             prog = "fdi-replay"
-        command = _load(module)
+        command = load_command(module)  # Ctrl-C may land in the import
         parser = argparse.ArgumentParser(
             prog=prog,
             description=text,

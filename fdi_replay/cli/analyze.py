@@ -16,7 +16,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-from fdi_replay.cliopts import (
+from fdi_replay.cli.options import (
     READING_OPTIONS,
     add_out_argument,
     add_quiet_argument,

@@ -13,7 +13,7 @@ import json
 import sys
 import textwrap
 
-from fdi_replay.cliopts import add_reading_arguments, reading_values
+from fdi_replay.cli.options import add_reading_arguments, reading_values
 from fdi_replay.errors import FdiReplayError
 from fdi_replay.io.base import BaseReader
 from fdi_replay.io.load import (
