@@ -1,4 +1,11 @@
-"""The tool's error types: one base class, turned into one line by the CLI."""
+"""The tool's error types: one base class, turned into one line by the CLI.
+
+Each also subclasses the built-in exception a library user would catch for it:
+bad options, settings, files' contents, signals and models are ``ValueError``s;
+a missing topic or field is a ``LookupError``. (Log read errors stay plain
+:class:`FdiReplayError` errors for now: the readers catch ``OSError`` around code that
+raises them.)
+"""
 
 from __future__ import annotations
 
@@ -26,11 +33,11 @@ class FdiReplayError(Exception):
     exit_code: int = 2
 
 
-class UsageError(FdiReplayError):
+class UsageError(FdiReplayError, ValueError):
     """A command-line option or setting is out of range or inconsistent."""
 
 
-class ConfigError(FdiReplayError):
+class ConfigError(FdiReplayError, ValueError):
     """A TOML config or robot file is malformed (names file, line and key)."""
 
 
@@ -42,15 +49,15 @@ class LogFormatError(LogReadError):
     """The file or folder is not a log format the tool recognises."""
 
 
-class TopicError(FdiReplayError):
+class TopicError(FdiReplayError, LookupError):
     """Requested topics or fields are missing or ambiguous in the log."""
 
 
-class SignalError(FdiReplayError):
+class SignalError(FdiReplayError, ValueError):
     """Signals are unusable: too few samples, joints missing, bad values."""
 
 
-class ModelError(FdiReplayError):
+class ModelError(FdiReplayError, ValueError):
     """The robot model is inconsistent with the log or with itself."""
 
 

@@ -20,22 +20,28 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import numpy as np
-
+from fdi_replay.checks import check_joints, check_rate, check_span, robot_fit_warnings
 from fdi_replay.config import Settings, to_toml
 from fdi_replay.errors import ConfigError, SignalError, UsageError
 from fdi_replay.progress import Progress
-from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
-from fdi_replay.results import Event, Scheme, Truth, load_truth
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import DetectionView, Event, Scheme, SchemeOutcome, Truth, load_truth
 from fdi_replay.signals import Signals
 
-__all__ = ["AnalysisResult", "analyze_log", "find_truth", "joint_map_for", "robot_fit_warnings"]
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
-#: a commanded torque this many times off the model's own torque scale (either way)
-#: says the robot model is not this log's robot
-TORQUE_SCALE_FACTOR = 10.0
+    from fdi_replay.detect import Detection, DetectSettings
+    from fdi_replay.io import SignalOptions
+    from fdi_replay.observers import ObserverSettings
+    from fdi_replay.robots.base import RobotModel
+    from fdi_replay.robots.profile import RobotProfile
+
+    _Stage = TypeVar("_Stage", bound=DataclassInstance)
+
+__all__ = ["AnalysisResult", "analyze_log", "find_truth", "joint_map_for"]
 
 
 @dataclass
@@ -50,7 +56,7 @@ class AnalysisResult:
     truth: Truth | None = None
     truth_path: Path | None = None
     robot: str = ""
-    detections: dict[str, Any] = field(default_factory=dict)
+    detections: dict[str, Detection] = field(default_factory=dict)
     #: the analysis as a whole may be meaningless (e.g. the robot does not fit the log)
     warnings: list[str] = field(default_factory=list)
 
@@ -110,12 +116,12 @@ def find_truth(log_path: Path, explicit: str | None) -> Path | None:
 
 
 def _build(
-    cls: Any,
-    overrides: Mapping[str, Any],
-    extra: Mapping[str, Any],
+    cls: type[_Stage],
+    overrides: Mapping[str, object],
+    extra: Mapping[str, object],
     table: str,
-    defaults: Mapping[str, Any] | None = None,
-) -> Any:
+    defaults: Mapping[str, object] | None = None,
+) -> _Stage:
     """A stage's settings object: ``defaults`` < the ``[table]`` entries < ``overrides``.
 
     ``overrides`` are the common options (command line or top-level config keys);
@@ -139,7 +145,9 @@ def _build(
         raise ConfigError(f"[{table}]: {err}") from None
 
 
-def _per_joint(values: tuple[float, ...] | None, joints: tuple[str, ...], option: str) -> Any:
+def _per_joint(
+    values: tuple[float, ...] | None, joints: tuple[str, ...], option: str
+) -> float | dict[str, float] | None:
     """One value for all joints → float; one per joint → {joint: value}."""
     if values is None:
         return None
@@ -153,10 +161,13 @@ def _per_joint(values: tuple[float, ...] | None, joints: tuple[str, ...], option
     return {j: float(v) for j, v in zip(joints, values, strict=True)}
 
 
-def _settings_dict(obj: Any) -> dict[str, Any]:
-    to_dict = getattr(obj, "to_dict", None)
-    d: dict[str, Any] = dict(to_dict()) if callable(to_dict) else dataclasses.asdict(obj)
-    return d
+def _settings_dict(obj: SignalOptions | ObserverSettings | DetectSettings) -> dict[str, Any]:
+    """A stage's settings as recorded (``to_dict`` where the stage defines one)."""
+    from fdi_replay.io import SignalOptions
+
+    if isinstance(obj, SignalOptions):
+        return dataclasses.asdict(obj)
+    return dict(obj.to_dict())
 
 
 def analyze_log(
@@ -211,7 +222,7 @@ def analyze_log(
             "gamma_alpha / gamma_p in the [observer] table of a --config file"
         )
     gamma = None if settings.gamma is None else float(settings.gamma[0])
-    profile = getattr(model, "profile", None)
+    profile = _profile(model)
     analysis = dict(profile.analysis) if profile is not None else {}
     K_given = _per_joint(settings.K, joints, "--K")
     if K_given is None and "K" not in stages.get("observer", {}) and "K" in analysis:
@@ -225,7 +236,7 @@ def analyze_log(
             "init_fraction": settings.theta0_scale
             if settings.theta0_scale is not None
             # a robot file may say where its estimates start (an identified model: 1.0)
-            else getattr(model, "extras", {}).get("theta0_scale"),
+            else _extras(model).get("theta0_scale"),
         },
         stages.get("observer", {}),
         "observer",
@@ -249,9 +260,9 @@ def analyze_log(
     )
 
     signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
-    _check_joints(signals, joints, log_path)
-    _check_span(signals, obs, det_settings, log_path)
-    _check_rate(signals, obs, joints)
+    check_joints(signals, joints, log_path)
+    check_span(signals, obs, det_settings, log_path)
+    check_rate(signals, obs, joints)
     vel_kw = dict(stages.get("velocity", {}))
     _check_keys(vel_kw, ("method", "window", "order", "cutoff_hz"), "velocity")
     velocity = settings.velocity or str(vel_kw.pop("method", analysis.get("velocity", "backward")))
@@ -260,7 +271,7 @@ def analyze_log(
     t_s = signals.t_s
 
     outcomes: list[SchemeOutcome] = []
-    detections: dict[str, Any] = {}
+    detections: dict[str, Detection] = {}
     n = signals.n_samples
     total = float(n * len(settings.scheme))
     qd = signals.qd
@@ -297,10 +308,7 @@ def analyze_log(
                 qd=qd,
             )
             detections[scheme] = det
-            view = DetectionView.from_detection(det, (n, len(joints)))
-            view.events = [
-                e if e.scheme else dataclasses.replace(e, scheme=scheme) for e in view.events
-            ]
+            view = DetectionView.from_detection(det, (n, len(joints)), scheme)
             metrics = (
                 score(
                     view.events,
@@ -333,10 +341,24 @@ def analyze_log(
         effective=effective,
         truth=truth,
         truth_path=truth_path,
-        robot=str(getattr(model, "name", settings.robot)),
+        robot=model.name,
         detections=detections,
         warnings=robot_fit_warnings(model, signals, settings.robot, joint_map),
     )
+
+
+def _profile(model: RobotModel) -> RobotProfile | None:
+    """The identified profile (actuator, threshold model) of a robot file, if any."""
+    from fdi_replay.robots.planar2r import PlanarTwoR
+
+    return model.profile if isinstance(model, PlanarTwoR) else None
+
+
+def _extras(model: RobotModel) -> dict[str, float]:
+    """A robot file's extra analysis values (e.g. ``theta0_scale``), if any."""
+    from fdi_replay.robots.planar2r import PlanarTwoR
+
+    return model.extras if isinstance(model, PlanarTwoR) else {}
 
 
 def joint_map_for(settings: Settings, joints: tuple[str, ...]) -> dict[str, str]:
@@ -366,134 +388,3 @@ def _check_keys(given: Mapping[str, Any], known: tuple[str, ...], table: str) ->
         raise ConfigError(
             f"[{table}]: unknown setting(s) {', '.join(unknown)}; known: {', '.join(known)}"
         )
-
-
-#: quality findings that drop samples (named when too few samples are left)
-_DROPS = ("before_first_command", "stale_command", "nan", "duplicate", "joint_missing", "gap")
-
-
-def _min_gain(K: Any) -> float:
-    values = list(K.values()) if isinstance(K, Mapping) else np.ravel(K).tolist()
-    return min(float(v) for v in values)
-
-
-def _check_span(signals: Signals, obs: Any, det: Any, log_path: Path) -> None:
-    """Refuse a log too short to detect anything; report segments that are.
-
-    No event starts within ``blank_s`` of a segment start, the residual needs 3/K
-    to reach 95 % of a step fault (ṙ = K (u_f − r), from (4)-(5)), and an event
-    needs ``min_duration_s`` above threshold: a segment shorter than
-    max(blank_s, 3/K) + min_duration_s can only ever say "no fault".
-    """
-    need = max(float(det.blank_s), 3.0 / _min_gain(obs.K)) + float(det.min_duration_s)
-    t = signals.t_s
-    spans = [float(t[b - 1] - t[a]) for a, b in signals.segments if b > a]
-    longest = max(spans, default=0.0)
-    why = (
-        f"the residual generators and detection need more than {need:.3f} s of one "
-        f"segment (start-up blanking {float(det.blank_s):g} s or 3/K, plus the minimum "
-        f"event duration {float(det.min_duration_s):g} s)"
-    )
-    if longest <= need:
-        where = " (longest segment between gaps)" if len(spans) > 1 else ""
-        dropped = [f.message for f in signals.quality if f.kind in _DROPS]
-        also = f" ({dropped[0]})" if dropped else ""
-        raise SignalError(
-            f"{log_path}: only {signals.n_samples} usable samples spanning {longest:.3f} s"
-            f"{where}{also}; {why}; analyse a longer log"
-        )
-    short = [k for k, span in enumerate(spans) if span <= need]
-    if short:
-        from fdi_replay.signals import QualityFinding
-
-        a, b = signals.segments[short[0]]
-        signals.quality.append(
-            QualityFinding(
-                "short_segment",
-                f"{len(short)} of {len(spans)} segments are too short to show a fault; "
-                f"{why}; no events can be found there",
-                float(t[a]),
-                float(t[b - 1]),
-                len(short),
-            )
-        )
-
-
-def _check_rate(signals: Signals, obs: Any, joints: tuple[str, ...]) -> None:
-    """A rate too slow for the gains K is a data-quality finding (``rate_check``)."""
-    from fdi_replay.observers import rate_check
-    from fdi_replay.signals import QualityFinding
-
-    check = rate_check(obs.K_vector(joints), joints, signals.t_s)
-    if check["message"]:
-        n_over = len(check["joints_over"])
-        signals.quality.append(QualityFinding("observer_rate", check["message"], count=n_over))
-
-
-def _check_joints(signals: Signals, joints: tuple[str, ...], log_path: Path) -> None:
-    got = tuple(signals.joint_names)
-    if got != joints:
-        raise UsageError(
-            f"{log_path}: the signals' joints ({', '.join(got)}) do not match the robot "
-            f"model's ({', '.join(joints)}); use --joint-map LOG=MODEL"
-        )
-    if signals.q.shape != signals.u.shape or signals.q.shape[1] != len(joints):
-        raise UsageError(f"{log_path}: positions and commands have different shapes")
-    if not np.all(np.isfinite(signals.t_ns)):
-        raise UsageError(f"{log_path}: non-finite time stamps")
-
-
-def robot_fit_warnings(
-    model: Any, signals: Signals, robot: str, joint_map: Mapping[str, str]
-) -> list[str]:
-    """Why the robot model may not be this log's robot — names, torques, scale.
-
-    * a built-in robot (``pendubot``, …) run on log joints of other names (mapped with
-      ``--joints``/``--joint-map``): its parameters describe that robot only;
-    * every actuated joint's command is zero throughout: nothing could ever show;
-    * the commands' scale is more than :data:`TORQUE_SCALE_FACTOR` times off the
-      model's gravity torque scale over the log's own positions (either way).
-    """
-    from fdi_replay.robots.loader import builtin_robots
-
-    out: list[str] = []
-    name = str(getattr(model, "name", robot))
-    joints = tuple(getattr(model, "joint_names", ()))
-    actuated = tuple(getattr(model, "actuated", (True,) * len(joints)))
-    if robot in builtin_robots():
-        foreign = {m: j for m, j in joint_map.items() if j != m}
-        if foreign:
-            pairs = ", ".join(f"{m}={j}" for m, j in foreign.items())
-            out.append(
-                f"the built-in robot model {name!r} is analysing log joints that are not its"
-                f" own ({pairs}); its parameters describe that robot only, so the residuals"
-                " and events here say nothing about this one: give --robot FILE (a robot"
-                " TOML, a URDF, or a profile from fdi-replay identify)"
-            )
-    u = np.asarray(signals.u, dtype=np.float64)
-    act_idx = [i for i, a in enumerate(actuated) if a and i < u.shape[1]]
-    if act_idx and u.size and np.all(u[:, act_idx] == 0):
-        which = ", ".join(joints[i] for i in act_idx)
-        out.append(
-            f"the commanded torques of {which} are zero throughout the log: a residual can"
-            " only show a fault of a torque that was commanded; check --command-topic"
-        )
-    gravity = getattr(model, "gravity", None)
-    if callable(gravity) and act_idx and u.size:
-        try:
-            g = np.asarray(gravity(signals.q), dtype=np.float64)
-        except (ValueError, TypeError, IndexError):  # pragma: no cover - shape mismatch
-            g = np.zeros_like(u)
-        # over all driven joints together: a joint whose axis is vertical holds no gravity
-        g_scale = float(np.sqrt(np.mean(g[:, act_idx] ** 2)))
-        u_scale = float(np.sqrt(np.mean(u[:, act_idx] ** 2)))
-        if g_scale > 0 and u_scale > 0:
-            ratio = u_scale / g_scale
-            if ratio > TORQUE_SCALE_FACTOR or ratio < 1.0 / TORQUE_SCALE_FACTOR:
-                out.append(
-                    f"the log's commanded torques (RMS {u_scale:.3g} N·m over the driven"
-                    f" joints) are {ratio:.3g} times the robot model's gravity torques over the"
-                    f" same positions (RMS {g_scale:.3g} N·m): the model {name!r} does not look"
-                    " like this robot; identify it from a healthy log (fdi-replay identify)"
-                )
-    return out

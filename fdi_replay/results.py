@@ -1,16 +1,23 @@
-"""Result records shared by the observers, detection, report and regression.
+"""The typed result model: what the stages hand on, independent of the report.
 
 * :class:`ResidualResult` — what a residual generator returns (observers).
 * :class:`Event` — one threshold event on one joint (detection).
-* :class:`TrueFault` — one fault of a log's ground truth (``<stem>.truth.json``).
+* :class:`JointMismatch` — a joint whose residual is off throughout (detection).
+* :class:`DetectionView` — one scheme's events and thresholds, shapes normalised.
+* :class:`SchemeOutcome` — one scheme's residuals, detection and metrics (pipeline).
+* :class:`TrueFault`, :class:`Truth` — a log's ground truth (``<stem>.truth.json``).
+
+The report (:mod:`fdi_replay.report`) reads these; nothing here imports it.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,17 +28,26 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
+    "DEFAULT_K",
     "FAULT_KINDS",
     "SCHEMES",
+    "DetectionRecord",
+    "DetectionView",
     "Event",
     "FaultKind",
     "JointMismatch",
     "ResidualResult",
     "Scheme",
+    "SchemeOutcome",
     "TrueFault",
     "Truth",
     "load_truth",
 ]
+
+FloatArray = NDArray[np.float64]
+
+#: the residual gain K_i [1/s] assumed where a hand-built result records none
+DEFAULT_K = 50.0
 
 Scheme = Literal["nominal", "adaptive", "adapt-detect"]
 SCHEMES: tuple[Scheme, ...] = ("nominal", "adaptive", "adapt-detect")
@@ -53,6 +69,10 @@ class ResidualResult:
     (e.g. ``"joint1.a4"``); ``theta0`` holds the initial values θ̂(0). The
     estimates are sampled at ``theta_times`` (every sample, unless the observer
     kept every k-th one to bound memory; then ``theta_t_s`` holds those times).
+    ``K``: the residual gain K_i [1/s] of each joint (model order) of (4), (7),
+    (14); the observers record it, and a result built by hand without it takes
+    it from ``settings["K"]`` (one value, one per joint or by joint name;
+    :data:`DEFAULT_K` where absent or not a positive number).
     """
 
     scheme: Scheme
@@ -63,6 +83,11 @@ class ResidualResult:
     theta0: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
     theta_t_s: NDArray[np.float64] | None = None
+    K: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.K:
+            self.K = _gains(self.settings.get("K", DEFAULT_K), self.joint_names)
 
     @property
     def theta_times(self) -> NDArray[np.float64]:
@@ -89,6 +114,23 @@ class ResidualResult:
         for name in self.theta:
             cols[f"theta_{name.replace('.', '_')}"] = self.theta_on_samples(name)
         return pd.DataFrame(cols)
+
+
+def _gains(raw: Any, joints: tuple[str, ...]) -> tuple[float, ...]:
+    """K_i per joint from a settings value; :data:`DEFAULT_K` for what is not usable."""
+    n = len(joints)
+    try:
+        if isinstance(raw, Mapping):
+            ks = [float(raw.get(j, DEFAULT_K)) for j in joints]
+        elif np.ndim(raw) == 0:
+            ks = [float(raw)] * n
+        else:
+            ks = [float(x) for x in np.asarray(raw, dtype=np.float64).ravel()]
+    except (TypeError, ValueError):
+        ks = [DEFAULT_K] * n
+    if len(ks) != n:
+        ks = [ks[0] if ks else DEFAULT_K] * n
+    return tuple(k if math.isfinite(k) and k > 0 else DEFAULT_K for k in ks)
 
 
 @dataclass(frozen=True)
@@ -142,6 +184,87 @@ class JointMismatch:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the ``model_mismatch`` entry of ``events.json``)."""
         return asdict(self)
+
+
+class DetectionRecord(Protocol):
+    """What a detection result provides (:class:`fdi_replay.detect.Detection` has it)."""
+
+    events: list[Event]
+    r_filtered: FloatArray
+    threshold_warning: FloatArray
+    threshold_fault: FloatArray
+    mismatch: list[JointMismatch]
+
+
+@dataclass
+class DetectionView:
+    """One scheme's detection as the results hold it, shapes normalised to (N, n).
+
+    ``threshold_warning``/``threshold_fault`` are per joint and may vary in time
+    (thresholds that tighten as adaptation converges); ``r_filtered`` is the
+    residual the thresholds were applied to, when detection filtered it.
+    """
+
+    events: list[Event]
+    threshold_warning: FloatArray | None = None
+    threshold_fault: FloatArray | None = None
+    r_filtered: FloatArray | None = None
+    mismatch: list[JointMismatch] = field(default_factory=list)
+
+    @classmethod
+    def from_detection(
+        cls, detection: DetectionRecord, shape: tuple[int, int], scheme: str = ""
+    ) -> DetectionView:
+        """Copy a detection; arrays broadcast to ``shape``, unnamed events given ``scheme``."""
+        events = [
+            e if e.scheme or not scheme else _with_scheme(e, scheme) for e in detection.events
+        ]
+        return cls(
+            events=events,
+            threshold_warning=_as_grid(detection.threshold_warning, shape),
+            threshold_fault=_as_grid(detection.threshold_fault, shape),
+            r_filtered=_as_grid(detection.r_filtered, shape),
+            mismatch=list(detection.mismatch),
+        )
+
+
+def _with_scheme(e: Event, scheme: str) -> Event:
+    return replace(e, scheme=scheme)
+
+
+def _as_grid(value: FloatArray | float | None, shape: tuple[int, int]) -> FloatArray | None:
+    """``value`` per joint ``(n,)``, as a scalar or per sample ``(N, n)`` as an (N, n) array
+    (``None`` when it cannot be broadcast)."""
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 2 and arr.shape[0] == shape[0] and arr.shape[1] == shape[1]:
+        return arr
+    if arr.ndim == 1 and arr.shape[0] == shape[0] and shape[1] == 1:
+        return arr.reshape(shape)
+    try:
+        return np.array(np.broadcast_to(arr, shape), dtype=np.float64)
+    except ValueError:
+        return None
+
+
+@dataclass
+class SchemeOutcome:
+    """One scheme's residuals, detection and (with truth) metrics."""
+
+    result: ResidualResult
+    detection: DetectionView
+    metrics: dict[str, Any] | None = None
+
+    @property
+    def scheme(self) -> str:
+        """The scheme name (``nominal``, ``adaptive``, ``adapt-detect``)."""
+        return str(self.result.scheme)
+
+    @property
+    def fault_events(self) -> list[Event]:
+        """Events that reached the fault level."""
+        return [e for e in self.detection.events if e.level == "fault"]
 
 
 @dataclass(frozen=True)

@@ -16,9 +16,8 @@ import pytest
 
 from fdi_replay.errors import UsageError
 from fdi_replay.report import export_timeseries, parse_formats, write_reports
-from fdi_replay.report.model import SchemeOutcome
 from fdi_replay.report.synthetic import synthetic_input
-from fdi_replay.results import ResidualResult
+from fdi_replay.results import ResidualResult, SchemeOutcome
 
 
 def test_formats_combine_and_names_follow_the_log_stem(tmp_path: Path) -> None:

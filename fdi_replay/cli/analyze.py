@@ -14,7 +14,7 @@ import shlex
 import sys
 import textwrap
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fdi_replay.cli.options import (
     READING_OPTIONS,
@@ -33,6 +33,9 @@ from fdi_replay.config import (
     settings_from,
 )
 from fdi_replay.errors import UsageError
+
+if TYPE_CHECKING:
+    from fdi_replay.pipeline import AnalysisResult
 
 __all__ = [
     "EXIT_FAULT",
@@ -269,11 +272,11 @@ def given_values(args: argparse.Namespace) -> dict[str, Any]:
 
 def settings_from_args(args: argparse.Namespace) -> Settings:
     """Settings from ``--config`` (if any) and the options given explicitly."""
-    config = load_config(args.config) if getattr(args, "config", None) else {}
+    config = load_config(args.config) if args.config else {}
     return settings_from(config, given_values(args))
 
 
-def summary_lines(result: Any) -> list[str]:
+def summary_lines(result: AnalysisResult) -> list[str]:
     """The short stdout summary: one header line, one line per event, a verdict."""
     s = result.signals
     dur = float(s.t_s[-1]) if s.n_samples else 0.0
@@ -304,7 +307,7 @@ def summary_lines(result: Any) -> list[str]:
             )
         if len(faults) > MAX_LISTED:
             lines.append(f"    ... and {len(faults) - MAX_LISTED} more (see the report)")
-        mism = getattr(o.detection, "mismatch", [])
+        mism = o.detection.mismatch
         if mism:
             sizes = ", ".join(f"{m.joint} {m.size:+.3g} N·m" for m in mism)
             lines.append(f"    model mismatch (not faults; identify the robot): {sizes}")
@@ -313,9 +316,9 @@ def summary_lines(result: Any) -> list[str]:
             lines.append(f"    vs truth: {brief}")
     n_fault = sum(len(o.fault_events) for o in result.outcomes)
     verdict = "FAULT DETECTED" if n_fault else "no fault detected"
-    if getattr(result, "warnings", None):
+    if result.warnings:
         verdict += " (but see the warnings: the robot model may not fit this log)"
-    elif any(getattr(o.detection, "mismatch", []) for o in result.outcomes):
+    elif any(o.detection.mismatch for o in result.outcomes):
         verdict += " (model mismatch on some joints: see above)"
     lines.append(verdict)
     return lines

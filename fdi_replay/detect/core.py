@@ -62,7 +62,7 @@ class Detection:
 def observer_gains(result: ResidualResult) -> list[float]:
     """The observer gain K_i of each joint from ``result.settings["K"]`` (50 if absent)."""
     n = len(result.joint_names)
-    raw = result.settings.get("K", 50.0)
+    raw: Any = result.K  # typed: K_i per joint (results.ResidualResult.K)
     try:
         if isinstance(raw, Mapping):
             ks = [float(raw.get(j, 50.0)) for j in result.joint_names]

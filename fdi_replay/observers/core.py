@@ -140,6 +140,7 @@ def run_observer(
         theta0=theta0,
         settings=record,
         theta_t_s=None if stride == 1 or scheme == "nominal" else t[::stride].copy(),
+        K=tuple(float(k) for k in K),
     )
 
 

@@ -19,14 +19,12 @@ from pathlib import Path
 from fdi_replay.atomic import atomic_write_bytes, atomic_write_text, safe_child
 from fdi_replay.errors import UsageError
 from fdi_replay.report.export import EXPORT_SUFFIXES, export_timeseries, timeseries_frame
-from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
 
 __all__ = [
     "EXPORT_SUFFIXES",
     "FORMATS",
-    "DetectionView",
     "ReportInput",
-    "SchemeOutcome",
     "export_timeseries",
     "parse_formats",
     "timeseries_frame",

@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import SchemeOutcome
 
 __all__ = ["events_document", "jsonable"]
 

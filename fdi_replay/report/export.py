@@ -42,7 +42,8 @@ from numpy.typing import NDArray
 from fdi_replay.atomic import atomic_path
 from fdi_replay.errors import UsageError
 from fdi_replay.report.events_json import jsonable
-from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import SchemeOutcome
 
 __all__ = ["EXPORT_SUFFIXES", "export_timeseries", "timeseries_frame"]
 

@@ -29,7 +29,8 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from fdi_replay.report.decimate import column_stats, minmax_indices
-from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import SchemeOutcome
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

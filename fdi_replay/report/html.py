@@ -21,7 +21,8 @@ from importlib import resources
 from typing import Any
 
 from fdi_replay import __version__
-from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import SchemeOutcome
 
 __all__ = ["esc", "render_html"]
 

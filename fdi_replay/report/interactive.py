@@ -33,7 +33,8 @@ from fdi_replay.report.figures import (
     series_style,
     time_range,
 )
-from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import SchemeOutcome
 
 __all__ = [
     "COLUMNS",

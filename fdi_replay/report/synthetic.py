@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fdi_replay.report.model import DetectionView, ReportInput, SchemeOutcome
-from fdi_replay.results import Event, ResidualResult, TrueFault, Truth
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import DetectionView, Event, ResidualResult, SchemeOutcome, TrueFault, Truth
 from fdi_replay.signals import QualityFinding, Signals
 
 __all__ = ["many_joint_input", "synthetic_input"]

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fdi_replay.report.model import ReportInput, SchemeOutcome
-from fdi_replay.results import Event, JointMismatch
+from fdi_replay.report.model import ReportInput
+from fdi_replay.results import Event, JointMismatch, SchemeOutcome
 
 __all__ = ["VERDICTS", "JointVerdict", "evidence", "joint_verdicts"]
 
