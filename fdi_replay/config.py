@@ -26,7 +26,6 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -34,6 +33,7 @@ from typing import Any
 
 from fdi_replay.errors import ConfigError, UsageError
 from fdi_replay.results import SCHEMES
+from fdi_replay.tomlschema import loads, read_text
 from fdi_replay.tomlw import toml_key, toml_value
 
 __all__ = [
@@ -361,48 +361,11 @@ def _line_of(text: str, key: str, table: str | None = None) -> int:
     return 0
 
 
-def _decode_error(path: Path, text: str, err: tomllib.TOMLDecodeError) -> ConfigError:
-    msg = str(err)
-    lines = text.splitlines()
-    m = re.search(r"at line (\d+), column (\d+)", msg)
-    if m:
-        line_no = int(m.group(1))
-    elif "end of document" in msg:
-        line_no = max(len(lines), 1)
-    else:
-        line_no = 0
-    key = ""
-    # the key being assigned there, or the nearest one above (multi-line values)
-    for k in range(min(line_no, len(lines)), 0, -1):
-        km = re.match(r"^\s*[\"']?([A-Za-z0-9_\-. ]+?)[\"']?\s*=", lines[k - 1])
-        if km:
-            key = km.group(1).strip()
-            break
-        if re.match(r"^\s*\[", lines[k - 1]):
-            break
-    what = re.sub(r"\s*\((at line \d+, column \d+|at end of document)\)", "", msg)
-    where = f"line {line_no}" if line_no else "unknown line"
-    keytxt = f", key {key!r}" if key else ""
-    return ConfigError(f"{path}: {where}{keytxt}: {what}; fix the TOML syntax there")
-
-
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a TOML config into ``{field: value}`` (validated; see module docstring)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"--config {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"--config {path}: cannot read it: {err}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise _decode_error(path, text, err) from None
-    except RecursionError:
-        raise ConfigError(f"{path}: the TOML is nested too deeply") from None
-    except ValueError as err:  # an integer of thousands of digits
-        raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
+    text = read_text(path, "--config")
+    raw = loads(text, str(path))
     out = config_from_mapping(raw, source=str(path), text=text)
     try:  # ranges too (negative K, start after end): named by the file's line and key
         settings_from(out, {})

@@ -108,8 +108,14 @@ def test_dfki_builtin_matches_that_labs_parameter_file() -> None:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("[robot]\nname = \njoints = []\n", r"bad\.toml:2: not valid TOML: Invalid value"),
-        ("[robot]\njoints = ['a', 'b'\n", r"bad\.toml: not valid TOML: Unclosed array"),
+        (
+            "[robot]\nname = \njoints = []\n",
+            r"bad\.toml:2: not valid TOML \(line 2, key 'name'\): Invalid value",
+        ),
+        (
+            "[robot]\njoints = ['a', 'b'\n",
+            r"bad\.toml:2: not valid TOML \(line 2, key 'joints'\): Unclosed array",
+        ),
         ("[robot]\n[physical]\nm1 = 1\nmass2 = 2\n", r"bad\.toml:4: physical\.mass2: unknown key"),
         ("[robot]\nwheels = 3\n", r"bad\.toml:2: robot\.wheels: unknown key"),
         (

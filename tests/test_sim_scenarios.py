@@ -86,7 +86,7 @@ def test_unknown_scenario_and_bad_toml(tmp_path: Path) -> None:
         load_scenario("no_such_scenario")
     bad = tmp_path / "bad.toml"
     bad.write_text("duration_s = [", encoding="utf-8")
-    with pytest.raises(ConfigError, match="invalid TOML"):
+    with pytest.raises(ConfigError, match="not valid TOML"):
         load_scenario(bad)
 
 

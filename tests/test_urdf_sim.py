@@ -100,8 +100,8 @@ def test_every_fault_found_and_isolated(arm, scheme: str) -> None:  # type: igno
 
 
 def test_fault_arithmetic_is_the_pendubot_simulators() -> None:
-    """The URDF simulator re-states the fault models; both give the same applied torque."""
-    from fdi_replay.sim.dynamics import _apply_faults
+    """Both simulators apply the fault models of one kernel: the same applied torque."""
+    from fdi_replay.sim.dynamics import applied_torque
     from fdi_replay.sim.faults import fault_arrays
     from fdi_replay.sim.urdf import apply_faults
 
@@ -118,7 +118,7 @@ def test_fault_arithmetic_is_the_pendubot_simulators() -> None:
         u = rng.uniform(-1.0, 1.0, 3)
         ours = apply_faults(k, u, fa)
         theirs = [
-            _apply_faults(k, j, float(u[j]), fa.kind, fa.joint, fa.k0, fa.k1, fa.param)
+            applied_torque(k, j, float(u[j]), fa.kind, fa.joint, fa.k0, fa.k1, fa.param)
             for j in range(3)
         ]
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-15)

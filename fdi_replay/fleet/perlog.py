@@ -16,15 +16,15 @@ Options given on the command line still win over both. Output options (``out``,
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from fnmatch import fnmatch
 from pathlib import Path, PurePath
 from typing import Any
 
-from fdi_replay.config import Settings, _decode_error, config_from_mapping
+from fdi_replay.config import Settings, config_from_mapping
 from fdi_replay.errors import ConfigError
+from fdi_replay.tomlschema import loads, read_text
 
 __all__ = [
     "BESIDE_SUFFIX",
@@ -59,16 +59,8 @@ class LogRule:
 
 
 def _read_toml(path: Path, what: str) -> tuple[dict[str, Any], str]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{what} {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{what} {path}: cannot read it: {err}") from None
-    try:
-        return tomllib.loads(text), text
-    except tomllib.TOMLDecodeError as err:
-        raise _decode_error(path, text, err) from None
+    text = read_text(path, what)
+    return loads(text, str(path)), text
 
 
 def _per_log(raw: Mapping[str, Any], source: str, text: str, base: Path) -> dict[str, Any]:

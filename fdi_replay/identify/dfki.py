@@ -23,8 +23,6 @@ repository by default). Steps:
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 from dataclasses import asdict, dataclass
@@ -33,12 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from fdi_replay.errors import FdiReplayError, LogReadError
+from fdi_replay.errors import LogReadError
 from fdi_replay.identify import IdentifySettings, identified_model, identify_arrays
 from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.planar2r import PlanarTwoR
 
-__all__ = ["PulseFinding", "command_lag", "find_folder", "main", "study"]
+__all__ = ["UNPERTURBED", "PulseFinding", "command_lag", "find_folder", "study", "summary_text"]
 
 UNPERTURBED = "unperturbed_ilqr_experiment02.csv"
 PERTURBED = ("perturbed_experiment01.csv", "perturbed_experiment05.csv")
@@ -309,7 +307,7 @@ def _fl(v: Any) -> str:
     return str(v)
 
 
-def _summary(s: dict[str, Any]) -> str:
+def summary_text(s: dict[str, Any]) -> str:
     lines = [f"DFKI Pendubot study ({s['folder']}), windows of {s['window_s']} s"]
     for name, f in s["fit"].items():
         rms = ", ".join(f"{x:.3f}" for x in f["rms_Nm"])
@@ -356,28 +354,7 @@ def _summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command-line entry of the study."""
-    parser = argparse.ArgumentParser(prog="python -m fdi_replay.identify.dfki")
-    parser.add_argument("folder", nargs="?", help="the dfki_pendubot folder")
-    parser.add_argument("--json", help="also write the numbers as JSON")
-    parser.add_argument("--window", type=float, default=0.2, help="identification window [s]")
-    args = parser.parse_args(argv)
-    try:
-        folder = Path(args.folder) if args.folder else find_folder()
-        if folder is None or not (folder / UNPERTURBED).is_file():
-            raise LogReadError("no dfki_pendubot folder found; pass its path")
-        s = study(folder, window_s=args.window)
-    except FdiReplayError as err:
-        print(f"fdi-replay: error: {err}", file=sys.stderr)
-        return err.exit_code
-    print(_summary(s))
-    if args.json:
-        from fdi_replay.atomic import atomic_write_text
+if __name__ == "__main__":  # pragma: no cover - the command line is fdi_replay.cli.dfki
+    from fdi_replay.cli.dfki import main
 
-        atomic_write_text(args.json, json.dumps(s, indent=2, default=float) + "\n")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -58,20 +58,17 @@ Errors name the file, the line and the key (:class:`~fdi_replay.errors.ConfigErr
 from __future__ import annotations
 
 import dataclasses
-import math
-import re
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fdi_replay.detect.settings import PROFILE_TERMS
 from fdi_replay.errors import ConfigError
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.robots.planar2r import G, PlanarTwoR
 from fdi_replay.robots.profile import ActuatorModel, RobotProfile
+from fdi_replay.tomlschema import TomlDoc, loads, read_text
 
 __all__ = ["builtin_names", "builtin_robots", "load_robot", "parse_robot"]
 
@@ -127,41 +124,14 @@ def load_robot(spec: str | Path) -> RobotModel:
                 f"unknown robot {key!r}: not a built-in ({names}) and no such file "
                 "(give a robot .toml or .urdf file)"
             )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read robot file: {err}") from err
+    text = read_text(path)
     return parse_robot(text, source=str(path), default_name=path.stem)
-
-
-def _key_at(text: str, line: int) -> str:
-    """The key assigned on ``line`` (1-based) of a TOML text, or on the nearest line above."""
-    lines = text.splitlines()
-    for k in range(min(line, len(lines)), 0, -1):
-        km = re.match(r"^\s*[\"']?([A-Za-z0-9_\-.]+)[\"']?\s*=", lines[k - 1])
-        if km:
-            return km.group(1)
-        if re.match(r"^\s*\[", lines[k - 1]):
-            break
-    return ""
 
 
 def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robot") -> PlanarTwoR:
     """Parse robot-file text (see the module docstring for the keys)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        msg = str(err)
-        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
-        where = f"{source}:{m.group(1)}" if m else source
-        key = _key_at(text, int(m.group(1))) if m else ""
-        keytxt = f"; key {key!r}" if key else ""
-        raise ConfigError(f"{where}: not valid TOML: {msg}{keytxt}") from err
-    except RecursionError:
-        raise ConfigError(f"{source}: the TOML is nested too deeply") from None
-    except ValueError as err:  # an integer of thousands of digits
-        raise ConfigError(f"{source}: a value cannot be read ({str(err).split(';')[0]})") from None
-    ctx = _Context(source, text)
+    data = loads(text, source)
+    ctx = TomlDoc(source, text)
     ctx.check_keys("", data, _TOP)
     robot = ctx.table(data, "robot")
     ctx.check_keys("robot", robot, _ROBOT)
@@ -225,7 +195,7 @@ def parse_robot(text: str, *, source: str = "<robot>", default_name: str = "robo
     return model
 
 
-def _profile(ctx: _Context, data: dict[str, Any], joints: tuple[str, ...]) -> RobotProfile | None:
+def _profile(ctx: TomlDoc, data: dict[str, Any], joints: tuple[str, ...]) -> RobotProfile | None:
     """``[actuator]``, ``[threshold_model.<joint>]`` and ``[analysis]``, if any."""
     if not any(k in data for k in ("actuator", "threshold_model", "analysis")):
         return None
@@ -245,6 +215,9 @@ def _profile(ctx: _Context, data: dict[str, Any], joints: tuple[str, ...]) -> Ro
         actuator = ActuatorModel(delay_s=delay, lag_s=lag, offset=offset, gain=gain)
     thresholds: dict[str, dict[str, float]] | None = None
     if "threshold_model" in data:
+        # imported here: importing the detect package (numba) is not needed otherwise
+        from fdi_replay.detect.settings import PROFILE_TERMS
+
         tm = ctx.table(data, "threshold_model")
         ctx.check_keys("threshold_model", tm, set(joints))
         thresholds = {}
@@ -271,7 +244,7 @@ def _profile(ctx: _Context, data: dict[str, Any], joints: tuple[str, ...]) -> Ro
     return RobotProfile(actuator=actuator, threshold_model=thresholds, analysis=analysis)
 
 
-def _theta0_scale(ctx: _Context, meta: object) -> float | None:
+def _theta0_scale(ctx: TomlDoc, meta: object) -> float | None:
     """``[meta] suggested_theta0_scale``: where the adaptive schemes should start θ̂(0)
     (an identified model says 1.0: start at the identified values)."""
     if not isinstance(meta, dict) or "suggested_theta0_scale" not in meta:
@@ -282,7 +255,7 @@ def _theta0_scale(ctx: _Context, meta: object) -> float | None:
     return float(v)
 
 
-def _physical(ctx: _Context, phys: dict[str, Any], common: dict[str, Any]) -> PlanarTwoR:
+def _physical(ctx: TomlDoc, phys: dict[str, Any], common: dict[str, Any]) -> PlanarTwoR:
     ctx.check_keys("physical", phys, _PHYSICAL)
     m1, m2, l1, d1, d2, I1, I2 = (
         ctx.number("physical", phys, k, minimum=0.0) for k in _PHYSICAL_REQUIRED
@@ -307,7 +280,7 @@ def _physical(ctx: _Context, phys: dict[str, Any], common: dict[str, Any]) -> Pl
     )  # fmt: skip
 
 
-def _check_inertia(ctx: _Context, model: PlanarTwoR, table: str) -> None:
+def _check_inertia(ctx: TomlDoc, model: PlanarTwoR, table: str) -> None:
     """M(q) must be positive definite for every q (c2 ∈ [−1, 1])."""
     c2 = np.linspace(-1.0, 1.0, 201)
     m11 = model.a1 + 2 * model.a2 * c2
@@ -319,102 +292,3 @@ def _check_inertia(ctx: _Context, model: PlanarTwoR, table: str) -> None:
             f"definite (a1={model.a1:.4g}, a2={model.a2:.4g}, a3={model.a3:.4g}, "
             f"a6={model.a6:.4g}); check masses, lengths and inertias"
         )
-
-
-class _Context:
-    """Error messages with file, line and key."""
-
-    def __init__(self, source: str, text: str) -> None:
-        self.source = source
-        self.lines = text.splitlines()
-
-    def line_of(self, table: str, key: str) -> int | None:
-        current = ""
-        head = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\s*(#.*)?$")
-        for no, line in enumerate(self.lines, start=1):
-            m = head.match(line)
-            if m:
-                current = m.group(1).strip("\"' ")
-                if not key and current == table:
-                    return no
-                continue
-            if (
-                key
-                and current == table
-                and re.match(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=", line)
-            ):
-                return no
-        return None
-
-    def error(self, table: str, key: str, problem: str) -> ConfigError:
-        no = self.line_of(table, key)
-        where = f"{self.source}:{no}" if no else self.source
-        full = f"{table}.{key}" if table and key else (table or key)
-        return ConfigError(f"{where}: {full}: {problem}")
-
-    def check_keys(self, table: str, data: dict[str, Any], allowed: set[str]) -> None:
-        for key in data:
-            if key not in allowed:
-                known = ", ".join(sorted(allowed))
-                label = f"[{key}]" if not table else key
-                raise self.error(table, key, f"unknown key {label!r}; known: {known}")
-
-    def table(self, data: dict[str, Any], name: str, *, required: bool = True) -> dict[str, Any]:
-        value = data.get(name)
-        if value is None:
-            if required:
-                raise ConfigError(f"{self.source}: missing table [{name}]")
-            return {}
-        if not isinstance(value, dict):
-            raise self.error("", name, f"must be a table [{name}]")
-        return value
-
-    def number(
-        self,
-        table: str,
-        data: dict[str, Any],
-        key: str,
-        default: float | None = None,
-        *,
-        minimum: float | None = None,
-    ) -> float:
-        if key not in data:
-            if default is None:
-                raise ConfigError(f"{self.source}: [{table}] is missing the key {key!r}")
-            return default
-        value = data[key]
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise self.error(table, key, f"must be a finite number, not {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.error(table, key, f"must be >= {minimum:g}, not {value!r}")
-        return float(value)
-
-    def pair(
-        self,
-        table: str,
-        data: dict[str, Any],
-        key: str,
-        default: tuple[float, float],
-        *,
-        minimum: float | None = None,
-    ) -> tuple[float, float]:
-        if key not in data:
-            return default
-        value = data[key]
-        ok = (
-            isinstance(value, list)
-            and len(value) == 2
-            and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in value
-            )
-        )
-        if not ok:
-            raise self.error(table, key, f"must be two numbers, one per joint, not {value!r}")
-        if minimum is not None and min(value) < minimum:
-            raise self.error(table, key, f"values must be >= {minimum:g}, not {value!r}")
-        return float(value[0]), float(value[1])

@@ -30,6 +30,7 @@ from fdi_replay.robots.planar2r import PlanarTwoR
 __all__ = [
     "FAULT_CODES",
     "alpha_smooth",
+    "applied_torque",
     "coefficient_vector",
     "forward_dynamics",
     "run_kernel",
@@ -95,7 +96,7 @@ def _accel(  # noqa: PLR0917 - scalar arguments keep the compiled call cheap
 
 
 @njit(cache=True)
-def _apply_faults(  # noqa: PLR0917
+def applied_torque(  # noqa: PLR0917
     k: int,
     j: int,
     u: float,
@@ -105,6 +106,8 @@ def _apply_faults(  # noqa: PLR0917
     f_k1: np.ndarray,
     f_par: FloatArray,
 ) -> float:
+    """The torque joint ``j`` delivers at sample ``k`` for command ``u``: the fault models,
+    once for every simulator (faults active at ``f_k0 <= k < f_k1``, in scenario order)."""
     v = u
     for i in range(f_kind.shape[0]):
         if f_joint[i] != j or k < f_k0[i] or k >= f_k1[i]:
@@ -181,7 +184,7 @@ def run_kernel(  # noqa: PLR0917 - numba kernels take positional arrays
                 u += min(max(v, -lim), lim)
             u_cmd[k, j] = u
             if actuated[j]:
-                ua = _apply_faults(k, j, u, f_kind, f_joint, f_k0, f_k1, f_par)
+                ua = applied_torque(k, j, u, f_kind, f_joint, f_k0, f_k1, f_par)
                 u_app[k, j] = ua
                 tau[j] = ua + dist[k, j]
             else:

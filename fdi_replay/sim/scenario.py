@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from fdi_replay.errors import ConfigError
+from fdi_replay.tomlschema import check_keys, loads, number, number_pair, read_text, table, tables
 
 __all__ = [
     "CommandTerm",
@@ -200,45 +200,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 f"unknown scenario {key!r}: not a bundled name (see 'fdi-replay simulate "
                 "--list') nor a TOML file"
             )
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read scenario: {err}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: invalid TOML: {err}") from err
+    data = loads(read_text(path), str(path))
     data.setdefault("name", path.stem)
     return parse_scenario(data, source=str(path))
-
-
-def _num(where: str, d: dict[str, Any], key: str, default: float | None = None) -> float:
-    if key not in d:
-        if default is None:
-            raise ConfigError(f"{where}: missing key {key!r}")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-        raise ConfigError(f"{where}: {key!r} must be a finite number, not {v!r}")
-    return float(v)
-
-
-def _check_keys(where: str, d: dict[str, Any], allowed: set[str]) -> None:
-    extra = sorted(set(d) - allowed)
-    if extra:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(extra)}")
-
-
-def _table(where: str, data: dict[str, Any], key: str) -> dict[str, Any]:
-    v = data.get(key, {})
-    if not isinstance(v, dict):
-        raise ConfigError(f"{where}: [{key}] must be a table")
-    return v
-
-
-def _tables(where: str, data: dict[str, Any], key: str) -> list[dict[str, Any]]:
-    v = data.get(key, [])
-    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
-        raise ConfigError(f"{where}: [[{key}]] must be an array of tables")
-    return v
 
 
 def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scenario:
@@ -249,13 +213,13 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
         "name", "description", "duration_s", "rate_hz", "integrator_hz", "seed", "t0_ns",
         "robot", "initial", "sensors", "command", "pid", "fault",
     }  # fmt: skip
-    _check_keys(where, data, top)
+    check_keys(where, data, top)
     name = str(data.get("name", "scenario"))
     joints = ("joint1", "joint2")
 
-    rate = _num(where, data, "rate_hz", 1000.0)
-    integ = _num(where, data, "integrator_hz", 10000.0)
-    duration = _num(where, data, "duration_s")
+    rate = number(where, data, "rate_hz", 1000.0)
+    integ = number(where, data, "integrator_hz", 10000.0)
+    duration = number(where, data, "duration_s")
     if rate <= 0 or duration <= 0:
         raise ConfigError(f"{where}: rate_hz and duration_s must be positive")
     n_sub = integ / rate
@@ -270,32 +234,32 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
     if not isinstance(t0, int) or isinstance(t0, bool) or t0 < 0:
         raise ConfigError(f"{where}: t0_ns must be a non-negative integer")
 
-    robot = _table(where, data, "robot")
-    _check_keys(f"{where} [robot]", robot, {"name", "coulomb_vs", "coefficients"})
+    robot = table(where, data, "robot")
+    check_keys(f"{where} [robot]", robot, {"name", "coulomb_vs", "coefficients"})
     robot_name = str(robot.get("name", "pendubot"))
     if robot_name != "pendubot":
         raise ConfigError(f"{where}: robot {robot_name!r} unknown; only 'pendubot' is built in")
-    vs = _num(f"{where} [robot]", robot, "coulomb_vs", DEFAULT_COULOMB_VS)
+    vs = number(f"{where} [robot]", robot, "coulomb_vs", DEFAULT_COULOMB_VS)
     if vs <= 0:
         raise ConfigError(f"{where} [robot]: coulomb_vs must be positive")
     coefs_raw = robot.get("coefficients", {})
     if not isinstance(coefs_raw, dict):
         raise ConfigError(f"{where} [robot]: coefficients must be a table")
     known = {"a1", "a2", "a3", "a4", "a5", "a6", "Fv1", "Fv2", "Fc1", "Fc2"}
-    _check_keys(f"{where} [robot.coefficients]", coefs_raw, known)
-    coefs = {k: _num(f"{where} [robot.coefficients]", coefs_raw, k) for k in coefs_raw}
+    check_keys(f"{where} [robot.coefficients]", coefs_raw, known)
+    coefs = {k: number(f"{where} [robot.coefficients]", coefs_raw, k) for k in coefs_raw}
 
-    init = _table(where, data, "initial")
-    _check_keys(f"{where} [initial]", init, {"q", "qd"})
+    init = table(where, data, "initial")
+    check_keys(f"{where} [initial]", init, {"q", "qd"})
     q0 = _pair(f"{where} [initial]", init, "q")
     qd0 = _pair(f"{where} [initial]", init, "qd")
 
-    sens = _table(where, data, "sensors")
+    sens = table(where, data, "sensors")
     sens_keys = {
         "ideal", "encoder_counts", "position_noise_std", "torque_noise_std",
         "ripple_amplitude", "ripple_hz",
     }  # fmt: skip
-    _check_keys(f"{where} [sensors]", sens, sens_keys)
+    check_keys(f"{where} [sensors]", sens, sens_keys)
     if sens.get("ideal", False) is True:
         sensors = SensorSpec.ideal_sensors()
     else:
@@ -305,54 +269,54 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
         sw = f"{where} [sensors]"
         sensors = SensorSpec(
             encoder_counts=counts,
-            position_noise_std=_num(sw, sens, "position_noise_std", 0.0),
-            torque_noise_std=_num(sw, sens, "torque_noise_std", 0.0),
-            ripple_amplitude=_num(sw, sens, "ripple_amplitude", 0.0),
-            ripple_hz=_num(sw, sens, "ripple_hz", 0.0),
+            position_noise_std=number(sw, sens, "position_noise_std", 0.0),
+            torque_noise_std=number(sw, sens, "torque_noise_std", 0.0),
+            ripple_amplitude=number(sw, sens, "ripple_amplitude", 0.0),
+            ripple_hz=number(sw, sens, "ripple_hz", 0.0),
         )
         if min(sensors.position_noise_std, sensors.torque_noise_std) < 0:
             raise ConfigError(f"{sw}: noise standard deviations must be >= 0")
 
     commands: list[CommandTerm] = []
-    for i, c in enumerate(_tables(where, data, "command")):
+    for i, c in enumerate(tables(where, data, "command")):
         cw = f"{where} [[command]] #{i + 1}"
         joint = _joint(cw, c, joints)
         kind = str(c.get("kind", ""))
         if kind not in _COMMAND_KINDS:
             raise ConfigError(f"{cw}: kind must be one of {', '.join(_COMMAND_KINDS)}")
         req, opt = _COMMAND_KINDS[kind]
-        _check_keys(cw, c, req | opt | {"joint", "kind"})
+        check_keys(cw, c, req | opt | {"joint", "kind"})
         params: dict[str, Any] = {}
         for k in sorted(req | opt):
             if k in c:
-                params[k] = _steps(cw, c[k]) if k == "steps" else _num(cw, c, k)
+                params[k] = _steps(cw, c[k]) if k == "steps" else number(cw, c, k)
             elif k in req:
                 raise ConfigError(f"{cw}: missing key {k!r}")
         commands.append(CommandTerm(joint=joint, kind=kind, params=params))
 
     pids: list[PidSpec] = []
-    for i, p in enumerate(_tables(where, data, "pid")):
+    for i, p in enumerate(tables(where, data, "pid")):
         pw = f"{where} [[pid]] #{i + 1}"
-        _check_keys(pw, p, {"joint", "kp", "ki", "kd", "reference", "reference_deg", "limit"})
+        check_keys(pw, p, {"joint", "kp", "ki", "kd", "reference", "reference_deg", "limit"})
         joint = _joint(pw, p, joints)
         if "reference_deg" in p:
-            ref = math.radians(_num(pw, p, "reference_deg"))
+            ref = math.radians(number(pw, p, "reference_deg"))
         else:
-            ref = _num(pw, p, "reference")
+            ref = number(pw, p, "reference")
         pids.append(
             PidSpec(
-                joint=joint, kp=_num(pw, p, "kp", 0.0), ki=_num(pw, p, "ki", 0.0),
-                kd=_num(pw, p, "kd", 0.0), reference=ref,
-                limit=_num(pw, p, "limit", math.inf),
+                joint=joint, kp=number(pw, p, "kp", 0.0), ki=number(pw, p, "ki", 0.0),
+                kd=number(pw, p, "kd", 0.0), reference=ref,
+                limit=number(pw, p, "limit", math.inf),
             )
         )  # fmt: skip
     if len({p.joint for p in pids}) != len(pids):
         raise ConfigError(f"{where}: at most one [[pid]] per joint")
 
     faults: list[FaultSpec] = []
-    for i, f in enumerate(_tables(where, data, "fault")):
+    for i, f in enumerate(tables(where, data, "fault")):
         fw = f"{where} [[fault]] #{i + 1}"
-        _check_keys(fw, f, {"joint", "kind", "start_s", "end_s", "windows", "params"})
+        check_keys(fw, f, {"joint", "kind", "start_s", "end_s", "windows", "params"})
         joint = _joint(fw, f, joints)
         kind = str(f.get("kind", ""))
         if kind not in _FAULT_PARAMS:
@@ -360,8 +324,8 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
         raw_params = f.get("params", {})
         if not isinstance(raw_params, dict):
             raise ConfigError(f"{fw}: params must be a table")
-        _check_keys(f"{fw} params", raw_params, _FAULT_PARAMS[kind])
-        fparams = {k: _num(f"{fw} params", raw_params, k) for k in sorted(_FAULT_PARAMS[kind])}
+        check_keys(f"{fw} params", raw_params, _FAULT_PARAMS[kind])
+        fparams = {k: number(f"{fw} params", raw_params, k) for k in sorted(_FAULT_PARAMS[kind])}
         if kind == "partial" and not 0.0 < fparams["c"] < 1.0:
             raise ConfigError(f"{fw}: partial loss needs 0 < c < 1, not {fparams['c']}")
         if kind == "saturation" and fparams["limit"] < 0:
@@ -371,7 +335,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
                 raise ConfigError(f"{fw}: give either windows or start_s/end_s, not both")
             wins = _windows(fw, f["windows"])
         else:
-            wins = [(_num(fw, f, "start_s"), _num(fw, f, "end_s"))]
+            wins = [(number(fw, f, "start_s"), number(fw, f, "end_s"))]
         for s, e in wins:
             if not 0 <= s < e:
                 raise ConfigError(f"{fw}: window [{s}, {e}] must satisfy 0 <= start < end")
@@ -399,11 +363,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scena
 
 
 def _pair(where: str, d: dict[str, Any], key: str) -> tuple[float, float]:
-    v = d.get(key, [0.0, 0.0])
-    if not isinstance(v, list) or len(v) != 2:
-        raise ConfigError(f"{where}: {key!r} must be a list of two numbers")
-    vals = {str(i): x for i, x in enumerate(v)}
-    return (_num(where, vals, "0"), _num(where, vals, "1"))
+    return number_pair(where, d, key, (0.0, 0.0))
 
 
 def _joint(where: str, d: dict[str, Any], joints: tuple[str, ...]) -> str:
@@ -421,7 +381,7 @@ def _steps(where: str, v: Any) -> list[list[float]]:
         if not isinstance(item, list) or len(item) != 2:
             raise ConfigError(f"{where}: steps must be a list of [time_s, value] pairs")
         pair = {"t": item[0], "v": item[1]}
-        out.append([_num(where, pair, "t"), _num(where, pair, "v")])
+        out.append([number(where, pair, "t"), number(where, pair, "v")])
     return out
 
 
@@ -433,5 +393,5 @@ def _windows(where: str, v: Any) -> list[tuple[float, float]]:
         if not isinstance(item, list) or len(item) != 2:
             raise ConfigError(f"{where}: windows must be a list of [start_s, end_s] pairs")
         pair = {"s": item[0], "e": item[1]}
-        out.append((_num(where, pair, "s"), _num(where, pair, "e")))
+        out.append((number(where, pair, "s"), number(where, pair, "e")))
     return out

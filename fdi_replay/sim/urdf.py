@@ -14,10 +14,9 @@ Reused from the Pendubot simulator: the fault windows and their ground truth
 :func:`~fdi_replay.sim.faults.fault_arrays` with its checks and sample-window
 rule, :func:`~fdi_replay.sim.faults.true_faults`), the sensor draws
 (:func:`~fdi_replay.sim.sensors.draw_sensors`: encoder step, position noise,
-drive noise and ripple) and the log writers. The fault arithmetic itself is
-re-stated in :func:`apply_faults` (the simulator's is a private helper of its
-compiled kernel; a test holds the two equal): bias ``v − b``, partial
-``(1 − c) v``, total ``0``, saturation ``clip(v, ±L)``, in scenario order.
+drive noise and ripple), the log writers and the fault arithmetic
+(:func:`~fdi_replay.sim.dynamics.applied_torque`: bias ``v − b``, partial
+``(1 − c) v``, total ``0``, saturation ``clip(v, ±L)``, in scenario order).
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ from fdi_replay.errors import ConfigError
 from fdi_replay.results import TrueFault
 from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.urdf import UrdfRobot, require_pinocchio
+from fdi_replay.sim.dynamics import FAULT_CODES, applied_torque
 from fdi_replay.sim.faults import FaultArrays, fault_arrays, true_faults
 from fdi_replay.sim.scenario import FaultSpec, SensorSpec
 from fdi_replay.sim.sensors import draw_sensors
@@ -45,8 +45,6 @@ __all__ = [
     "simulate_urdf",
     "write_urdf_run",
 ]
-
-_CODES = {"bias": 0, "partial": 1, "total": 2, "saturation": 3}
 
 
 @dataclass(frozen=True)
@@ -139,21 +137,13 @@ class UrdfRun:
 
 def apply_faults(k: int, u: FloatArray, fa: FaultArrays) -> FloatArray:
     """Torque the actuators deliver at sample ``k`` for commands ``u`` (n,)."""
-    v = u.copy()
-    for i in range(fa.kind.shape[0]):
-        if not fa.k0[i] <= k < fa.k1[i]:
-            continue
-        j = int(fa.joint[i])
-        kind = int(fa.kind[i])
-        if kind == _CODES["bias"]:  # u_f = b
-            v[j] -= fa.param[i]
-        elif kind == _CODES["partial"]:  # u_f = c u
-            v[j] *= 1.0 - fa.param[i]
-        elif kind == _CODES["total"]:  # u_f = u
-            v[j] = 0.0
-        else:  # saturation
-            v[j] = min(max(v[j], -fa.param[i]), fa.param[i])
-    return v
+    return np.array(
+        [
+            applied_torque(k, j, float(u[j]), fa.kind, fa.joint, fa.k0, fa.k1, fa.param)
+            for j in range(u.shape[0])
+        ],
+        dtype=np.float64,
+    )
 
 
 def simulate_urdf(model: UrdfRobot, scenario: UrdfScenario) -> UrdfRun:
@@ -168,7 +158,7 @@ def simulate_urdf(model: UrdfRobot, scenario: UrdfScenario) -> UrdfRun:
     for f in sc.faults:
         if f.joint not in joints:
             raise ConfigError(f"scenario {sc.name}: fault on unknown joint {f.joint}")
-        if f.kind not in _CODES:
+        if f.kind not in FAULT_CODES:
             raise ConfigError(f"scenario {sc.name}: unknown fault kind {f.kind!r}")
     if model.pin_model is None:
         raise ConfigError(f"{model.name}: simulation needs the Pinocchio model (use load_urdf)")

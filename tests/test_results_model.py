@@ -1,0 +1,83 @@
+"""The typed result model (fdi_replay.results) and the errors library users catch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdi_replay.config import load_config
+from fdi_replay.errors import ConfigError, FdiReplayError, SignalError, TopicError, UsageError
+from fdi_replay.results import DetectionView, Event, JointMismatch, ResidualResult
+from fdi_replay.robots.loader import load_robot
+from fdi_replay.sim.scenario import load_scenario
+
+
+def _result(**settings: object) -> ResidualResult:
+    t = np.linspace(0.0, 1.0, 11)
+    return ResidualResult("nominal", t, np.zeros((11, 2)), ("joint1", "joint2"), settings=settings)
+
+
+def test_gains_are_typed_per_joint() -> None:
+    assert _result(K=20.0).K == (20.0, 20.0)
+    assert _result(K=[5.0, 10.0]).K == (5.0, 10.0)
+    assert _result(K={"joint2": 7.0}).K == (50.0, 7.0)  # unnamed joints: the default gain
+    assert _result().K == (50.0, 50.0)
+    assert _result(K=-1.0).K == (50.0, 50.0)  # not a gain
+    given = ResidualResult("nominal", np.zeros(1), np.zeros((1, 1)), ("a",), K=(3.0,))
+    assert given.K == (3.0,)
+
+
+def test_detection_view_copies_a_detection_and_names_the_scheme() -> None:
+    class Found:  # any object with the typed fields of a detection
+        def __init__(self) -> None:
+            e = Event("joint1", 0.1, 0.2, 1, 2, 0.5, 0.4, 1, "fault")
+            self.events = [e]
+            self.r_filtered = np.zeros((4, 2))
+            self.threshold_warning = np.full((4, 2), 0.5)
+            self.threshold_fault = np.ones((4, 2))
+            self.mismatch = [JointMismatch("joint2", 0.3, 0.9, "identify it")]
+
+    view = DetectionView.from_detection(Found(), (4, 2), "nominal")
+    assert [e.scheme for e in view.events] == ["nominal"]
+    assert view.threshold_fault is not None and view.threshold_fault.shape == (4, 2)
+    assert [m.joint for m in view.mismatch] == ["joint2"]
+
+
+@pytest.mark.parametrize(
+    ("error", "builtin"),
+    [
+        (UsageError, ValueError),
+        (ConfigError, ValueError),
+        (SignalError, ValueError),
+        (TopicError, LookupError),
+    ],
+)
+def test_errors_are_also_the_builtin_a_caller_expects(
+    error: type[FdiReplayError], builtin: type[Exception]
+) -> None:
+    with pytest.raises(builtin):
+        raise error("x")
+    assert error("x").exit_code == 2
+    assert str(error("one line")) == "one line"
+
+
+def test_a_bad_config_is_a_value_error_for_a_library_user(tmp_path: Path) -> None:
+    p = tmp_path / "run.toml"
+    p.write_text("K = -3\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="K"):
+        load_config(p)
+
+
+@pytest.mark.parametrize("kind", ["config", "robot", "scenario"])
+def test_every_toml_file_reports_a_syntax_error_alike(tmp_path: Path, kind: str) -> None:
+    """One rule for config, robot and scenario files: file:line, the key, the problem."""
+    p = tmp_path / "bad.toml"
+    p.write_text('name = "x"\nduration_s = [1,\n', encoding="utf-8")
+    load = {"config": load_config, "robot": load_robot, "scenario": load_scenario}[kind]
+    with pytest.raises(ConfigError) as err:
+        load(str(p))
+    msg = str(err.value)
+    assert msg.startswith(f"{p}:2: not valid TOML (line 2, key 'duration_s'): ")
+    assert "\n" not in msg
