@@ -61,7 +61,6 @@ __all__ = [
     "check_run",
     "expectation_from_truth",
     "find_cases",
-    "format_table",
     "load_expectation",
     "replay",
     "update",
@@ -548,29 +547,3 @@ def update(paths: Sequence[str | Path]) -> list[str]:
 def dump(doc: dict[str, Any]) -> str:
     """Stable JSON text of an expectation."""
     return json.dumps(doc, indent=2, sort_keys=False) + "\n"
-
-
-def format_table(outcomes: Sequence[RunOutcome]) -> str:
-    """A plain-text table: log, scheme, expected vs found, delays, false alarms, verdict."""
-    header = ("log", "scheme", "expected", "found", "delays [ms]", "false alarms", "result")
-    rows = []
-    for o in outcomes:
-        delays = ", ".join("—" if d is None else f"{d * 1e3:.0f}" for d in o.delays_s) or "—"
-        status = "SKIP" if o.skipped else ("PASS" if o.passed else "FAIL")
-        rows.append(
-            (o.log, o.scheme, str(o.expected), str(o.found), delays, str(o.false_alarms), status)
-        )
-    widths = [
-        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)
-    ]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
-    for o in outcomes:
-        lines += [f"  {o.log} [{o.scheme}]: {p}" for p in o.problems]
-        if o.skipped:
-            lines.append(f"  {o.log} [{o.scheme}]: skipped, {o.skipped}")
-    passed = sum(o.passed and not o.skipped for o in outcomes)
-    failed = sum(not o.passed for o in outcomes)
-    skipped = sum(bool(o.skipped) for o in outcomes)
-    lines.append(f"regress: {passed} passed, {failed} failed, {skipped} skipped")
-    return "\n".join(lines)

@@ -11,9 +11,10 @@ from pathlib import Path
 import pytest
 
 from fdi_replay.cli import main
-from fdi_replay.cli.info import MAX_RATE_HZ, topic_table
+from fdi_replay.cli.info import topic_table
 from fdi_replay.cli.main import ANALYZE, SUBCOMMANDS, load_command
 from fdi_replay.cli.options import READING_OPTIONS, HelpFormatter
+from fdi_replay.io.describe import MAX_RATE_HZ
 from fdi_replay.robots.loader import builtin_names
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

@@ -1,8 +1,7 @@
 """``fdi-replay info LOG``: format, time span, topics and the signals that would be used.
 
-Reads only the summary/index where the format has one (MCAP summary, ROS 1
-index, sqlite3 aggregate query), plus the first message of the chosen topics
-for their joint names, so it is instant on large logs.
+What is described is :func:`fdi_replay.io.describe.describe`; this prints it as a
+table or as JSON.
 """
 
 from __future__ import annotations
@@ -14,23 +13,8 @@ import sys
 import textwrap
 
 from fdi_replay.cli.options import add_reading_arguments, reading_values
-from fdi_replay.errors import FdiReplayError
-from fdi_replay.io.base import BaseReader
-from fdi_replay.io.load import (
-    SignalOptions,
-    _table_streams,
-    choose_command_topic,
-    choose_position_topic,
-    first_joint_names,
-)
-from fdi_replay.io.open import open_log
-from fdi_replay.io.table import TableReader
 
-__all__ = ["add_arguments", "run"]
-
-
-#: a rate above this is not a recording rate: the time stamps are synthetic or broken
-MAX_RATE_HZ = 1e5
+__all__ = ["add_arguments", "run", "topic_table"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,62 +52,6 @@ def _when(ns: int | None) -> str:
     return f"{stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')} ({ns} ns)"
 
 
-def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
-    """Everything ``info`` prints, as a dict."""
-    start, end = reader.start_ns, reader.end_ns
-    out: dict[str, object] = {
-        "path": str(reader.path),
-        "format": reader.format,
-        "start_ns": start,
-        "end_ns": end,
-        "duration_s": (end - start) * 1e-9 if start is not None and end is not None else None,
-        "topics": [t.as_dict() for t in reader.topics.values()],
-        "quality": [q.message for q in reader.quality],
-    }
-    notes: list[str] = []
-    dense = []
-    for t in out["topics"]:  # type: ignore[attr-defined]
-        rate = t["rate_hz"]
-        if isinstance(rate, float) and rate > MAX_RATE_HZ:
-            dense.append(
-                f"{t['name']} ({t['count']} in {(t['end_ns'] - t['start_ns']) * 1e-3:g} µs)"
-            )
-            t["rate_hz"] = None
-    if dense:
-        notes.append(
-            f"no rate shown for {', '.join(dense)}: messages closer together than "
-            f"1/{MAX_RATE_HZ:g} s are not a recording rate (synthetic or broken time stamps)"
-        )
-    if isinstance(reader, TableReader):
-        try:
-            joints, _, _, _, _, pcols, ccols = _table_streams(reader, options)
-            out["positions"] = {"topic": pcols, "joints": list(joints)}
-            out["commands"] = {"topic": ccols, "joints": list(joints)}
-            out["time_column"] = options.time_column or reader.time_column
-        except FdiReplayError as err:
-            out["signals_error"] = str(err)
-        out["notes"] = notes
-        return out
-    try:
-        pos = choose_position_topic(reader, options, notes)
-    except FdiReplayError as err:
-        out["signals_error"] = str(err)
-        out["notes"] = notes
-        return out
-    out["positions"] = {"topic": pos, "joints": list(first_joint_names(reader, pos))}
-    try:
-        cmd, fld = choose_command_topic(reader, options, pos, notes)
-    except FdiReplayError as err:
-        out["signals_error"] = str(err)
-    else:
-        cmd_joints: list[str] = []
-        if reader.topics[cmd].msgtype.endswith("JointState"):
-            cmd_joints = list(first_joint_names(reader, cmd))
-        out["commands"] = {"topic": f"{cmd}.{fld}", "joints": cmd_joints}
-    out["notes"] = notes
-    return out
-
-
 def topic_table(topics: list[dict[str, object]]) -> list[str]:
     """One aligned line per topic: name, type, encoding, messages, rate (``-``: none)."""
     rows = []
@@ -149,6 +77,9 @@ def topic_table(topics: list[dict[str, object]]) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Print the description of ``args.log``."""
     from fdi_replay import budgets
+    from fdi_replay.io.describe import describe
+    from fdi_replay.io.load import SignalOptions
+    from fdi_replay.io.open import open_log
 
     budgets.configure(getattr(args, "budget", None))
     given = reading_values(args)

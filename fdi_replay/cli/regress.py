@@ -9,8 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from fdi_replay.cli.options import add_quiet_argument
+
+if TYPE_CHECKING:
+    from fdi_replay.regress import RunOutcome
 
 __all__ = ["add_arguments", "run"]
 
@@ -41,9 +46,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the regression; exit 0 only when every run passes."""
     from fdi_replay.progress import Progress
     from fdi_replay.regress import (
-        RunOutcome,
         find_cases,
-        format_table,
         load_expectation,
         replay,
         update,
@@ -65,3 +68,29 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_table(outcomes))
     return 0 if ok else 1
+
+
+def format_table(outcomes: Sequence[RunOutcome]) -> str:
+    """A plain-text table: log, scheme, expected vs found, delays, false alarms, verdict."""
+    header = ("log", "scheme", "expected", "found", "delays [ms]", "false alarms", "result")
+    rows = []
+    for o in outcomes:
+        delays = ", ".join("—" if d is None else f"{d * 1e3:.0f}" for d in o.delays_s) or "—"
+        status = "SKIP" if o.skipped else ("PASS" if o.passed else "FAIL")
+        rows.append(
+            (o.log, o.scheme, str(o.expected), str(o.found), delays, str(o.false_alarms), status)
+        )
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)
+    ]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    for o in outcomes:
+        lines += [f"  {o.log} [{o.scheme}]: {p}" for p in o.problems]
+        if o.skipped:
+            lines.append(f"  {o.log} [{o.scheme}]: skipped, {o.skipped}")
+    passed = sum(o.passed and not o.skipped for o in outcomes)
+    failed = sum(not o.passed for o in outcomes)
+    skipped = sum(bool(o.skipped) for o in outcomes)
+    lines.append(f"regress: {passed} passed, {failed} failed, {skipped} skipped")
+    return "\n".join(lines)
