@@ -59,3 +59,34 @@ def test_info_imports_none_of_the_heavy_packages() -> None:
     got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
     assert got["code"] == 0
     assert got["heavy"] == []
+
+
+#: modules of other stages still being rebuilt (issue 15): their parsing/printing moves out
+_PENDING = {"io/options.py", "io/load.py", "report/browser.py"}
+
+
+def _uses(path: Path) -> set[str]:
+    """Which of ``argparse`` (imported) and ``print`` (called) a module's code uses."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+            if "argparse" in names:
+                found.add("argparse")
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
+            found.add("print")
+    return found
+
+
+def test_argparse_and_print_live_only_in_the_cli_package() -> None:
+    package = Path(__file__).resolve().parent.parent / "fdi_replay"
+    offenders = {
+        str(p.relative_to(package)): _uses(p)
+        for p in package.rglob("*.py")
+        if p.relative_to(package).parts[0] != "cli"
+    }
+    offenders = {k: v for k, v in offenders.items() if v and k not in _PENDING}
+    assert offenders == {}
+    assert _uses(package / "cli" / "main.py") == {"argparse", "print"}  # the check can fail
