@@ -203,37 +203,21 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
     """``identify --method profile``: one profile from every log given."""
-    from fdi_replay.atomic import atomic_write_text
-    from fdi_replay.differentiate import differentiate_signals
-    from fdi_replay.identify.profile import (
-        LogData,
-        ProfileSettings,
-        identify_profile,
-        profile_toml,
-    )
-    from fdi_replay.io import load_signals
-    from fdi_replay.robots.loader import parse_robot
+    from fdi_replay.identify import profile_logs, write_profile
+    from fdi_replay.identify.profile import ProfileSettings
     from fdi_replay.robots.planar2r import PlanarTwoR
 
-    if not isinstance(prior, PlanarTwoR):
+    if not isinstance(prior, PlanarTwoR):  # before the settings, as the library checks
         raise ModelError(f"identify: a profile needs a planar 2R prior, not {prior.name}")
     s = ProfileSettings(K=args.K, margin=args.margin)
     s.check()
-    opts = _signal_options(args, prior)
-    logs = []
-    for path in args.log:
-        sig = load_signals(path, opts, quiet=bool(getattr(args, "quiet", False)))
-        differentiate_signals(sig, s.velocity)
-        if sig.qd is None:  # pragma: no cover - differentiate_signals fills it
-            raise ModelError(f"{path}: no velocities could be estimated")
-        logs.append(LogData(Path(path).name, sig.t_s, sig.q, sig.qd, sig.u, sig.segments))
-    p = identify_profile(logs, prior, s)
+    p, logs = profile_logs(
+        args.log, prior, s, _signal_options(args, prior), quiet=bool(getattr(args, "quiet", False))
+    )
     prov = {"prior": str(args.robot)}
     for k, path in enumerate(args.log):
         prov[f"log{k + 1}_sha256"] = _sha256(Path(path))
-    text = profile_toml(p, name=out.stem or "robot", provenance=prov)
-    parse_robot(text, source=str(out))  # what is written loads back
-    atomic_write_text(out, text)
+    write_profile(out, p, prov)
     lines = [f"identified from {len(logs)} healthy log(s):"]
     for k, name in enumerate(p.names):
         lines.append(f"  {name:<4} {p.theta[k]: .5g} ± {p.se[k]:.2g}  (prior {p.prior[k]:.5g})")

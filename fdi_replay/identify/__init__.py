@@ -8,6 +8,10 @@ adds an HTML page with the fit and the coefficients against the prior.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 from fdi_replay.errors import ModelError
 from fdi_replay.identify.core import (
     Identification,
@@ -21,6 +25,10 @@ from fdi_replay.identify.robotfile import identified_model, robot_toml, write_ro
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.signals import Signals
 
+if TYPE_CHECKING:
+    from fdi_replay.identify.profile import LogData, Profile, ProfileSettings
+    from fdi_replay.io import SignalOptions
+
 __all__ = [
     "Identification",
     "IdentifySettings",
@@ -30,8 +38,10 @@ __all__ = [
     "identify_signals",
     "load_prior",
     "parameter_names",
+    "profile_logs",
     "robot_toml",
     "smooth_velocity",
+    "write_profile",
     "write_robot_file",
 ]
 
@@ -90,3 +100,40 @@ def identify_signals(
         }
     )
     return result
+
+
+def profile_logs(
+    paths: Sequence[str],
+    prior: RobotModel,
+    settings: ProfileSettings,
+    options: SignalOptions,
+    *,
+    quiet: bool = True,
+) -> tuple[Profile, list[LogData]]:
+    """One profile (:mod:`fdi_replay.identify.profile`) from healthy logs; also the logs' data."""
+    from fdi_replay.differentiate import differentiate_signals
+    from fdi_replay.identify.profile import LogData, identify_profile
+    from fdi_replay.io import load_signals
+    from fdi_replay.robots.planar2r import PlanarTwoR
+
+    if not isinstance(prior, PlanarTwoR):
+        raise ModelError(f"identify: a profile needs a planar 2R prior, not {prior.name}")
+    logs = []
+    for path in paths:
+        sig = load_signals(path, options, quiet=quiet)
+        differentiate_signals(sig, settings.velocity)
+        if sig.qd is None:  # pragma: no cover - differentiate_signals fills it
+            raise ModelError(f"{path}: no velocities could be estimated")
+        logs.append(LogData(Path(path).name, sig.t_s, sig.q, sig.qd, sig.u, sig.segments))
+    return identify_profile(logs, prior, settings), logs
+
+
+def write_profile(out: Path, profile: Profile, provenance: dict[str, str]) -> None:
+    """Write ``profile`` as a robot file (checked to load back first; temp file, then rename)."""
+    from fdi_replay.atomic import atomic_write_text
+    from fdi_replay.identify.profile import profile_toml
+    from fdi_replay.robots.loader import parse_robot
+
+    text = profile_toml(profile, name=out.stem or "robot", provenance=provenance)
+    parse_robot(text, source=str(out))  # what is written loads back
+    atomic_write_text(out, text)
