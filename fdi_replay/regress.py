@@ -25,10 +25,9 @@ Tolerances (:data:`TOLERANCES`), each from the residual dynamics (5),
   limit), so their events may end anywhere inside the window.
 * a saturation's fault torque at onset is only the excess of |u| over the limit,
   smaller than the command, so r needs longer to reach the threshold
-  (t = −ln(1 − h/|u_f|)/K): 100 ms for every scheme. Under adaptation, θ̂_α absorbs
-  part of it during the window, and over a window where |u| stays near the limit
-  u − s·sign(u) differs from c·u by less than that drift: the adaptive schemes
-  also accept ``partial`` for it.
+  (t = −ln(1 − h/|u_f|)/K): 100 ms for every scheme. Its type must be saturation
+  under every scheme (the classifier tells it from a partial loss by how the event
+  ends, see :mod:`fdi_replay.detect.classify`).
 * the delay counts to the event's confirmation (``fit["confirm_s"]``: the residual
   held its level for the detector's minimum duration), the moment the tool knows.
 * a bias smaller than ``detectable_factor`` × the fault threshold (the
@@ -164,8 +163,6 @@ def expectation_from_truth(
             also: tuple[str, ...] = ()
             if f.kind == "saturation":
                 delay = max(delay, float(tol["saturation_max_delay_s"]))
-                if scheme != "nominal":
-                    also = ("partial",)
             size = f.params.get("b")
             required = True
             if f.kind == "bias" and size is not None:

@@ -41,6 +41,7 @@ __all__ = [
     "SchemeOutcome",
     "TrueFault",
     "Truth",
+    "gains_per_joint",
     "load_truth",
 ]
 
@@ -87,7 +88,7 @@ class ResidualResult:
 
     def __post_init__(self) -> None:
         if not self.K:
-            self.K = _gains(self.settings.get("K", DEFAULT_K), self.joint_names)
+            self.K = gains_per_joint(self.settings.get("K", DEFAULT_K), self.joint_names)
 
     @property
     def theta_times(self) -> NDArray[np.float64]:
@@ -116,7 +117,7 @@ class ResidualResult:
         return pd.DataFrame(cols)
 
 
-def _gains(raw: Any, joints: tuple[str, ...]) -> tuple[float, ...]:
+def gains_per_joint(raw: Any, joints: tuple[str, ...]) -> tuple[float, ...]:
     """K_i per joint from a settings value; :data:`DEFAULT_K` for what is not usable."""
     n = len(joints)
     try:

@@ -21,7 +21,7 @@ from fdi_replay.detect.thresholds import (
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.results import Event, JointMismatch, ResidualResult
+from fdi_replay.results import Event, JointMismatch, ResidualResult, gains_per_joint
 
 __all__ = ["STARTUP_S", "Detection", "detect", "envelope", "observer_gains"]
 
@@ -60,21 +60,8 @@ class Detection:
 
 
 def observer_gains(result: ResidualResult) -> list[float]:
-    """The observer gain K_i of each joint from ``result.settings["K"]`` (50 if absent)."""
-    n = len(result.joint_names)
-    raw: Any = result.K  # typed: K_i per joint (results.ResidualResult.K)
-    try:
-        if isinstance(raw, Mapping):
-            ks = [float(raw.get(j, 50.0)) for j in result.joint_names]
-        elif np.ndim(raw) == 0:
-            ks = [float(raw)] * n
-        else:
-            ks = [float(x) for x in np.asarray(raw, dtype=np.float64).ravel()]
-    except (TypeError, ValueError):
-        ks = [50.0] * n
-    if len(ks) != n:
-        ks = [ks[0] if ks else 50.0] * n
-    return [k if math.isfinite(k) and k > 0 else 50.0 for k in ks]
+    """The observer gain K_i of each joint (50 where the result has none usable)."""
+    return list(gains_per_joint(result.K, tuple(result.joint_names)))
 
 
 def _actuated(
