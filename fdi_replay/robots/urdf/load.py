@@ -9,7 +9,6 @@ import math
 import os
 import sys
 import tempfile
-import tomllib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import ModuleType
@@ -20,6 +19,7 @@ import numpy as np
 from fdi_replay.errors import ConfigError, ModelError
 from fdi_replay.robots.urdf.chain import chain_from_pinocchio
 from fdi_replay.robots.urdf.robot import UrdfRobot
+from fdi_replay.tomlschema import check_keys, loads, read_text
 
 INSTALL_HINT = "pip install 'fdi-replay[urdf]'"
 
@@ -86,11 +86,7 @@ def load_urdf(
     if isinstance(config, Mapping):
         cfg_path = Path(f"<config for {path.name}>")
         cfg = dict(config)
-        unknown = sorted(set(cfg) - _TOML_KEYS)
-        if unknown:
-            raise ConfigError(
-                f"robot config: unknown key(s) {unknown}; allowed: {sorted(_TOML_KEYS)}"
-            )
+        check_keys("robot config", cfg, _TOML_KEYS)
     else:
         cfg_path = Path(config) if config is not None else path.with_suffix(".toml")
         if config is not None or cfg_path.is_file():
@@ -236,19 +232,9 @@ def _check_mass_matrix(robot: UrdfRobot, path: Path) -> None:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read robot config: {err.strerror}") from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from err
-    except RecursionError:
-        raise ConfigError(f"{path}: the TOML is nested too deeply") from None
-    except ValueError as err:  # an integer of thousands of digits
-        raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
-    unknown = sorted(set(data) - _TOML_KEYS)
-    if unknown:
-        raise ConfigError(f"{path}: unknown key(s) {unknown}; allowed: {sorted(_TOML_KEYS)}")
+    """The TOML beside a URDF, read and checked as every other robot file is."""
+    data = loads(read_text(path, "robot config"), str(path))
+    check_keys(str(path), data, _TOML_KEYS)
     return data
 
 
