@@ -281,7 +281,7 @@ def summary_lines(result: Any) -> list[str]:
         f"{result.log_path.name}: {s.n_samples} samples, {dur:.3f} s, "
         f"joints {', '.join(s.joint_names)}; schemes {', '.join(o.scheme for o in result.outcomes)}"
     ]
-    from fdi_replay.report.html import INFO_KINDS
+    from fdi_replay.signals import INFO_KINDS
 
     problems = [f for f in s.quality if f.kind not in INFO_KINDS]
     if problems:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi_replay import naming
 from fdi_replay.config import Settings, to_toml
 from fdi_replay.errors import ConfigError, SignalError, UsageError
 from fdi_replay.progress import Progress
@@ -93,6 +94,13 @@ class AnalysisResult:
         )
 
 
+def _say(note: str) -> None:
+    """A reading note on stderr (until the command line prints them itself)."""
+    import sys
+
+    print(f"fdi-replay: {note}", file=sys.stderr)
+
+
 def find_truth(log_path: Path, explicit: str | None) -> Path | None:
     """``--truth FILE`` if given, else ``<log stem>.truth.json`` beside the log if present."""
     if explicit:
@@ -100,13 +108,8 @@ def find_truth(log_path: Path, explicit: str | None) -> Path | None:
         if not p.is_file():
             raise ConfigError(f"--truth {p}: no such file")
         return p
-    name = log_path.name.rstrip("/")
-    stems = {name.rsplit(".", 1)[0] if "." in name else name, name}
-    for stem in sorted(stems):
-        candidate = log_path.parent / f"{stem}.truth.json"
-        if candidate.is_file():
-            return candidate
-    return None
+    candidate = naming.truth_path(log_path)
+    return candidate if candidate.is_file() else None
 
 
 def _build(
@@ -248,7 +251,13 @@ def analyze_log(
         defaults=det_defaults,
     )
 
-    signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
+    with Progress(1.0, "read", quiet=settings.quiet) as bar:
+        signals = load_signals(
+            log_path,
+            sig_opts,
+            on_note=None if settings.quiet else _say,
+            on_progress=lambda frac: bar.update(frac - bar.done),
+        )
     _check_joints(signals, joints, log_path)
     _check_span(signals, obs, det_settings, log_path)
     _check_rate(signals, obs, joints)
@@ -368,10 +377,6 @@ def _check_keys(given: Mapping[str, Any], known: tuple[str, ...], table: str) ->
         )
 
 
-#: quality findings that drop samples (named when too few samples are left)
-_DROPS = ("before_first_command", "stale_command", "nan", "duplicate", "joint_missing", "gap")
-
-
 def _min_gain(K: Any) -> float:
     values = list(K.values()) if isinstance(K, Mapping) else np.ravel(K).tolist()
     return min(float(v) for v in values)
@@ -396,7 +401,7 @@ def _check_span(signals: Signals, obs: Any, det: Any, log_path: Path) -> None:
     )
     if longest <= need:
         where = " (longest segment between gaps)" if len(spans) > 1 else ""
-        dropped = [f.message for f in signals.quality if f.kind in _DROPS]
+        dropped = [f.message for f in signals.quality if f.drops_samples]
         also = f" ({dropped[0]})" if dropped else ""
         raise SignalError(
             f"{log_path}: only {signals.n_samples} usable samples spanning {longest:.3f} s"

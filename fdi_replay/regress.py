@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fdi_replay import naming
 from fdi_replay.atomic import atomic_write_text
 from fdi_replay.errors import ConfigError, FdiReplayError, UsageError
 from fdi_replay.results import Event, Truth, load_truth
@@ -145,8 +146,10 @@ def expectation_from_truth(
     schemes: Sequence[str] = DEFAULT_SCHEMES,
     settings: dict[str, Any] | None = None,
     requires: Sequence[str] = (),
+    folder: bool = False,
 ) -> dict[str, Any]:
-    """The expectation document for a log, from its ground truth and :data:`TOLERANCES`."""
+    """The expectation document for a log (a bag ``folder`` or a file), from its ground
+    truth and :data:`TOLERANCES`."""
     tol = TOLERANCES
     settings = dict(settings or {"robot": truth.raw.get("robot", {}).get("name", "pendubot")})
     given = settings.get("threshold")
@@ -208,7 +211,7 @@ def expectation_from_truth(
         "format_version": FORMAT_VERSION,
         "log": log_name,
         "source": "truth",
-        "truth": _truth_name(log_name),
+        "truth": naming.stem_of_name(log_name, folder=folder) + naming.TRUTH_SUFFIX,
         "tolerances": tol,
         "settings": settings,
         "runs": runs,
@@ -220,15 +223,6 @@ def expectation_from_truth(
 
 def _r(x: float) -> float:
     return round(float(x), 6)
-
-
-def _truth_name(log_name: str) -> str:
-    return f"{_stem(log_name)}.truth.json"
-
-
-def _stem(name: str) -> str:
-    name = name.rstrip("/")
-    return name.rsplit(".", 1)[0] if "." in name else name
 
 
 # --- reading expectations ---------------------------------------------------------------
@@ -404,7 +398,7 @@ def find_cases(paths: Sequence[str | Path]) -> list[Path]:
                 raise UsageError(f"{p}: no *.expected.json files in this folder")
             out.extend(found)
         elif p.exists():
-            exp = p.parent / f"{_stem(p.name)}.expected.json"
+            exp = naming.expected_path(p)
             if not exp.is_file():
                 raise UsageError(f"{p}: no expectation file {exp.name} beside it")
             out.append(exp)
@@ -415,11 +409,11 @@ def find_cases(paths: Sequence[str | Path]) -> list[Path]:
 
 def _is_bag_folder(p: Path) -> bool:
     """A ROS 2 bag folder is one log; a folder holding expectations or truths is a set."""
-    if (p / "metadata.yaml").is_file():
+    if naming.is_bag_folder(p):
         return True
     if any(p.glob("*.expected.json")) or any(p.glob("*.truth.json")):
         return False
-    return any(p.glob("*.db3*")) or any(p.glob("*.mcap"))
+    return naming.is_bag_folder(p, storage=True)
 
 
 def _missing_requirements(exp: Expectation) -> list[str]:
@@ -478,7 +472,12 @@ def derive(expected_path: Path, truth_path: Path, log_name: str) -> dict[str, An
         settings = old.get("settings")
         requires = old.get("requires", ())
     return expectation_from_truth(
-        truth, log_name, schemes=schemes, settings=settings, requires=requires
+        truth,
+        log_name,
+        schemes=schemes,
+        settings=settings,
+        requires=requires,
+        folder=(truth_path.parent / log_name).is_dir(),
     )
 
 
@@ -493,7 +492,7 @@ def truth_cases(paths: Sequence[str | Path]) -> list[tuple[Path, Path, str]]:
         elif p.name.endswith(".expected.json"):
             truths = [p.parent / p.name.replace(".expected.json", ".truth.json")]
         else:
-            truths = [p.parent / f"{_stem(p.name)}.truth.json"]
+            truths = [naming.truth_path(p)]
         for t in truths:
             if not t.is_file():
                 raise UsageError(f"{t}: no truth file to derive an expectation from")

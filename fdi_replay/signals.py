@@ -9,16 +9,93 @@ analysis (``t_s``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum, StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["QualityFinding", "Signals"]
+__all__ = ["INFO_KINDS", "FindingKind", "FindingRole", "QualityFinding", "Signals"]
+
+
+class FindingRole(Enum):
+    """What a finding means for the analysis."""
+
+    #: bytes of the log were lost (cut off, undecodable messages)
+    DAMAGE = "damage"
+    #: samples were dropped from the signals (named when too few are left)
+    DROP = "drop"
+    #: a note, not a problem (how signals were chosen, the sample rate)
+    INFO = "info"
+    #: any other data-quality problem
+    PROBLEM = "problem"
+
+
+class FindingKind(StrEnum):
+    """Every kind of data-quality finding, each with its :class:`FindingRole`."""
+
+    role: FindingRole
+
+    def __new__(cls, value: str, role: FindingRole = FindingRole.PROBLEM) -> FindingKind:
+        # called once per member at class creation; FindingKind("gap") looks a member up
+        member = str.__new__(cls, value)
+        member._value_ = value
+        member.role = role
+        return member
+
+    # container damage and how the log was read
+    TRUNCATED = "truncated", FindingRole.DAMAGE
+    UNDECODABLE = "undecodable", FindingRole.DAMAGE
+    NO_SUMMARY = "no_summary", FindingRole.PROBLEM
+    NO_INDEX = "no_index", FindingRole.PROBLEM
+    MALFORMED = "malformed", FindingRole.PROBLEM
+    BAD_TIME = "bad_time", FindingRole.PROBLEM
+    # topic choice and time base
+    TOPIC_CHOICE = "topic_choice", FindingRole.INFO
+    COMMAND_ORDER = "command_order", FindingRole.PROBLEM
+    TIME_BASE = "time_base", FindingRole.PROBLEM
+    # alignment
+    NON_MONOTONIC = "non_monotonic", FindingRole.PROBLEM
+    DUPLICATE = "duplicate", FindingRole.DROP
+    JOINT_MISSING = "joint_missing", FindingRole.DROP
+    NAN = "nan", FindingRole.DROP
+    RESAMPLE = "resample", FindingRole.PROBLEM
+    BEFORE_FIRST_COMMAND = "before_first_command", FindingRole.DROP
+    STALE_COMMAND = "stale_command", FindingRole.DROP
+    GAP = "gap", FindingRole.DROP
+    SEGMENTS = "segments", FindingRole.PROBLEM
+    RATE = "rate", FindingRole.INFO
+    # checks of the analysis
+    SHORT_SEGMENT = "short_segment", FindingRole.PROBLEM
+    OBSERVER_RATE = "observer_rate", FindingRole.PROBLEM
+    INFO = "info", FindingRole.INFO
+
+    @property
+    def is_damage(self) -> bool:
+        """Bytes of the log were lost."""
+        return self.role is FindingRole.DAMAGE
+
+    @property
+    def is_info(self) -> bool:
+        """A note, not a data-quality problem."""
+        return self.role is FindingRole.INFO
+
+    @property
+    def drops_samples(self) -> bool:
+        """Samples were dropped from the signals."""
+        return self.role is FindingRole.DROP
+
+
+#: kinds that are notes, not problems (the report lists them apart)
+INFO_KINDS = frozenset(k for k in FindingKind if k.is_info)
 
 
 @dataclass(frozen=True)
 class QualityFinding:
-    """One data-quality finding (gap, duplicate stamp, NaN, recovered bytes, ...)."""
+    """One data-quality finding (gap, duplicate stamp, NaN, recovered bytes, ...).
+
+    ``kind`` is given as its text (``"gap"``) or a :class:`FindingKind`; it is stored as
+    the :class:`FindingKind` (a ``str``), which knows the finding's role.
+    """
 
     kind: str
     message: str
@@ -26,10 +103,33 @@ class QualityFinding:
     end_s: float | None = None
     count: int = 1
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", FindingKind(self.kind))
+
+    @property
+    def role(self) -> FindingRole:
+        """Damage, dropped samples, a note or another problem."""
+        return FindingKind(self.kind).role
+
+    @property
+    def is_damage(self) -> bool:
+        """Bytes of the log were lost."""
+        return self.role is FindingRole.DAMAGE
+
+    @property
+    def is_info(self) -> bool:
+        """A note, not a data-quality problem."""
+        return self.role is FindingRole.INFO
+
+    @property
+    def drops_samples(self) -> bool:
+        """Samples were dropped from the signals."""
+        return self.role is FindingRole.DROP
+
     def as_dict(self) -> dict[str, object]:
         """Plain dict for JSON reports."""
         return {
-            "kind": self.kind,
+            "kind": str(self.kind),
             "message": self.message,
             "start_s": self.start_s,
             "end_s": self.end_s,

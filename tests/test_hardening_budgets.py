@@ -345,7 +345,7 @@ def read_all(log: Path) -> tuple[int, int]:
 
     fh = CountingFile(log)
     reader = McapReader(log, fh=fh)  # type: ignore[arg-type]
-    n = sum(int(b.log_ns.shape[0]) for b in reader._batches(set(reader.topics)))
+    n = sum(int(b.log_ns.shape[0]) for b in reader.batches(set(reader.topics)))
     reader.close()
     return n, fh.read_bytes
 
@@ -502,7 +502,7 @@ def test_truth_file_nested_deeply(tmp_path: Path) -> None:
 def start_stalled(tmp_path: Path, log: Path, out: Path, stall: str) -> subprocess.Popen[str]:
     """The CLI on ``log`` in a child that stalls at ``stall`` (reading, or renaming an output)."""
     patch = {
-        "reading": "import fdi_replay.io.base as m; m.BaseReader.load_joint_states = slow",
+        "reading": "import fdi_replay.io.source as m; m.BaseReader.load_joint_states = slow",
         "rename": "import fdi_replay.atomic as m; m.os.replace = slow",
     }[stall]
     script = textwrap.dedent(

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from logfixtures import JS, F64Array, write_mcap
 
 from fdi_replay.cli import main
 from fdi_replay.io import load_signals
-from fdi_replay.io.samples import JS, F64Array, write_mcap
 from fdi_replay.signals import Signals
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"

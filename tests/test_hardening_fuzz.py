@@ -26,10 +26,10 @@ from types import FrameType
 import numpy as np
 import pytest
 from fuzzing import Recipe, mutate, read_checked, snapshot, unzstd
+from logfixtures import JS, F64Array, write_mcap, write_ros1_bag
 
 from fdi_replay.errors import FdiReplayError, LogReadError
 from fdi_replay.io import load_signals
-from fdi_replay.io.samples import JS, F64Array, write_mcap, write_ros1_bag
 from fdi_replay.signals import Signals
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -59,7 +59,7 @@ def _rosbag2_db(path: Path, rows: int, *, keep_open: bool = False) -> sqlite3.Co
 def _read_all(path: Path) -> int:
     reader = SqliteReader(path)
     try:
-        return sum(int(b.log_ns.shape[0]) for b in reader._batches({"/chatter"}))
+        return sum(int(b.log_ns.shape[0]) for b in reader.batches({"/chatter"}))
     finally:
         reader.close()
 

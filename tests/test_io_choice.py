@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from logfixtures import JS, F64Array, write_mcap
 
 from fdi_replay.cli import main
 from fdi_replay.errors import TopicError
 from fdi_replay.io import SignalOptions, detect_format, load_signals
-from fdi_replay.io.samples import JS, F64Array, write_mcap
 
 T0 = 2_000_000_000_000_000_000
 
@@ -32,10 +32,14 @@ def arm_log(path: Path, extra_state_topic: bool = False) -> Path:
 def test_obvious_topics_are_picked_and_said(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sig = load_signals(arm_log(tmp_path / "x.mcap"))
-    err = capsys.readouterr().err
-    assert "using /arm/joint_states as positions" in err
-    assert "using /arm/effort_controller/commands.data as commanded torques" in err
+    notes: list[str] = []
+    sig = load_signals(arm_log(tmp_path / "x.mcap"), on_note=notes.append)
+    assert capsys.readouterr().err == ""  # the library prints nothing; the caller does
+    assert any("using /arm/joint_states as positions" in n for n in notes)
+    assert any(
+        "using /arm/effort_controller/commands.data as commanded torques" in n for n in notes
+    )
+    assert sorted(notes) == sorted(q.message for q in sig.quality if q.kind == "topic_choice")
     assert sig.joint_names == ("j1", "j2")
     np.testing.assert_array_equal(sig.u[:, 0], np.arange(30.0))
     assert sig.meta["command_topic"] == "/arm/effort_controller/commands.data"

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzzing import mutate, read_checked, snapshot
+from logfixtures import JS, write_mcap, write_ros1_bag, write_ros2_bag
 
 from fdi_replay.cli import main
 from fdi_replay.errors import (
@@ -22,7 +23,6 @@ from fdi_replay.errors import (
 )
 from fdi_replay.io import SignalOptions, load_signals, open_log
 from fdi_replay.io.mcap_format import MAGIC
-from fdi_replay.io.samples import JS, write_mcap, write_ros1_bag, write_ros2_bag
 
 T0 = 1_600_000_000_000_000_000
 DT = 1_000_000

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from logfixtures import JS, F64Array, write_mcap, write_ros1_bag, write_ros2_bag
 
 from fdi_replay.io import SignalOptions, load_signals, open_log
-from fdi_replay.io.samples import JS, F64Array, write_mcap, write_ros1_bag, write_ros2_bag
 
 T0 = 1_700_000_000_000_000_000
 DT = 1_000_000  # 1 kHz

@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 import pytest
+from logfixtures import JS
 from mcap.writer import Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from fdi_replay.errors import TopicError, UsageError
-from fdi_replay.io import (
-    SignalOptions,
-    add_signal_arguments,
-    load_signals,
-    signal_options_from_args,
-)
-from fdi_replay.io.options import parse_joint_map
-from fdi_replay.io.samples import JS
+from fdi_replay.io import SignalOptions, load_signals
 
 CMD_DEF = "string label\nfloat64[] torque\n"
 T0 = 1_000_000_000_000
@@ -29,7 +22,7 @@ def write_custom(path: Path, *, carry_definition: bool) -> Path:
     ts.register(get_types_from_msg(CMD_DEF, "my_robot/msg/Cmd"))
     cmd_t = ts.types["my_robot/msg/Cmd"]
     js_def, _ = ts.generate_msgdef("sensor_msgs/msg/JointState", ros_version=2)
-    from fdi_replay.io.samples import _obj
+    from logfixtures import to_message
 
     with open(path, "wb") as fh:
         w = Writer(fh)
@@ -45,7 +38,10 @@ def write_custom(path: Path, *, carry_definition: bool) -> Path:
             t = T0 + k * 2_000_000
             js = JS(t, ("joint1", "joint2"), position=(0.01 * k, 0.02 * k), stamp_ns=t)
             w.add_message(
-                c_js, t, bytes(ts.serialize_cdr(_obj(ts, js), "sensor_msgs/msg/JointState")), t
+                c_js,
+                t,
+                bytes(ts.serialize_cdr(to_message(ts, js), "sensor_msgs/msg/JointState")),
+                t,
             )
             cmd = cmd_t(label="x", torque=np.array([0.5 * k, -0.5 * k]))
             w.add_message(c_cmd, t, bytes(ts.serialize_cdr(cmd, "my_robot/msg/Cmd")), t)
@@ -81,32 +77,18 @@ def test_field_that_does_not_exist(tmp_path: Path) -> None:
         load_signals(p, SignalOptions(command_topic="/arm/cmd.label"), quiet=True)
 
 
-def test_cli_signal_options() -> None:
-    parser = argparse.ArgumentParser()
-    add_signal_arguments(parser)
-    args = parser.parse_args(
-        [
-            "--joints",
-            "a,b",
-            "--joint-map",
-            "a=joint1, b=joint2",
-            "--start",
-            "1",
-            "--end",
-            "2",
-            "--time",
-            "log",
-            "--rate",
-            "500",
-            "--command-joints",
-            "b,a",
-        ]
+def test_signal_options_take_what_a_config_or_command_line_gives() -> None:
+    opts = SignalOptions(
+        joints="a,b",  # type: ignore[arg-type]
+        joint_map="a=joint1, b=joint2",  # type: ignore[arg-type]
+        command_joint_order=["b", "a"],  # type: ignore[arg-type]
+        time_base="log",
+        rate_hz=500.0,
     )
-    opts = signal_options_from_args(args)
+    opts.validate()
     assert opts.joints == ("a", "b") and opts.joint_map == {"a": "joint1", "b": "joint2"}
-    assert opts.time_base == "log" and opts.rate_hz == 500.0
     assert opts.command_joint_order == ("b", "a")
     with pytest.raises(UsageError, match="--start"):
-        signal_options_from_args(parser.parse_args(["--start", "3", "--end", "2"]))
-    with pytest.raises(UsageError, match="ROBOT_JOINT=LOG_JOINT"):
-        parse_joint_map("a:b")
+        SignalOptions(start_s=3.0, end_s=2.0).validate()
+    with pytest.raises(UsageError, match="MODEL=LOG"):
+        SignalOptions(joint_map="a:b")  # type: ignore[arg-type]

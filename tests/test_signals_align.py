@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from logfixtures import JS, F64Array, write_mcap
 
 from fdi_replay.io import SignalOptions, load_signals, open_log
-from fdi_replay.io.samples import JS, F64Array, write_mcap
 
 T0 = 1_650_000_000_000_000_000
 MS = 1_000_000

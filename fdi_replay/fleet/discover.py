@@ -8,6 +8,7 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from fdi_replay import naming
 from fdi_replay.atomic import safe_child
 from fdi_replay.errors import UsageError
 from fdi_replay.fleet.worker import RECORD
@@ -16,13 +17,11 @@ __all__ = ["LOG_SUFFIXES", "find_logs", "is_bag_folder", "log_names", "log_stem"
 
 #: file suffixes taken as logs when scanning a folder (an explicit file is taken as it is)
 LOG_SUFFIXES = (".mcap", ".bag", ".db3")
-#: suffixes removed from a log's name to give its stem
-_STEM_SUFFIXES = (*LOG_SUFFIXES, ".csv", ".parquet")
 
 
 def is_bag_folder(path: Path) -> bool:
     """A ROS 2 bag: a folder with ``metadata.yaml`` (one log, never scanned inside)."""
-    return path.is_dir() and (path / "metadata.yaml").is_file()
+    return naming.is_bag_folder(path)
 
 
 def find_logs(
@@ -95,11 +94,7 @@ def _scan(folder: Path, skip: set[Path]) -> list[Path]:
 
 def log_stem(path: Path) -> str:
     """``experiment1`` for ``experiment1.mcap``; a bag folder keeps its name."""
-    name = path.name.rstrip("/") or safe_resolve(path).name
-    for suffix in _STEM_SUFFIXES:
-        if name.lower().endswith(suffix) and len(name) > len(suffix):
-            return name[: -len(suffix)]
-    return name
+    return naming.log_stem(path)
 
 
 def log_names(logs: Sequence[Path]) -> list[str]:

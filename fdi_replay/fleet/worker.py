@@ -179,7 +179,7 @@ def task_key(task: LogTask) -> str | None:
 def _analyse(task: LogTask) -> dict[str, Any]:
     from fdi_replay.pipeline import analyze_log
     from fdi_replay.report import export_timeseries, write_reports
-    from fdi_replay.report.html import INFO_KINDS
+    from fdi_replay.signals import INFO_KINDS
 
     result = analyze_log(Path(task.path), task.settings)
     folder = log_folder(task.out, task.name)

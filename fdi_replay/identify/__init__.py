@@ -250,7 +250,7 @@ def run(args: argparse.Namespace) -> int:
     if len(args.log) != 1:
         raise UsageError("identify --method window takes one log; use --method profile for several")
     args.log = args.log[0]
-    signals = load_signals(args.log, _signal_options(args, prior), quiet=quiet)
+    signals = load_signals(args.log, _signal_options(args, prior), on_note=None if quiet else _say)
     result = identify_signals(prior, signals, settings)
     result.provenance = {
         "log": str(args.log),
@@ -294,7 +294,7 @@ def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
     opts = _signal_options(args, prior)
     logs = []
     for path in args.log:
-        sig = load_signals(path, opts, quiet=bool(getattr(args, "quiet", False)))
+        sig = load_signals(path, opts, on_note=None if getattr(args, "quiet", False) else _say)
         differentiate_signals(sig, s.velocity)
         if sig.qd is None:  # pragma: no cover - differentiate_signals fills it
             raise ModelError(f"{path}: no velocities could be estimated")
@@ -333,6 +333,12 @@ def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
     for w in p.warnings:
         print(f"fdi-replay: warning: identify: {w}", file=sys.stderr)
     return 0
+
+
+def _say(note: str) -> None:
+    import sys
+
+    print(f"fdi-replay: {note}", file=sys.stderr)
 
 
 def _print_summary(result: Identification, out: Path) -> None:

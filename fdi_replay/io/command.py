@@ -14,17 +14,9 @@ import sys
 import textwrap
 
 from fdi_replay.cliopts import add_reading_arguments, reading_values
-from fdi_replay.errors import FdiReplayError
-from fdi_replay.io.base import BaseReader
-from fdi_replay.io.load import (
-    SignalOptions,
-    _table_streams,
-    choose_command_topic,
-    choose_position_topic,
-    first_joint_names,
-)
+from fdi_replay.io.choice import SignalOptions
 from fdi_replay.io.open import open_log
-from fdi_replay.io.table import TableReader
+from fdi_replay.io.source import Source
 
 __all__ = ["add_arguments", "run"]
 
@@ -68,7 +60,7 @@ def _when(ns: int | None) -> str:
     return f"{stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')} ({ns} ns)"
 
 
-def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
+def describe(reader: Source, options: SignalOptions) -> dict[str, object]:
     """Everything ``info`` prints, as a dict."""
     start, end = reader.start_ns, reader.end_ns
     out: dict[str, object] = {
@@ -94,32 +86,7 @@ def describe(reader: BaseReader, options: SignalOptions) -> dict[str, object]:
             f"no rate shown for {', '.join(dense)}: messages closer together than "
             f"1/{MAX_RATE_HZ:g} s are not a recording rate (synthetic or broken time stamps)"
         )
-    if isinstance(reader, TableReader):
-        try:
-            joints, _, _, _, _, pcols, ccols = _table_streams(reader, options)
-            out["positions"] = {"topic": pcols, "joints": list(joints)}
-            out["commands"] = {"topic": ccols, "joints": list(joints)}
-            out["time_column"] = options.time_column or reader.time_column
-        except FdiReplayError as err:
-            out["signals_error"] = str(err)
-        out["notes"] = notes
-        return out
-    try:
-        pos = choose_position_topic(reader, options, notes)
-    except FdiReplayError as err:
-        out["signals_error"] = str(err)
-        out["notes"] = notes
-        return out
-    out["positions"] = {"topic": pos, "joints": list(first_joint_names(reader, pos))}
-    try:
-        cmd, fld = choose_command_topic(reader, options, pos, notes)
-    except FdiReplayError as err:
-        out["signals_error"] = str(err)
-    else:
-        cmd_joints: list[str] = []
-        if reader.topics[cmd].msgtype.endswith("JointState"):
-            cmd_joints = list(first_joint_names(reader, cmd))
-        out["commands"] = {"topic": f"{cmd}.{fld}", "joints": cmd_joints}
+    out.update(reader.describe_signals(options, notes))
     out["notes"] = notes
     return out
 

@@ -12,6 +12,7 @@ declared size out of bounds is a :class:`LogReadError`.
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from collections.abc import Callable, Iterator
@@ -23,8 +24,8 @@ from numpy.typing import NDArray
 
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io._scan import ChunkRecords, scan_records
-from fdi_replay.io.base import BaseReader, Batch, TopicInfo
 from fdi_replay.io.chunks import decompress_chunk
+from fdi_replay.io.source import BaseReader, Batch, TopicInfo
 from fdi_replay.signals import QualityFinding
 
 __all__ = ["MAGIC", "McapReader"]
@@ -111,66 +112,61 @@ class McapReader(BaseReader):
             self._scan_all()
 
     def _read_summary(self) -> bool:
+        """Topics, counts and times from the summary section, parsed by ``mcap``'s own
+        record types; False when there is none or it is unusable (the scan reads then)."""
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, ChunkIndex, Footer, Schema, Statistics
+        from mcap.stream_reader import StreamReader
+
         if self.size < 8 + _FOOTER_LEN + 8:
             return False
-        self._fh.seek(self.size - 8 - _FOOTER_LEN)
+        footer_at = self.size - 8 - _FOOTER_LEN
+        self._fh.seek(footer_at)
         tail = self._fh.read(_FOOTER_LEN + 8)
         if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
             return False
         summary_start = struct.unpack_from("<Q", tail, 9)[0]
-        footer_at = self.size - 8 - _FOOTER_LEN
         if summary_start == 0 or not 8 <= summary_start < footer_at:
             return False
         self._fh.seek(summary_start)
-        data = self._fh.read(footer_at - summary_start)
-        counts: dict[int, int] | None = None
+        # the summary and the footer after it, read once (no declared size is trusted)
+        data = self._fh.read(self.size - summary_start)
+        records = StreamReader(
+            io.BytesIO(data), skip_magic=True, emit_chunks=True, record_size_limit=len(data)
+        ).records
+        stats: Statistics | None = None
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
         chunk_bounds: dict[int, list[int]] = {}
-        stats_times = (0, 0)
-        p = 0
-        while p + 9 <= len(data):
-            op = data[p]
-            (length,) = struct.unpack_from("<Q", data, p + 1)
-            if length > len(data) - p - 9:
-                return False
-            content = data[p + 9 : p + 9 + length]
-            p += 9 + length
-            where = f"{self.path} (summary)"
-            if op == OP_SCHEMA:
-                self._add_schema(_Buf(content, where))
-            elif op == OP_CHANNEL:
-                self._add_channel(_Buf(content, where))
-            elif op == OP_STATISTICS:
-                b = _Buf(content, where)
-                b.u64()
-                b.u16()
-                b.u32()
-                b.u32()
-                b.u32()
-                b.u32()
-                stats_times = (b.u64(), b.u64())
-                m = _Buf(b.blob32(), where)
-                counts = {}
-                while m.p < len(m.d):
-                    cid = m.u16()
-                    counts[cid] = m.u64()
-            elif op == OP_CHUNK_INDEX:
-                b = _Buf(content, where)
-                t0, t1 = b.u64(), b.u64()
-                b.u64()
-                b.u64()
-                m = _Buf(b.blob32(), where)
-                while m.p < len(m.d):
-                    cid = m.u16()
-                    m.u64()
-                    lo_hi = chunk_bounds.setdefault(cid, [t0, t1])
-                    lo_hi[0] = min(lo_hi[0], t0)
-                    lo_hi[1] = max(lo_hi[1], t1)
-        if counts is None:
+        try:
+            for rec in records:
+                if isinstance(rec, Footer):
+                    break
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Statistics):
+                    stats = rec
+                elif isinstance(rec, ChunkIndex):
+                    t0, t1 = rec.message_start_time, rec.message_end_time
+                    for cid in rec.message_index_offsets:
+                        lo_hi = chunk_bounds.setdefault(cid, [t0, t1])
+                        lo_hi[0] = min(lo_hi[0], t0)
+                        lo_hi[1] = max(lo_hi[1], t1)
+        except (McapError, struct.error, UnicodeDecodeError, ValueError):
+            return False  # a damaged summary: the scan reads the data section instead
+        if stats is None:
             return False
         self.has_summary = True
+        for sid, sch in schemas.items():
+            self._schemas[sid] = (sch.name, sch.encoding, bytes(sch.data))
+        for cid, ch in channels.items():
+            self._channels[cid] = (ch.topic, ch.schema_id, ch.message_encoding)
+        counts = stats.channel_message_counts
         for cid, (topic, schema_id, enc) in self._channels.items():
             n = counts.get(cid, 0)
-            lo, hi = chunk_bounds.get(cid, list(stats_times))
+            lo, hi = chunk_bounds.get(cid, [stats.message_start_time, stats.message_end_time])
             self._merge_topic(
                 topic, schema_id, enc, n, int(lo) if n else None, int(hi) if n else None
             )
@@ -194,12 +190,7 @@ class McapReader(BaseReader):
         self, topic: str, schema_id: int, enc: str, n: int, lo: int | None, hi: int | None
     ) -> None:
         name, _, sdata = self._schemas.get(schema_id, ("", "", b""))
-        old = self._topics.get(topic)
-        if old is not None:
-            n += old.count
-            lo = _opt(min, lo, old.start_ns)
-            hi = _opt(max, hi, old.end_ns)
-        self._topics[topic] = TopicInfo(topic, name or "?", enc, n, lo, hi)
+        self.add_topic(TopicInfo(topic, name or "?", enc, n, lo, hi))
         if sdata:
             self._msgdefs[topic] = sdata.decode("utf-8", errors="replace")
 
@@ -348,7 +339,8 @@ class McapReader(BaseReader):
             raise LogReadError(f"{where}: chunk fails its CRC check; the log is corrupt")
         return np.frombuffer(out, np.uint8)
 
-    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+    def batches(self, topics: set[str]) -> Iterator[Batch]:
+        """Message batches of ``topics``, chunk by chunk (one batch per topic and chunk)."""
         for buf, recs in self._iter_buffers():
             for cid, idx in _by_channel(recs.channel):
                 ch = self._channels.get(cid)
@@ -366,11 +358,3 @@ def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.in
     ends = [*starts[1:].tolist(), int(order.shape[0])]
     for cid, a, b in zip(cids.tolist(), starts.tolist(), ends, strict=True):
         yield int(cid), order[a:b]
-
-
-def _opt(fn: object, a: int | None, b: int | None) -> int | None:
-    if a is None:
-        return b
-    if b is None:
-        return a
-    return min(a, b) if fn is min else max(a, b)

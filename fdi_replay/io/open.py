@@ -6,16 +6,15 @@ import os
 from pathlib import Path
 
 from fdi_replay.errors import LogFormatError, LogReadError
-from fdi_replay.io.base import BaseReader
 from fdi_replay.io.mcap_format import MAGIC
+from fdi_replay.io.source import ProgressCallback, Source
+from fdi_replay.naming import is_bag_folder
 
 __all__ = ["detect_format", "open_log"]
 
 _ROSBAG = b"#ROSBAG V"
 _SQLITE = b"SQLite format 3\x00"
 _PARQUET = b"PAR1"
-#: rosbag2 storage files, plain or zstd-compressed ("file" compression mode)
-_STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -24,15 +23,10 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     if not p.exists():
         raise LogReadError(f"{p}: no such file or folder")
     if p.is_dir():
-        if (p / "metadata.yaml").is_file():
-            return "ros2-folder"
-        storage = [f.name for f in p.iterdir() if f.name.endswith(_STORAGE_SUFFIXES)]
-        if storage:
-            return "ros2-folder"  # the folder reader explains the missing metadata.yaml
+        if is_bag_folder(p, storage=True):
+            return "ros2-folder"  # the folder reader explains a missing metadata.yaml
         below = sorted(
-            str(sub)
-            for sub in p.iterdir()
-            if not sub.name.startswith(".") and (sub / "metadata.yaml").is_file()
+            str(sub) for sub in p.iterdir() if not sub.name.startswith(".") and is_bag_folder(sub)
         )
         if below:
             shown = ", ".join(below[:5]) + (f" and {len(below) - 5} more" if len(below) > 5 else "")
@@ -83,8 +77,12 @@ def open_log(
     *,
     msg_dir: str | os.PathLike[str] | None = None,
     strict: bool = False,
-) -> BaseReader:
+    on_progress: ProgressCallback | None = None,
+) -> Source:
     """Open a log for reading (use as a context manager).
+
+    ``on_progress`` is called with the fraction of the log read so far, where the
+    container can tell it (MCAP).
 
     Raises :class:`LogReadError`/:class:`LogFormatError` with one line when the
     path is missing, empty, not a log, damaged, or holds no messages.
@@ -92,7 +90,7 @@ def open_log(
     fmt = detect_format(path)
     path = Path(path)
     msg_dir = Path(msg_dir) if msg_dir is not None else None
-    reader: BaseReader
+    reader: Source
     if fmt == "mcap":
         from fdi_replay.io.mcap_format import McapReader
 
@@ -117,4 +115,5 @@ def open_log(
         reader.close()
         names = ", ".join(sorted(reader.topics)) or "none"
         raise LogReadError(f"{path}: the log holds no messages (topics: {names})")
+    reader.on_progress = on_progress
     return reader

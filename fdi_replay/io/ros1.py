@@ -1,6 +1,8 @@
-"""ROS 1 ``.bag`` reader: rosbags' indexed reader, and a linear scan for bags without index.
+"""ROS 1 ``.bag`` reader: one owned, bounded record walker for every bag.
 
-An indexed bag gives topics, counts and times without reading messages. A bag
+An indexed bag gives topics, counts and times from its index (connection and
+chunk-info records at ``index_pos``, and the index-data records after each
+chunk) without decompressing a chunk; messages are then read chunk by chunk. A bag
 whose recording was interrupted has no index (``index_pos = 0``) and may be cut
 off; it is read by a linear scan of its records instead, keeping every complete
 chunk and reporting the bytes read and lost (``strict=True`` refuses a cut-off
@@ -12,27 +14,25 @@ the file before anything is read or decompressed.
 
 from __future__ import annotations
 
-import io
-import os
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, BinaryIO, cast
+from typing import BinaryIO
 
 import numpy as np
 
 from fdi_replay.errors import LogReadError
-from fdi_replay.io.base import BaseReader, Batch, TopicInfo
 from fdi_replay.io.chunks import decompress_chunk
-from fdi_replay.io.typesys import short_msgtype
+from fdi_replay.io.source import BaseReader, Batch, TopicInfo, make_batch
 from fdi_replay.signals import QualityFinding
 
 __all__ = ["Ros1Reader"]
 
 _BATCH = 20_000
 _MAGIC = b"#ROSBAG V2.0\n"
-_OP_MSG, _OP_BAG_HEADER, _OP_CHUNK, _OP_CONN = 0x02, 0x03, 0x05, 0x07
-#: largest chunk the scan will decompress
+_OP_MSG, _OP_BAG_HEADER, _OP_INDEX, _OP_CHUNK, _OP_CHUNK_INFO, _OP_CONN = 2, 3, 4, 5, 6, 7
+#: an index-data entry: time (sec u32, nsec u32) and the message's offset in its chunk
+_INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 
 
 def _fields(raw: bytes, where: str) -> dict[str, bytes]:
@@ -68,76 +68,89 @@ class Ros1Reader(BaseReader):
         self, path: str | Path, *, msg_dir: str | Path | None = None, strict: bool = False
     ) -> None:
         super().__init__(path, msg_dir=msg_dir, strict=strict)
-        from rosbags.rosbag1 import Reader, ReaderError
-
-        # rosbags reads declared sizes with plain read(n), which allocates n bytes first:
-        # hand it a file whose reads never ask for more than remains, and cap its chunks
-        self._reader: Reader | None = Reader(cast(Any, _BoundedPath(self.path)))
-        self._conns: dict[str, list[object]] = {}
+        self._size = self.path.stat().st_size
         self._scan_conns: dict[int, str] = {}
-        try:
-            self._reader.open()
-        except ReaderError as err:
-            text = str(err).rstrip(".")
-            self._reader = None
-            if "not indexed" not in text:
-                raise LogReadError(f"{self.path}: cannot read the ROS 1 bag: {text}") from None
-            self._open_by_scan()
-            return
-        except Exception as err:  # rosbags may raise struct/Index/Unicode errors on damage
-            raise LogReadError(f"{self.path}: cannot read the ROS 1 bag: {_what(err)}") from None
-        self._cap_chunks()
-        for conn in self._reader.connections:
-            times = [e.time for e in self._reader.indexes.get(conn.id, [])]
-            self._add(
-                conn.topic,
-                short_msgtype(conn.msgtype),
-                len(times),
-                min(times) if times else None,
-                max(times) if times else None,
-            )
-            self._conns.setdefault(conn.topic, []).append(conn)
-            if conn.msgdef.data:
-                self._msgdefs.setdefault(conn.topic, conn.msgdef.data)
-
-    def _cap_chunks(self) -> None:
-        """Decompress the indexed reader's chunks to their declared size (bounded)."""
-        from rosbags.rosbag1 import reader as rb
-
-        assert self._reader is not None
-        names = {id(fn): name for name, fn in rb.decompressors.items()}
-        size = self.path.stat().st_size
+        #: (start time, byte position) of each chunk, from the index; None: no index
+        self._chunks: list[tuple[int, int]] | None = None
         with open(self.path, "rb") as fh:
-            for pos, chunk in list(self._reader.chunks.items()):
-                rec = _read_header(fh, pos, size)
-                where = f"{self.path} (chunk at byte {pos})"
-                if rec is None:
-                    raise LogReadError(f"{where}: the chunk header runs past the end of the file")
-                fields = _fields(rec, where)
-                compression = names.get(id(chunk.decompressor), "?")
+            self._chunks = self._read_index(fh)
+        if self._chunks is None:
+            self._open_by_scan()
 
-                def capped(
-                    data: bytes, f: dict[str, bytes] = fields, w: str = where, c: str = compression
-                ) -> bytes:
-                    return self._decompress({**f, "compression": c.encode()}, data, w)
+    def _read_index(self, fh: BinaryIO) -> list[tuple[int, int]] | None:
+        """Connections, chunks and per-topic counts and times from the index (None: none)."""
+        if fh.read(len(_MAGIC)) != _MAGIC:
+            raise LogReadError(f"{self.path}: not a ROS bag v2.0")
+        head = _read_head(fh, len(_MAGIC), self._size)
+        if head is None or head[0].get("op", b"\0")[0] != _OP_BAG_HEADER:
+            raise LogReadError(f"{self.path}: cannot read the ROS 1 bag: no bag header record")
+        fields = head[0]
+        where = f"{self.path} (bag header)"
+        index_pos = _u64(fields, "index_pos", where)
+        if index_pos == 0:  # the recorder did not close the bag: no index
+            return None
+        n_conns, n_chunks = _u32(fields, "conn_count", where), _u32(fields, "chunk_count", where)
+        if not len(_MAGIC) <= index_pos <= self._size:
+            raise LogReadError(
+                f"{self.path}: cannot read the ROS 1 bag: its index lies outside the file"
+            )
+        pos = index_pos
+        chunks: list[tuple[int, int]] = []
+        for k in range(n_conns + n_chunks):
+            rec = _read_record(fh, pos, self._size)
+            where = f"{self.path} (index record at byte {pos})"
+            if rec is None:
+                raise LogReadError(f"{where}: the index runs past the end of the file")
+            fields, data, pos = rec
+            op = fields.get("op", b"\0")[0]
+            if k < n_conns and op == _OP_CONN:
+                self._records_one(op, fields, data, where, {})
+            elif k >= n_conns and op == _OP_CHUNK_INFO:
+                chunks.append(
+                    (_time(fields, "start_time", where), _u64(fields, "chunk_pos", where))
+                )
+            else:
+                raise LogReadError(f"{where}: unexpected record (op {op}) in the bag's index")
+        stats: dict[str, list[int]] = {}
+        for _, chunk_pos in sorted(chunks, key=lambda c: c[1]):
+            self._index_data(fh, chunk_pos, stats)
+        for topic, info in list(self._topics.items()):
+            n, lo, hi = stats.get(topic, [0, 0, 0])
+            self._topics[topic] = TopicInfo(
+                topic, info.msgtype, "ros1", n, lo if n else None, hi if n else None
+            )
+        return sorted(chunks)
 
-                self._reader.chunks[pos] = chunk._replace(decompressor=capped)
+    def _index_data(self, fh: BinaryIO, chunk_pos: int, stats: dict[str, list[int]]) -> None:
+        """Count the messages of the chunk at ``chunk_pos`` from its index-data records."""
+        head = _read_head(fh, chunk_pos, self._size)
+        where = f"{self.path} (chunk at byte {chunk_pos})"
+        if head is None or head[0].get("op", b"\0")[0] != _OP_CHUNK:
+            raise LogReadError(f"{where}: the index points to no chunk; the bag is damaged")
+        pos = head[1]
+        while (nxt_head := _read_head(fh, pos, self._size)) is not None:
+            if nxt_head[0].get("op", b"\0")[0] != _OP_INDEX:
+                break  # the next chunk (its data is not read here)
+            rec = _read_record(fh, pos, self._size)
+            assert rec is not None  # its extent was checked by _read_head
+            fields, data, nxt = rec
+            cid = _u32(fields, "conn", where)
+            topic = self._scan_conns.get(cid)
+            if topic is None:
+                raise LogReadError(f"{where}: index data for connection {cid}, which is undefined")
+            if len(data) % _INDEX_ENTRY.itemsize:
+                raise LogReadError(f"{where}: index data of a wrong size; the bag is damaged")
+            entries = np.frombuffer(data, _INDEX_ENTRY)
+            if entries.size:
+                t = entries["sec"].astype(np.int64) * 1_000_000_000 + entries["nsec"]
+                s = stats.setdefault(topic, [0, 2**63 - 1, -(2**63)])
+                s[0] += int(entries.size)
+                s[1] = min(s[1], int(t.min()))
+                s[2] = max(s[2], int(t.max()))
+            pos = nxt
 
     def _add(self, topic: str, msgtype: str, n: int, lo: int | None, hi: int | None) -> None:
-        old = self._topics.get(topic)
-        if old is not None:
-            los = [x for x in (old.start_ns, lo) if x is not None]
-            his = [x for x in (old.end_ns, hi) if x is not None]
-            n += old.count
-            lo = min(los) if los else None
-            hi = max(his) if his else None
-            msgtype = old.msgtype
-        self._topics[topic] = TopicInfo(topic, msgtype, "ros1", n, lo, hi)
-
-    def close(self) -> None:
-        """Close the bag."""
-        if self._reader is not None and self._reader.bio is not None:
-            self._reader.close()
+        self.add_topic(TopicInfo(topic, msgtype, "ros1", n, lo, hi))
 
     # -- bags without index ---------------------------------------------------------------------
     def _open_by_scan(self) -> None:
@@ -159,8 +172,9 @@ class Ros1Reader(BaseReader):
             ),
         )
 
-    def _scan(self) -> Iterator[tuple[str, list[int], list[bytes]]]:
-        """Linear scan: (topic, times, raw messages) in batches; registers connections."""
+    def _scan(self, keep: set[str] | None = None) -> Iterator[tuple[str, list[int], list[bytes]]]:
+        """Linear scan: (topic, times, raw messages) in batches (of the ``keep`` topics, or
+        all); registers connections."""
         size = self.path.stat().st_size
         pending: dict[str, tuple[list[int], list[bytes]]] = {}
         with open(self.path, "rb") as fh:
@@ -178,9 +192,9 @@ class Ros1Reader(BaseReader):
                 op = fields.get("op", b"\0")[0]
                 if op == _OP_CHUNK:
                     buf = self._decompress(fields, data, where)
-                    self._records(buf, where, pending)
+                    self._records(buf, where, pending, keep)
                 else:
-                    self._records_one(op, fields, data, where, pending)
+                    self._records_one(op, fields, data, where, pending, keep)
                 for topic, (times, datas) in list(pending.items()):
                     if len(times) >= _BATCH:
                         yield topic, times, datas
@@ -210,8 +224,32 @@ class Ros1Reader(BaseReader):
             self.tally.take("decompressed", usize, where)
         return decompress_chunk(data, compression, usize, where)
 
+    def _chunked(self, keep: set[str]) -> Iterator[tuple[str, list[int], list[bytes]]]:
+        """The indexed bag's chunks in time order: (topic, times, raw messages) in batches."""
+        assert self._chunks is not None
+        pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        self.tally.reset("decompressed", "messages")
+        with open(self.path, "rb") as fh:
+            for _, pos in self._chunks:
+                rec = _read_record(fh, pos, self._size)
+                where = f"{self.path} (chunk at byte {pos})"
+                if rec is None or rec[0].get("op", b"\0")[0] != _OP_CHUNK:
+                    raise LogReadError(f"{where}: the index points to no complete chunk")
+                self._records(self._decompress(rec[0], rec[1], where), where, pending, keep)
+                for topic, (times, datas) in list(pending.items()):
+                    if len(times) >= _BATCH:
+                        yield topic, times, datas
+                        pending[topic] = ([], [])
+        for topic, (times, datas) in pending.items():
+            if times:
+                yield topic, times, datas
+
     def _records(
-        self, buf: bytes, where: str, pending: dict[str, tuple[list[int], list[bytes]]]
+        self,
+        buf: bytes,
+        where: str,
+        pending: dict[str, tuple[list[int], list[bytes]]],
+        keep: set[str] | None = None,
     ) -> None:
         p = 0
         while p < len(buf):
@@ -220,16 +258,18 @@ class Ros1Reader(BaseReader):
                 raise LogReadError(f"{where}: chunk records are malformed; the bag is corrupt")
             fields, data, p = rec
             self.tally.take("messages", 1, where)
-            self._records_one(fields.get("op", b"\0")[0], fields, data, where, pending)
+            self._records_one(fields.get("op", b"\0")[0], fields, data, where, pending, keep)
 
-    def _records_one(
+    def _records_one(  # noqa: PLR0917
         self,
         op: int,
         fields: dict[str, bytes],
         data: bytes,
         where: str,
         pending: dict[str, tuple[list[int], list[bytes]]],
+        keep: set[str] | None = None,
     ) -> None:
+        """Register a connection record or collect a message record (of ``keep`` topics)."""
         if op == _OP_CONN:
             cid = _u32(fields, "conn", where)
             topic = fields.get("topic", b"").decode("utf-8", errors="replace")
@@ -250,95 +290,51 @@ class Ros1Reader(BaseReader):
             name = self._scan_conns.get(cid)
             if name is None:
                 raise LogReadError(f"{where}: message on connection {cid} before its definition")
+            if keep is not None and name not in keep:
+                return
             times, datas = pending.setdefault(name, ([], []))
             times.append(sec * 1_000_000_000 + nsec)
             datas.append(data)
 
     # -- data -----------------------------------------------------------------------------------
-    def _batches(self, topics: set[str]) -> Iterator[Batch]:
-        if self._reader is None:
-            for topic, times, datas in self._scan():
-                if topic in topics:
-                    yield _batch(topic, times, datas)
-            return
-        from rosbags.rosbag1 import ReaderError
-
-        conns = [c for t in sorted(topics) for c in self._conns.get(t, [])]
-        pending: dict[str, tuple[list[int], list[bytes]]] = {}
-        self.tally.reset("decompressed", "messages")
-        try:
-            for conn, stamp, raw in self._reader.messages(conns):  # type: ignore[arg-type]
-                self.tally.take("messages", 1)
-                times, datas = pending.setdefault(conn.topic, ([], []))
-                times.append(stamp)
-                datas.append(raw)
-                if len(times) >= _BATCH:
-                    yield _batch(conn.topic, times, datas)
-                    pending[conn.topic] = ([], [])
-        except ReaderError as err:
-            raise LogReadError(f"{self.path}: the ROS 1 bag is damaged: {err}") from None
-        except LogReadError:
-            raise
-        except Exception as err:  # damaged chunks: bz2/lz4/struct errors from the library
-            raise LogReadError(f"{self.path}: the ROS 1 bag is damaged ({_what(err)})") from None
-        for topic, (times, datas) in pending.items():
-            if times:
-                yield _batch(topic, times, datas)
+    def batches(self, topics: set[str]) -> Iterator[Batch]:
+        """Message batches of ``topics`` (at most 20 000 messages each)."""
+        parts = self._scan(topics) if self._chunks is None else self._chunked(topics)
+        for topic, times, datas in parts:
+            if topic in topics:
+                yield make_batch(topic, times, datas)
 
 
-def _what(err: Exception) -> str:
-    """A readable cause for an error the bag library raised on damaged data."""
-    if isinstance(err, AssertionError):
-        return "a record does not match the bag's index"
-    if isinstance(err, KeyError):
-        return f"a record names connection {err}, which the bag does not define"
-    return str(err) or type(err).__name__
+def _u64(fields: dict[str, bytes], name: str, where: str) -> int:
+    v = fields.get(name, b"")
+    if len(v) < 8:
+        raise LogReadError(f"{where}: record lacks its {name!r} field")
+    return int(struct.unpack_from("<Q", v)[0])
 
 
-class _BoundedFile(io.BufferedReader):
-    """A binary file whose ``read(n)`` never asks for more bytes than remain."""
-
-    def __init__(self, raw: io.FileIO) -> None:
-        super().__init__(raw)
-        self._end = os.fstat(raw.fileno()).st_size
-
-    def read(self, size: int | None = -1, /) -> bytes:
-        """Read at most ``size`` bytes, and never more than the rest of the file."""
-        if size is not None and size > 0:
-            size = min(size, max(self._end - self.tell(), 0))
-        return super().read(size)
+def _time(fields: dict[str, bytes], name: str, where: str) -> int:
+    """A ROS time field (sec u32, nsec u32) in ns."""
+    v = fields.get(name, b"")
+    if len(v) < 8:
+        raise LogReadError(f"{where}: record lacks its {name!r} field")
+    sec, nsec = struct.unpack_from("<II", v)
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
-class _BoundedPath:
-    """The bag's path for rosbags' reader: ``open`` gives a :class:`_BoundedFile`."""
-
-    def __init__(self, path: Path) -> None:
-        self._path = path
-
-    def exists(self) -> bool:
-        return self._path.exists()
-
-    def open(self, mode: str = "rb") -> BinaryIO:
-        if mode != "rb":
-            raise LogReadError(f"{self._path}: logs are opened read-only")
-        return _BoundedFile(io.FileIO(self._path, "r"))
-
-    def __str__(self) -> str:
-        return str(self._path)
-
-    def __fspath__(self) -> str:
-        return str(self._path)
-
-
-def _read_header(fh: BinaryIO, pos: int, size: int) -> bytes | None:
-    """The header bytes of the record at ``pos``; None when it runs past the file."""
+def _read_head(fh: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], int] | None:
+    """The header fields of the record at ``pos`` and where the record ends, its data
+    unread; None when the record runs past the file."""
     if pos + 4 > size:
         return None
     fh.seek(pos)
     (hlen,) = struct.unpack("<I", fh.read(4))
     if hlen > size - pos - 8:
         return None
-    return fh.read(hlen)
+    header = fh.read(hlen)
+    (dlen,) = struct.unpack("<I", fh.read(4))
+    if dlen > size - pos - 8 - hlen:
+        return None
+    return _fields(header, f"record at byte {pos}"), pos + 8 + hlen + dlen
 
 
 def _read_record(fh: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], bytes, int] | None:
@@ -369,11 +365,3 @@ def _split_record(buf: bytes, p: int) -> tuple[dict[str, bytes], bytes, int] | N
     if dlen > len(buf) - start:
         return None
     return _fields(header, f"chunk record at {p}"), buf[start : start + dlen], start + dlen
-
-
-def _batch(topic: str, times: list[int], datas: list[bytes]) -> Batch:
-    lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
-    offsets = np.zeros(len(datas), np.int64)
-    np.cumsum(lengths[:-1], out=offsets[1:])
-    buf = np.frombuffer(b"".join(datas), np.uint8)
-    return Batch(topic, np.asarray(times, np.int64), buf, offsets, lengths)

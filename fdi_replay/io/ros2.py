@@ -12,8 +12,8 @@ import numpy as np
 
 from fdi_replay.budgets import BudgetError, Tally
 from fdi_replay.errors import LogFormatError, LogReadError
-from fdi_replay.io.base import BaseReader, Batch, TopicInfo
 from fdi_replay.io.mcap_format import McapReader
+from fdi_replay.io.source import BaseReader, Batch, TopicInfo, make_batch
 
 __all__ = ["Ros2Reader", "SqliteReader"]
 
@@ -66,12 +66,8 @@ class SqliteReader(BaseReader):
         self._ids: dict[str, list[int]] = {}
         for tid, name, msgtype, fmt in rows:
             n, lo, hi = stats.get(int(tid), (0, 0, 0))
-            old = self._topics.get(name)
-            if old is not None and old.count:
-                n, lo, hi = n + old.count, min(lo, old.start_ns or lo), max(hi, old.end_ns or hi)
-            self._topics[name] = TopicInfo(
-                str(name), str(msgtype), str(fmt), n, lo if n else None, hi if n else None
-            )
+            span = (lo, hi) if n else (None, None)
+            self.add_topic(TopicInfo(str(name), str(msgtype), str(fmt), n, *span))
             self._ids.setdefault(str(name), []).append(int(tid))
 
     def _check_tables(self) -> None:
@@ -146,7 +142,8 @@ class SqliteReader(BaseReader):
             tmp.cleanup()
             self._tmp = None
 
-    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+    def batches(self, topics: set[str]) -> Iterator[Batch]:
+        """Message batches of ``topics`` in log order (at most 20 000 rows each)."""
         names = {tid: t for t in topics for tid in self._ids.get(t, [])}
         if not names:
             return
@@ -173,11 +170,7 @@ class SqliteReader(BaseReader):
                     times.append(stamp)
                     datas.append(data)
                 for topic, (times, datas) in per.items():
-                    lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
-                    offsets = np.zeros(len(datas), np.int64)
-                    np.cumsum(lengths[:-1], out=offsets[1:])
-                    buf = np.frombuffer(b"".join(datas), np.uint8)
-                    yield Batch(topic, np.asarray(times, np.int64), buf, offsets, lengths)
+                    yield make_batch(topic, times, datas)
         except sqlite3.Error as err:
             raise self._sql_error(err, "the sqlite3 bag is damaged") from None
 
@@ -280,21 +273,8 @@ class Ros2Reader(BaseReader):
             raise
         for part in self._parts:
             self.quality.extend(part.quality)
-            for name, info in part.topics.items():
-                t = info
-                old = self._topics.get(name)
-                if old is not None:
-                    lo = [x for x in (old.start_ns, t.start_ns) if x is not None]
-                    hi = [x for x in (old.end_ns, t.end_ns) if x is not None]
-                    t = TopicInfo(
-                        name,
-                        old.msgtype,
-                        old.encoding,
-                        old.count + t.count,
-                        min(lo) if lo else None,
-                        max(hi) if hi else None,
-                    )
-                self._topics[name] = t
+            for info in part.topics.values():
+                self.add_topic(info)
             for name, d in part._msgdefs.items():
                 self._msgdefs.setdefault(name, d)
         self.decoder = self._parts[0].decoder if self._parts else self.decoder
@@ -332,14 +312,15 @@ class Ros2Reader(BaseReader):
             ) from None
         return out
 
-    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+    def batches(self, topics: set[str]) -> Iterator[Batch]:
+        """Message batches of ``topics``, storage file by storage file."""
         for part in self._parts:
             have = topics & set(part.topics)
             if not have:
                 continue
             if self._mode == "message":
                 self.tally.reset("decompressed")
-            for b in part._batches(have):
+            for b in part.batches(have):
                 yield _decompress_messages(b, self.tally) if self._mode == "message" else b
 
 

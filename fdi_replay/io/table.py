@@ -9,6 +9,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -16,8 +17,12 @@ from numpy.typing import NDArray
 
 from fdi_replay.budgets import BudgetError
 from fdi_replay.errors import LogReadError
-from fdi_replay.io.base import BaseReader, Batch, TopicInfo
+from fdi_replay.io.source import BaseReader, Batch, NoteCallback, TopicInfo
 from fdi_replay.signals import QualityFinding
+
+if TYPE_CHECKING:
+    from fdi_replay.io.choice import SignalOptions
+    from fdi_replay.io.streams import RawStreams
 
 __all__ = ["TIME_COLUMNS", "TableReader", "time_to_ns"]
 
@@ -155,9 +160,29 @@ class TableReader(BaseReader):
         self._times[column] = t
         return t
 
-    def _batches(self, topics: set[str]) -> Iterator[Batch]:
+    def batches(self, topics: set[str]) -> Iterator[Batch]:
+        """A table has no messages: LogReadError."""
         raise LogReadError(f"{self.path}: a {self.format} table has columns, not messages")
         yield  # pragma: no cover
+
+    def read_streams(
+        self,
+        options: SignalOptions,
+        quality: list[QualityFinding],
+        meta: dict[str, object],
+        on_note: NoteCallback | None = None,
+    ) -> RawStreams:
+        """Positions and commands from the table's columns (``quality`` and ``meta`` are
+        not added to: the table's own findings are in ``self.quality``)."""
+        from fdi_replay.io.streams import table_streams
+
+        return table_streams(self, options)
+
+    def describe_signals(self, options: SignalOptions, notes: list[str]) -> dict[str, object]:
+        """The columns and joints an analysis would use."""
+        from fdi_replay.io.streams import describe_table_signals
+
+        return describe_table_signals(self, options)
 
 
 def _clean(text: str) -> str:

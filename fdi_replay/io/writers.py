@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.atomic import atomic_path
 from fdi_replay.errors import UsageError
+from fdi_replay.naming import is_bag_folder
 
 __all__ = [
     "COMMANDS_TOPIC",
@@ -240,13 +241,12 @@ def write_mcap(
     ``metadata`` maps a metadata record name to its string key/value pairs.
     """
     from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
-    from mcap.writer import CompressionType, Writer
+
+    from fdi_replay.io.mcap_writer import mcap_file
 
     states, commands = serialize_messages(log, 2)
     text, _ = _msgdef(2)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
-        w.start(profile=Profile.ROS2, library=_LIBRARY)
+    with mcap_file(path, profile=Profile.ROS2, library=_LIBRARY, chunk_size=256 * 1024) as w:
         schema = w.register_schema(JOINT_STATE, SchemaEncoding.ROS2, text.encode())
         ch_s = w.register_channel(STATES_TOPIC, MessageEncoding.CDR, schema)
         ch_c = w.register_channel(COMMANDS_TOPIC, MessageEncoding.CDR, schema)
@@ -255,7 +255,6 @@ def write_mcap(
             w.add_message(ch_c, log_time=t, data=commands[k], publish_time=t, sequence=k)
         for name, data in (metadata or {}).items():
             w.add_metadata(name, dict(data))
-        w.finish()  # type: ignore[no-untyped-call]
     return Path(path)
 
 
@@ -347,7 +346,7 @@ def _atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     An existing ``target`` is replaced only if it is a bag folder (has metadata.yaml).
     """
     target = Path(target)
-    if target.exists() and not (target.is_dir() and (target / "metadata.yaml").is_file()):
+    if target.exists() and not is_bag_folder(target):
         raise UsageError(f"{target}: exists and is not a ROS 2 bag folder; refusing to replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
     holder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))

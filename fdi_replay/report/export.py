@@ -137,7 +137,8 @@ def _num(values: FloatArray) -> list[float | None]:
 
 
 def _write_mcap(data: ReportInput, target: Path) -> None:
-    from mcap.writer import CompressionType, Writer
+    from fdi_replay.io.mcap_writer import CompressionType
+    from fdi_replay.io.mcap_writer import McapWriter as Writer
 
     s = data.signals
     names = list(s.joint_names)

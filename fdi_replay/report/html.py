@@ -22,6 +22,7 @@ from typing import Any
 
 from fdi_replay import __version__
 from fdi_replay.report.model import ReportInput, SchemeOutcome
+from fdi_replay.signals import INFO_KINDS  # kinds that describe the log, not a problem
 
 __all__ = ["esc", "render_html"]
 
@@ -209,10 +210,6 @@ def _summary(data: ReportInput) -> str:
             html_rows += "".join(f"<li><code>{esc(x)}</code></li>" for x in topics)
             html_rows += "</ul>"
     return html_rows
-
-
-#: finding kinds that describe the log rather than a problem with it
-INFO_KINDS = frozenset({"rate", "topic_choice", "info"})
 
 
 def _is_used(topic: str, used: Sequence[str]) -> bool:

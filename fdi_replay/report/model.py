@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay import naming
 from fdi_replay.results import Event, JointMismatch, ResidualResult, Truth
 from fdi_replay.signals import Signals
 
@@ -108,11 +109,7 @@ class ReportInput:
     @property
     def stem(self) -> str:
         """Log name without suffix (``experiment1`` for ``experiment1.mcap``)."""
-        name = self.log_path.name.rstrip("/")
-        for suffix in (".mcap", ".bag", ".db3", ".csv"):
-            if name.lower().endswith(suffix):
-                return name[: -len(suffix)] or name
-        return self.log_path.stem or name
+        return naming.log_stem(self.log_path) or self.log_path.name
 
     @property
     def joint_names(self) -> tuple[str, ...]:

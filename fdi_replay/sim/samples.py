@@ -16,6 +16,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from fdi_replay.naming import truth_path
+
 __all__ = ["MANIFEST", "SAMPLES", "library_versions", "main", "write_manifest", "write_sample"]
 
 MANIFEST = "MANIFEST.json"
@@ -68,8 +70,7 @@ def _digests(folder: Path) -> dict[str, str]:
     for name, _, _ in SAMPLES:
         log = folder / name
         files += sorted(log.rglob("*")) if log.is_dir() else [log]
-        stem = name if log.is_dir() else name.rsplit(".", 1)[0]
-        files.append(folder / f"{stem}.truth.json")
+        files.append(truth_path(log))
     return {
         p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
         for p in sorted(files)

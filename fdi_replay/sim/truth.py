@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fdi_replay import naming
 from fdi_replay.atomic import atomic_write_text
 
 if TYPE_CHECKING:
@@ -57,10 +58,7 @@ def truth_json(result: SimResult, log_name: str) -> str:
 
 def truth_path(log_path: str | Path) -> Path:
     """``<stem>.truth.json`` beside a log file, or ``X.truth.json`` beside a folder ``X/``."""
-    p = Path(log_path)
-    name = p.name.rstrip("/")
-    stem = name if p.is_dir() or "." not in name else name.rsplit(".", 1)[0]
-    return p.with_name(f"{stem}.truth.json")
+    return naming.truth_path(log_path)
 
 
 def write_truth(result: SimResult, log_path: str | Path) -> Path:

@@ -1,4 +1,4 @@
-"""Small logs written with the mcap and rosbags writers, for tests and fuzzing.
+"""Test fixtures: small logs written with the mcap and rosbags writers (tests and fuzzing).
 
 Each writer takes ``{topic: [message, ...]}`` with :class:`JS` (JointState)
 or :class:`F64Array` (Float64MultiArray) messages and writes one format:
@@ -52,7 +52,7 @@ def _store(ros1: bool) -> Any:
     return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
 
 
-def _obj(ts: Any, m: JS | F64Array) -> Any:
+def to_message(ts: Any, m: JS | F64Array) -> Any:
     if isinstance(m, F64Array):
         layout = ts.types["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
         return ts.types[F64_TYPE](layout=layout, data=np.asarray(m.data, np.float64))
@@ -117,20 +117,13 @@ def write_mcap(
     crcs: bool = True,
 ) -> Path:
     """Write an MCAP file; ``encoding`` is ``cdr``, ``ros1`` or ``json``."""
-    from mcap.writer import CompressionType, Writer
+    from fdi_replay.io.mcap_writer import mcap_file
 
     path = Path(path)
     ts = _store(encoding == "ros1")
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-    with open(path, "wb") as fh:
-        w = Writer(
-            fh,
-            compression=comp[compression],
-            chunk_size=chunk_size,
-            use_chunking=chunked,
-            enable_crcs=crcs,
-        )
-        w.start()
+    with mcap_file(
+        path, compression=compression, chunk_size=chunk_size, chunked=chunked, crcs=crcs
+    ) as w:
         channels = {}
         for topic, msgs in topics.items():
             mtype = _type_of(msgs)
@@ -146,11 +139,10 @@ def write_mcap(
             if encoding == "json":
                 data = _json(m)
             elif encoding == "ros1":
-                data = bytes(ts.serialize_ros1(_obj(ts, m), _type_of([m])))
+                data = bytes(ts.serialize_ros1(to_message(ts, m), _type_of([m])))
             else:
-                data = bytes(ts.serialize_cdr(_obj(ts, m), _type_of([m])))
+                data = bytes(ts.serialize_cdr(to_message(ts, m), _type_of([m])))
             w.add_message(channels[topic], log_time=m.log_ns, data=data, publish_time=m.log_ns)
-        w.finish()  # type: ignore[no-untyped-call]
     return path
 
 
@@ -169,7 +161,9 @@ def write_ros1_bag(
     with w:
         conns = {t: w.add_connection(t, _type_of(msgs), typestore=ts) for t, msgs in topics.items()}
         for topic, m in _ordered(topics):
-            w.write(conns[topic], m.log_ns, bytes(ts.serialize_ros1(_obj(ts, m), _type_of([m]))))
+            w.write(
+                conns[topic], m.log_ns, bytes(ts.serialize_ros1(to_message(ts, m), _type_of([m])))
+            )
     return path
 
 
@@ -190,5 +184,7 @@ def write_ros2_bag(
     with writer as w:
         conns = {t: w.add_connection(t, _type_of(msgs), typestore=ts) for t, msgs in topics.items()}
         for topic, m in _ordered(topics):
-            w.write(conns[topic], m.log_ns, bytes(ts.serialize_cdr(_obj(ts, m), _type_of([m]))))
+            w.write(
+                conns[topic], m.log_ns, bytes(ts.serialize_cdr(to_message(ts, m), _type_of([m])))
+            )
     return path
