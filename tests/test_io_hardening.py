@@ -185,6 +185,30 @@ def test_ros1_bag_without_index_is_scanned(tmp_path: Path, compression: str) -> 
     np.testing.assert_array_equal(scanned.t_ns, full.t_ns)
 
 
+def test_indexed_ros1_bag_is_listed_from_its_index(tmp_path: Path) -> None:
+    """The owned walker reads counts and exact first/last times from the index, and the
+    messages chunk by chunk; a bag with its index pointing outside the file is refused."""
+    t = topics(n=300)
+    p = write_ros1_bag(tmp_path / "x.bag", t, compression="lz4", chunk_size=2000)
+    with open_log(p) as r:
+        js = r.topics["/joint_states"]
+        assert (js.count, js.start_ns, js.end_ns) == (300, t["/joint_states"][0].log_ns,
+                                                      t["/joint_states"][-1].log_ns)  # fmt: skip
+        assert not r.quality  # nothing scanned, nothing lost
+        n_batches = sum(1 for _ in r.batches({"/joint_states"}))
+        assert n_batches == 1  # 300 messages over several chunks, gathered into one batch
+    scanned = tmp_path / "noindex.bag"
+    scanned.write_bytes(unindex(p))
+    np.testing.assert_array_equal(load_signals(p).q, load_signals(scanned).q)
+    data = bytearray(p.read_bytes())
+    at = data.index(b"index_pos=") + len(b"index_pos=")
+    data[at : at + 8] = struct.pack("<Q", len(data) + 100)
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(LogReadError, match="index lies outside the file"):
+        open_log(bad)
+
+
 def test_ros1_bag_cut_off_while_recording(tmp_path: Path) -> None:
     p = write_ros1_bag(tmp_path / "x.bag", topics(n=400), chunk_size=3000)
     data = unindex(p)
