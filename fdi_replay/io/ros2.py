@@ -8,8 +8,6 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
-
 from fdi_replay.budgets import BudgetError, Tally
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.mcap_format import McapReader
@@ -275,7 +273,7 @@ class Ros2Reader(BaseReader):
             self.quality.extend(part.quality)
             for info in part.topics.values():
                 self.add_topic(info)
-            for name, d in part._msgdefs.items():
+            for name, d in part.msgdefs.items():
                 self._msgdefs.setdefault(name, d)
         self.decoder = self._parts[0].decoder if self._parts else self.decoder
 
@@ -363,7 +361,4 @@ def _decompress_messages(b: Batch, tally: Tally) -> Batch:
             datas.append(data)
         except zstandard.ZstdError as err:
             raise LogReadError(f"{where}: a message does not decompress ({err})") from None
-    lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
-    offsets = np.zeros(len(datas), np.int64)
-    np.cumsum(lengths[:-1], out=offsets[1:])
-    return Batch(b.topic, b.log_ns, np.frombuffer(b"".join(datas), np.uint8), offsets, lengths)
+    return make_batch(b.topic, b.log_ns, datas)

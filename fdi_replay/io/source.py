@@ -106,7 +106,7 @@ class Batch:
     lengths: NDArray[np.int64]
 
 
-def make_batch(topic: str, times: list[int], datas: list[bytes]) -> Batch:
+def make_batch(topic: str, times: list[int] | NDArray[np.int64], datas: list[bytes]) -> Batch:
     """A :class:`Batch` of ``datas`` (one message each) logged at ``times``."""
     lengths = np.fromiter((len(d) for d in datas), np.int64, len(datas))
     offsets = np.zeros(len(datas), np.int64)
@@ -204,6 +204,11 @@ class BaseReader:
     def topics(self) -> Mapping[str, TopicInfo]:
         """Topic name -> TopicInfo."""
         return self._topics
+
+    @property
+    def msgdefs(self) -> Mapping[str, str]:
+        """Topic name -> message definition text carried by the log (where it has one)."""
+        return self._msgdefs
 
     @property
     def start_ns(self) -> int | None:
