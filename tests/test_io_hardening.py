@@ -195,8 +195,8 @@ def test_indexed_ros1_bag_is_listed_from_its_index(tmp_path: Path) -> None:
         assert (js.count, js.start_ns, js.end_ns) == (300, t["/joint_states"][0].log_ns,
                                                       t["/joint_states"][-1].log_ns)  # fmt: skip
         assert not r.quality  # nothing scanned, nothing lost
-        n_batches = sum(1 for _ in r.batches({"/joint_states"}))
-        assert n_batches == 1  # 300 messages over several chunks, gathered into one batch
+        sizes = [b.log_ns.shape[0] for b in r.batches({"/joint_states"})]
+        assert len(sizes) > 1 and sum(sizes) == 300  # one batch per chunk: read lazily
     scanned = tmp_path / "noindex.bag"
     scanned.write_bytes(unindex(p))
     np.testing.assert_array_equal(load_signals(p).q, load_signals(scanned).q)

@@ -225,9 +225,9 @@ class Ros1Reader(BaseReader):
         return decompress_chunk(data, compression, usize, where)
 
     def _chunked(self, keep: set[str]) -> Iterator[tuple[str, list[int], list[bytes]]]:
-        """The indexed bag's chunks in time order: (topic, times, raw messages) in batches."""
+        """The indexed bag's chunks in time order: (topic, times, raw messages) per chunk
+        and topic (the first message costs one chunk, as for MCAP)."""
         assert self._chunks is not None
-        pending: dict[str, tuple[list[int], list[bytes]]] = {}
         self.tally.reset("decompressed", "messages")
         with open(self.path, "rb") as fh:
             for _, pos in self._chunks:
@@ -235,14 +235,10 @@ class Ros1Reader(BaseReader):
                 where = f"{self.path} (chunk at byte {pos})"
                 if rec is None or rec[0].get("op", b"\0")[0] != _OP_CHUNK:
                     raise LogReadError(f"{where}: the index points to no complete chunk")
+                pending: dict[str, tuple[list[int], list[bytes]]] = {}
                 self._records(self._decompress(rec[0], rec[1], where), where, pending, keep)
-                for topic, (times, datas) in list(pending.items()):
-                    if len(times) >= _BATCH:
-                        yield topic, times, datas
-                        pending[topic] = ([], [])
-        for topic, (times, datas) in pending.items():
-            if times:
-                yield topic, times, datas
+                for topic, (times, datas) in pending.items():
+                    yield topic, times, datas
 
     def _records(
         self,
@@ -298,7 +294,8 @@ class Ros1Reader(BaseReader):
 
     # -- data -----------------------------------------------------------------------------------
     def batches(self, topics: set[str]) -> Iterator[Batch]:
-        """Message batches of ``topics`` (at most 20 000 messages each)."""
+        """Message batches of ``topics``: one per chunk and topic (scanned bags: up to
+        20 000 messages each)."""
         parts = self._scan(topics) if self._chunks is None else self._chunked(topics)
         for topic, times, datas in parts:
             if topic in topics:
