@@ -10,6 +10,7 @@ its way through :meth:`fdi_replay.io.source.Source.read_streams`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,8 +25,10 @@ from fdi_replay.io.choice import (
     short_type,
 )
 from fdi_replay.io.source import BaseReader, NoteCallback
-from fdi_replay.io.table import TIME_COLUMNS, TableReader
 from fdi_replay.signals import QualityFinding
+
+if TYPE_CHECKING:  # pandas is imported only when a table is read
+    from fdi_replay.io.table import TableReader
 
 __all__ = [
     "RawStreams",
@@ -250,6 +253,8 @@ def _find_column(table_cols: list[str], cands: list[str]) -> str | None:
 
 def table_streams(reader: TableReader, options: SignalOptions) -> RawStreams:
     """Streams of the time, position and command columns (given, or found by name)."""
+    from fdi_replay.io.table import TIME_COLUMNS
+
     tab = reader.table
     cols = [str(c) for c in tab.columns]
     tcol = options.time_column or reader.time_column
