@@ -28,8 +28,6 @@ __all__ = ["TORQUE_SCALE_FACTOR", "check_joints", "check_rate", "check_span", "r
 #: says the robot model is not this log's robot
 TORQUE_SCALE_FACTOR = 10.0
 
-#: quality findings that drop samples (named when too few samples are left)
-_DROPS = ("before_first_command", "stale_command", "nan", "duplicate", "joint_missing", "gap")
 
 
 def _min_gain(K: Gain) -> float:
@@ -58,7 +56,7 @@ def check_span(
     )
     if longest <= need:
         where = " (longest segment between gaps)" if len(spans) > 1 else ""
-        dropped = [f.message for f in signals.quality if f.kind in _DROPS]
+        dropped = [f.message for f in signals.quality if f.drops_samples]
         also = f" ({dropped[0]})" if dropped else ""
         raise SignalError(
             f"{log_path}: only {signals.n_samples} usable samples spanning {longest:.3f} s"

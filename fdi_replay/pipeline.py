@@ -17,11 +17,12 @@ tables passed through to that stage's settings object.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from fdi_replay import naming
 from fdi_replay.checks import check_joints, check_rate, check_span, robot_fit_warnings
 from fdi_replay.config import Settings, to_toml
 from fdi_replay.errors import ConfigError, SignalError, UsageError
@@ -106,13 +107,8 @@ def find_truth(log_path: Path, explicit: str | None) -> Path | None:
         if not p.is_file():
             raise ConfigError(f"--truth {p}: no such file")
         return p
-    name = log_path.name.rstrip("/")
-    stems = {name.rsplit(".", 1)[0] if "." in name else name, name}
-    for stem in sorted(stems):
-        candidate = log_path.parent / f"{stem}.truth.json"
-        if candidate.is_file():
-            return candidate
-    return None
+    candidate = naming.truth_path(log_path)
+    return candidate if candidate.is_file() else None
 
 
 def _build(
@@ -175,8 +171,12 @@ def analyze_log(
     settings: Settings | None = None,
     *,
     progress_label: str = "replay",
+    on_note: Callable[[str], None] | None = None,
 ) -> AnalysisResult:
-    """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot)."""
+    """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot).
+
+    ``on_note`` receives the reader's notes on how topics were chosen (the command
+    line prints them on stderr); they are also ``topic_choice`` quality findings."""
     from fdi_replay.detect import (
         DetectSettings,
         detect,
@@ -259,7 +259,13 @@ def analyze_log(
         defaults=det_defaults,
     )
 
-    signals = load_signals(log_path, sig_opts, quiet=settings.quiet)
+    with Progress(1.0, "read", quiet=settings.quiet) as bar:
+        signals = load_signals(
+            log_path,
+            sig_opts,
+            on_note=None if settings.quiet else on_note,
+            on_progress=lambda frac: bar.update(frac - bar.done),
+        )
     check_joints(signals, joints, log_path)
     check_span(signals, obs, det_settings, log_path)
     check_rate(signals, obs, joints)

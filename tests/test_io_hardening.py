@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzzing import mutate, read_checked, snapshot
+from logfixtures import JS, write_mcap, write_ros1_bag, write_ros2_bag
 
 from fdi_replay.cli import main
 from fdi_replay.errors import (
@@ -22,7 +23,6 @@ from fdi_replay.errors import (
 )
 from fdi_replay.io import SignalOptions, load_signals, open_log
 from fdi_replay.io.mcap_format import MAGIC
-from fdi_replay.io.samples import JS, write_mcap, write_ros1_bag, write_ros2_bag
 
 T0 = 1_600_000_000_000_000_000
 DT = 1_000_000
@@ -183,6 +183,30 @@ def test_ros1_bag_without_index_is_scanned(tmp_path: Path, compression: str) -> 
     np.testing.assert_array_equal(scanned.q, full.q)
     np.testing.assert_array_equal(scanned.u, full.u)
     np.testing.assert_array_equal(scanned.t_ns, full.t_ns)
+
+
+def test_indexed_ros1_bag_is_listed_from_its_index(tmp_path: Path) -> None:
+    """The owned walker reads counts and exact first/last times from the index, and the
+    messages chunk by chunk; a bag with its index pointing outside the file is refused."""
+    t = topics(n=300)
+    p = write_ros1_bag(tmp_path / "x.bag", t, compression="lz4", chunk_size=2000)
+    with open_log(p) as r:
+        js = r.topics["/joint_states"]
+        assert (js.count, js.start_ns, js.end_ns) == (300, t["/joint_states"][0].log_ns,
+                                                      t["/joint_states"][-1].log_ns)  # fmt: skip
+        assert not r.quality  # nothing scanned, nothing lost
+        sizes = [b.log_ns.shape[0] for b in r.batches({"/joint_states"})]
+        assert len(sizes) > 1 and sum(sizes) == 300  # one batch per chunk: read lazily
+    scanned = tmp_path / "noindex.bag"
+    scanned.write_bytes(unindex(p))
+    np.testing.assert_array_equal(load_signals(p).q, load_signals(scanned).q)
+    data = bytearray(p.read_bytes())
+    at = data.index(b"index_pos=") + len(b"index_pos=")
+    data[at : at + 8] = struct.pack("<Q", len(data) + 100)
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(LogReadError, match="index lies outside the file"):
+        open_log(bad)
 
 
 def test_ros1_bag_cut_off_while_recording(tmp_path: Path) -> None:

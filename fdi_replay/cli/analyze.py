@@ -23,6 +23,7 @@ from fdi_replay.cli.options import (
     add_reading_arguments,
     reading_values,
     robot_help,
+    say_note,
 )
 from fdi_replay.config import (
     Settings,
@@ -284,7 +285,7 @@ def summary_lines(result: AnalysisResult) -> list[str]:
         f"{result.log_path.name}: {s.n_samples} samples, {dur:.3f} s, "
         f"joints {', '.join(s.joint_names)}; schemes {', '.join(o.scheme for o in result.outcomes)}"
     ]
-    from fdi_replay.report.html import INFO_KINDS
+    from fdi_replay.signals import INFO_KINDS
 
     problems = [f for f in s.quality if f.kind not in INFO_KINDS]
     if problems:
@@ -352,7 +353,7 @@ def run(args: argparse.Namespace) -> int:
     log = Path(args.log)
     from fdi_replay.pipeline import analyze_log
 
-    result = analyze_log(log, settings)
+    result = analyze_log(log, settings, on_note=say_note)
     for warning in result.warnings:
         print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     formats = list(settings.formats)

@@ -20,6 +20,7 @@ from fdi_replay.cli.options import (
     add_reading_arguments,
     reading_values,
     robot_help,
+    say_note,
 )
 from fdi_replay.errors import ModelError, UsageError
 
@@ -180,7 +181,9 @@ def run(args: argparse.Namespace) -> int:
     if len(args.log) != 1:
         raise UsageError("identify --method window takes one log; use --method profile for several")
     args.log = args.log[0]
-    signals = load_signals(args.log, _signal_options(args, prior), quiet=quiet)
+    signals = load_signals(
+        args.log, _signal_options(args, prior), on_note=None if quiet else say_note
+    )
     result = identify_signals(prior, signals, settings)
     result.provenance = {
         "log": str(args.log),
@@ -212,7 +215,11 @@ def _run_profile(args: argparse.Namespace, prior: RobotModel, out: Path) -> int:
     s = ProfileSettings(K=args.K, margin=args.margin)
     s.check()
     p, logs = profile_logs(
-        args.log, prior, s, _signal_options(args, prior), quiet=bool(getattr(args, "quiet", False))
+        args.log,
+        prior,
+        s,
+        _signal_options(args, prior),
+        on_note=None if getattr(args, "quiet", False) else say_note,
     )
     prov = {"prior": str(args.robot)}
     for k, path in enumerate(args.log):

@@ -24,6 +24,7 @@ __all__ = [
     "add_reading_arguments",
     "reading_values",
     "robot_help",
+    "say_note",
 ]
 
 _S = argparse.SUPPRESS
@@ -202,3 +203,10 @@ def reading_values(args: argparse.Namespace) -> dict[str, Any]:
             value = _float(f"--{key}", value)
         out[key] = value
     return out
+
+
+def say_note(note: str) -> None:
+    """A reader's note (how a topic was chosen) on stderr, as every command prints it."""
+    import sys
+
+    print(f"fdi-replay: {note}", file=sys.stderr)

@@ -108,9 +108,10 @@ def profile_logs(
     settings: ProfileSettings,
     options: SignalOptions,
     *,
-    quiet: bool = True,
+    on_note: Callable[[str], None] | None = None,
 ) -> tuple[Profile, list[LogData]]:
-    """One profile (:mod:`fdi_replay.identify.profile`) from healthy logs; also the logs' data."""
+    """One profile (:mod:`fdi_replay.identify.profile`) from healthy logs; also the logs'
+    data. ``on_note`` receives the readers' notes on how topics were chosen."""
     from fdi_replay.differentiate import differentiate_signals
     from fdi_replay.identify.profile import LogData, identify_profile
     from fdi_replay.io import load_signals
@@ -120,7 +121,7 @@ def profile_logs(
         raise ModelError(f"identify: a profile needs a planar 2R prior, not {prior.name}")
     logs = []
     for path in paths:
-        sig = load_signals(path, options, quiet=quiet)
+        sig = load_signals(path, options, on_note=on_note)
         differentiate_signals(sig, settings.velocity)
         if sig.qd is None:  # pragma: no cover - differentiate_signals fills it
             raise ModelError(f"{path}: no velocities could be estimated")
