@@ -27,13 +27,20 @@ def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
         return np.arange(n, dtype=np.intp)
     per_bin = -(-n // width)  # ceil
     bins = -(-n // per_bin)
-    padded = np.empty(bins * per_bin, dtype=np.float64)
-    padded[:n] = y
-    padded[n:] = y[-1]
-    grid = padded.reshape(bins, per_bin)
-    nan = np.isnan(grid)
-    lo = np.argmin(np.where(nan, np.inf, grid), axis=1)
-    hi = np.argmax(np.where(nan, -np.inf, grid), axis=1)
+    full = n // per_bin  # whole bins: a view of y, no copy
+    grid = y[: full * per_bin].reshape(full, per_bin)
+    if np.isnan(y).any():
+        nan = np.isnan(grid)
+        lo = np.argmin(np.where(nan, np.inf, grid), axis=1)
+        hi = np.argmax(np.where(nan, -np.inf, grid), axis=1)
+    else:
+        lo = np.argmin(grid, axis=1)
+        hi = np.argmax(grid, axis=1)
+    if bins > full:  # the last, shorter bin (as if padded with its last value)
+        tail = y[full * per_bin :]
+        finite = ~np.isnan(tail)
+        lo = np.append(lo, np.argmin(np.where(finite, tail, np.inf)))
+        hi = np.append(hi, np.argmax(np.where(finite, tail, -np.inf)))
     base = np.arange(bins, dtype=np.intp) * per_bin
     first = base + np.minimum(lo, hi)
     second = base + np.maximum(lo, hi)

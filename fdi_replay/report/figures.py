@@ -25,6 +25,7 @@ import matplotlib
 matplotlib.use("Agg")  # no display, no GUI event loop: files only
 
 import numpy as np
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
@@ -62,6 +63,8 @@ TOP_IN = 0.55
 BOTTOM_IN = 0.5
 #: vertical room between stacked panels [in] (the next panel's title)
 GAP_IN = 0.42
+#: font size of the panel titles (all set at the left)
+TITLE_SIZE = 9
 
 #: Okabe–Ito colours (black instead of yellow, which is faint on white)
 COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
@@ -91,10 +94,11 @@ def plain(text: object) -> str:
 
 def time_range(data: ReportInput) -> tuple[float, float]:
     """The log's time range [s]: the x-range of every time-series figure."""
-    t = data.signals.t_s
-    if not t.size:
+    t_ns = data.signals.t_ns
+    if not t_ns.shape[0]:
         return (0.0, 1.0)
-    lo, hi = float(t[0]), float(t[-1])
+    # the ends of Signals.t_s, without building the whole array
+    lo, hi = 0.0, float(np.float64(t_ns[-1] - t_ns[0]) * 1e-9)
     return (lo, hi if hi > lo else lo + 1.0)
 
 
@@ -105,14 +109,15 @@ def _segments(data: ReportInput) -> list[tuple[int, int]]:
 
 
 def _trace(
-    t: FloatArray, y: FloatArray, segments: Sequence[tuple[int, int]]
+    t: FloatArray, y: FloatArray, segments: Sequence[tuple[int, int]], pixels: int = PIXELS
 ) -> tuple[FloatArray, FloatArray]:
-    """Decimated ``(t, y)``, segments joined by a NaN so gaps are not bridged."""
+    """Decimated ``(t, y)`` for a plot ``pixels`` wide, segments joined by a NaN so
+    gaps are not bridged."""
     ts: list[FloatArray] = []
     ys: list[FloatArray] = []
     total = max(sum(b - a for a, b in segments), 1)
     for a, b in segments:
-        width = max(int(PIXELS * (b - a) / total), 8)
+        width = max(int(pixels * (b - a) / total), 8)
         idx = minmax_indices(y[a:b], width) + a
         if ts:
             ts.append(np.array([np.nan]))
@@ -145,46 +150,52 @@ def _band(
         first = False
 
 
+def _vspans(
+    ax: Axes,
+    spans: Sequence[tuple[float, float]],
+    *,
+    ymax: float = 1.0,
+    color: str,
+    alpha: float,
+    label: str | None,
+) -> None:
+    """Vertical bands over ``[start, end]`` (data x) from the bottom to ``ymax``
+    (axes fraction): one collection for all of them, however many, so drawing costs
+    the same for ten events as for ten thousand. Like ``axvspan``, no y-limits change."""
+    if not spans:
+        return
+    verts = [((a, 0.0), (a, ymax), (b, ymax), (b, 0.0)) for a, b in spans]
+    coll = PolyCollection(
+        verts, facecolors=color, edgecolors=color, linewidths=0, alpha=alpha, label=label
+    )
+    coll.set_transform(ax.get_xaxis_transform(which="grid"))
+    ax.add_collection(coll, autolim=False)
+
+
 def _shade_truth(ax: Axes, data: ReportInput, joint: str | None, *, label: bool) -> bool:
     """Shade true fault intervals (of ``joint``, or all when None) in grey."""
     if data.truth is None:
         return False
-    done = False
-    for f in data.truth.faults:
-        if joint is not None and f.joint != joint:
-            continue
-        ax.axvspan(
-            f.start_s,
-            f.end_s,
-            color=TRUE_COLOR,
-            alpha=0.22,
-            lw=0,
-            label="true fault" if label and not done else None,
-        )
-        done = True
-    return done
+    spans = [(f.start_s, f.end_s) for f in data.truth.faults if joint is None or f.joint == joint]
+    _vspans(
+        ax, spans, color=TRUE_COLOR, alpha=0.22, label="true fault" if label else None
+    )  # fmt: skip
+    return bool(spans)
 
 
 def _shade_detected(ax: Axes, outcome: SchemeOutcome, joint: str, *, label: bool) -> bool:
     """Detected intervals of ``joint`` as bars at the bottom: fault full, warning half height."""
-    labelled: set[str] = set()
+    by_level: dict[bool, list[tuple[float, float]]] = {}  # in order of first appearance
     for e in outcome.detection.events:
-        if e.joint != joint:
-            continue
-        strong = e.level == "fault"
+        if e.joint == joint:
+            by_level.setdefault(e.level == "fault", []).append((e.start_s, e.end_s))
+    for strong, spans in by_level.items():
         text = "detected: fault" if strong else "detected: warning"
-        ax.axvspan(
-            e.start_s,
-            e.end_s,
-            ymin=0.0,
-            ymax=0.08 if strong else 0.04,
-            color=FAULT_COLOR if strong else WARN_COLOR,
-            alpha=0.9,
-            lw=0,
-            label=text if label and text not in labelled else None,
-        )
-        labelled.add(text)
-    return bool(labelled)
+        _vspans(
+            ax, spans, ymax=0.08 if strong else 0.04, color=FAULT_COLOR if strong else WARN_COLOR,
+            alpha=0.9, label=text if label else None,
+        )  # fmt: skip
+    return bool(by_level)
 
 
 def _stack(rows: int, row_in: float, *, top_in: float = TOP_IN) -> tuple[Figure, list[Axes]]:
@@ -249,7 +260,7 @@ def _per_joint_lines(
             tt, yy = _trace(t, values[:, j], segs)
             ax.plot(tt, yy, color=SIGNAL_COLOR, lw=1.2, label=f"{symbol}{j + 1}")
         _shade_truth(ax, data, name, label=True)
-        ax.set_title(f"{plain(name)}  ({symbol}{j + 1})", fontsize=9, loc="left")
+        ax.set_title(f"{plain(name)}  ({symbol}{j + 1})", fontsize=TITLE_SIZE, loc="left")
         ax.set_ylabel(unit, fontsize=8)
         _finish(ax, data)
     axes[-1].set_xlabel("time [s]")
@@ -314,12 +325,17 @@ def fig_timeline(data: ReportInput) -> Figure:
     for j, name in enumerate(names):
         top = y
         if data.truth is not None:
-            for f in data.truth.faults:
-                if f.joint == name:
-                    ax.broken_barh(
-                        [(f.start_s, max(f.end_s - f.start_s, 1e-9))], (y - 0.35, 0.7),
-                        facecolors=TRUE_COLOR, alpha=0.6, label=lab("true fault"),
-                    )  # fmt: skip
+            # one collection per row and kind: the cost does not grow with the events
+            true_spans = [
+                (f.start_s, max(f.end_s - f.start_s, 1e-9))
+                for f in data.truth.faults
+                if f.joint == name
+            ]
+            if true_spans:
+                ax.broken_barh(
+                    true_spans, (y - 0.35, 0.7), facecolors=TRUE_COLOR, alpha=0.6,
+                    label=lab("true fault"),
+                )  # fmt: skip
             labels.append("truth")
             y -= 1
         for o in data.outcomes:
@@ -328,13 +344,14 @@ def fig_timeline(data: ReportInput) -> Figure:
                     [(lo, hi - lo)], (y - 0.4, 0.8), facecolors="none", edgecolors=FAULT_COLOR,
                     hatch="///", lw=0, alpha=0.5, label=lab("model mismatch"),
                 )  # fmt: skip
+            bars: dict[bool, list[tuple[float, float]]] = {}  # in order of first appearance
             for e in o.detection.events:
-                if e.joint != name:
-                    continue
-                strong = e.level == "fault"
-                width = max(e.end_s - e.start_s, (hi - lo) / PIXELS)
+                if e.joint == name:
+                    width = max(e.end_s - e.start_s, (hi - lo) / PIXELS)
+                    bars.setdefault(e.level == "fault", []).append((e.start_s, width))
+            for strong, xranges in bars.items():
                 ax.broken_barh(
-                    [(e.start_s, width)],
+                    xranges,
                     (y - 0.4, 0.8) if strong else (y - 0.2, 0.4),
                     facecolors=FAULT_COLOR if strong else WARN_COLOR,
                     label=lab("detected: fault" if strong else "detected: warning"),
@@ -416,7 +433,7 @@ def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
         title = f"{plain(name)}  (r{j + 1})"
         if name in mismatch:
             title += f"  — model mismatch: typical |r| {abs(mismatch[name].size):.3g} N·m"
-        ax.set_title(title, fontsize=9, loc="left")
+        ax.set_title(title, fontsize=TITLE_SIZE, loc="left")
         _finish(ax, data)
     axes[-1].set_xlabel("time [s]")
     return fig
@@ -486,13 +503,23 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
         b = int(np.searchsorted(t, e.end_s + pad, side="right"))
         sl = slice(a, max(b, a + 2))
         tt = t[sl]
-        ax.plot(tt, res.r[sl, j], color=SIGNAL_COLOR, lw=0.5, alpha=0.25, label="raw r")
+        # a long event costs no more to draw than a short one: min/max per quarter
+        # pixel column of the panel (a close-up of up to 8 samples a column is whole)
+        px = 4 * max(int(ax.get_position().width * PIXELS), 8)
+        whole = [(0, tt.shape[0])]
+        ax.plot(
+            *_trace(tt, res.r[sl, j], whole, px), color=SIGNAL_COLOR, lw=0.5, alpha=0.25,
+            label="raw r",
+        )  # fmt: skip
         if det.r_filtered is not None:
-            ax.plot(tt, det.r_filtered[sl, j], color=SIGNAL_COLOR, lw=1.4, label="filtered r")
+            ax.plot(
+                *_trace(tt, det.r_filtered[sl, j], whole, px), color=SIGNAL_COLOR, lw=1.4,
+                label="filtered r",
+            )  # fmt: skip
         if det.threshold_fault is not None:
-            h = det.threshold_fault[sl, j]
-            ax.plot(tt, h, color=FAULT_COLOR, lw=1.0, ls="--", label="fault threshold")
-            ax.plot(tt, -h, color=FAULT_COLOR, lw=1.0, ls="--")
+            th, h = _trace(tt, det.threshold_fault[sl, j], whole, px)
+            ax.plot(th, h, color=FAULT_COLOR, lw=1.0, ls="--", label="fault threshold")
+            ax.plot(th, -h, color=FAULT_COLOR, lw=1.0, ls="--")
         _shade_truth(ax, data, e.joint, label=True)
         ax.axvspan(
             e.start_s, e.end_s, ymin=0, ymax=0.08, color=FAULT_COLOR, alpha=0.9, lw=0,
@@ -504,7 +531,7 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
             ax.set_xlim(float(tt[0]), float(tt[-1]))
         ax.set_title(
             f"{plain(e.joint)}: {e.kind} at {e.start_s:.3f} s, peak {e.peak:+.3f} N·m",
-            fontsize=9,
+            fontsize=TITLE_SIZE,
             loc="left",
         )
         ax.set_ylabel("r [N·m]", fontsize=8)
@@ -559,7 +586,7 @@ def fig_parameters(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
         ax.axhline(1.0, color="grey", lw=0.8)
         ax.set_ylabel("θ̂ / θ̂(0)", fontsize=8)
         title = "shared parameters" if group == "shared" else f"copies of {plain(group)}"
-        ax.set_title(title, fontsize=9, loc="left")
+        ax.set_title(title, fontsize=TITLE_SIZE, loc="left")
         _finish(ax, data, legend=False)
         ax.legend(
             loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False,
@@ -570,21 +597,53 @@ def fig_parameters(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
     return fig
 
 
+def _pin_titles(fig: Figure) -> None:
+    """Fix each panel title at its default place where matplotlib would not move it.
+
+    Matplotlib lifts an axes title above the x-axis decorations on top and the y-axis
+    offset text (e.g. ``1e-6``, ``+1``) when they overlap it, measuring every tick
+    label to find out, on each draw. Our panels have their x ticks at the bottom, so
+    only an offset text could lift a title: where the y formatter has none for the
+    final ticks, the title is pinned at y = 1 (the same pixels, without the measuring).
+    """
+    for ax in fig.axes:
+        text = ax.get_title(loc="left")
+        if not text or ax.get_title() or ax.get_title(loc="right"):
+            continue
+        if ax.xaxis.get_ticks_position() not in ("bottom", "none"):
+            continue
+        if ax.xaxis.get_label_position() == "top":
+            continue
+        formatter = ax.yaxis.get_major_formatter()
+        # as the axis does when it draws: the formatter sees all the locator's ticks
+        formatter.set_locs(ax.yaxis.get_majorticklocs())  # type: ignore[arg-type]
+        if formatter.get_offset():
+            continue
+        ax.set_title(text, loc="left", y=1.0, fontsize=TITLE_SIZE)
+
+
 def figure_png(fig: Figure) -> bytes:
-    """PNG bytes of ``fig``, reduced to a 128-colour palette (a third of the size)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    """PNG bytes of ``fig``, reduced to a 128-colour palette (a third of the size).
+
+    Drawn once on an Agg canvas; its pixel buffer is quantized directly (no PNG
+    encoded and decoded in between), with Pillow's fast octree and plain zlib.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=DPI)
         return buf.getvalue()
-    buf.seek(0)
-    with Image.open(buf) as im:
-        small = im.convert("RGB").quantize(
-            colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
-        )
-        out = io.BytesIO()
-        small.save(out, format="PNG", optimize=True)
+    _pin_titles(fig)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()  # type: ignore[no-untyped-call]
+    rgba = np.asarray(canvas.buffer_rgba())  # type: ignore[no-untyped-call]
+    im = Image.fromarray(rgba[..., :3])
+    small = im.quantize(colors=128, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    small.save(out, format="PNG")
     return out.getvalue()
 
 
