@@ -1,0 +1,409 @@
+"""Benchmark: the whole analysis of a log against merely decoding it (mcap + rosbags).
+
+    python benchmarks/bench_end_to_end.py                  # all logs (long: ~30 min)
+    python benchmarks/bench_end_to_end.py --only 10min     # the quick one
+    python benchmarks/bench_end_to_end.py --only 1h,panda-1h --cache /tmp/fdi-bench
+
+Logs (made once with the simulator into ``--cache``, reused on later runs):
+
+* ``10min``: the bundled ``long`` scenario, 10 minutes of a 2-joint Pendubot at
+  1 kHz with periodic bias, partial and joint-2 faults (600 k samples, 1.2 M messages);
+* ``1h``: the same robot and faults repeated every 10 minutes for one hour;
+* ``panda-1h``: one hour of the 7-joint Panda (``urdf`` extra, Pinocchio), a bias on
+  joint 2 and a 50 % loss on joint 4 every 10 minutes. Its commands are the torques
+  that produce a smooth trajectory, by inverse dynamics (Pinocchio's RNEA plus the
+  model's friction), the faults added to the command as u_f = u_cmd − u_applied:
+  the forward simulator (``fdi_replay.sim.urdf``, RK4 in Python) would take over
+  an hour for 3.6 M samples.
+
+For each log, in one run and side by side: the decode-only baseline (``mcap``'s
+reader and rosbags' ``deserialize_cdr`` over every message), the tool's stages
+(read, differentiate, observers, detect, report: the functions ``analyze_log`` calls,
+each timed around its call, after a warm-up on a short log so compiled kernels are
+loaded), and the whole command as the user runs it (a subprocess, start-up included),
+each with its ratio to the baseline. Peak RSS of the command comes from
+``/usr/bin/time -v`` when present, else from ``getrusage`` of the children.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "sample_logs" / "experiment1.mcap"
+FDI = [sys.executable, "-m", "fdi_replay"]
+
+
+@dataclass
+class Case:
+    """One log and the commands run on it."""
+
+    name: str
+    make: Callable[[Path, float], None]
+    minutes: float
+    #: (label, extra command-line arguments, schemes, report formats)
+    runs: list[tuple[str, list[str], tuple[str, ...], tuple[str, ...]]]
+    robot: str = "pendubot"
+    needs: str | None = None
+
+
+# -- the logs ------------------------------------------------------------------------
+
+
+def _simulate(scenario: str | Path, out: Path, duration: float | None = None) -> None:
+    cmd = [*FDI, "simulate", str(scenario), "-o", str(out), "--force", "-q"]
+    if duration is not None:
+        cmd += ["--duration", f"{duration:g}"]
+    subprocess.run(cmd, check=True)
+
+
+def make_long(out: Path, minutes: float) -> None:
+    """The bundled ``long`` scenario (10 minutes), cut to ``minutes`` when shorter."""
+    _simulate("long", out, None if minutes >= 10 else minutes * 60)
+
+
+def make_periodic(out: Path, minutes: float) -> None:
+    """The ``long`` scenario's command and faults repeated every 10 minutes."""
+    src = resources.files("fdi_replay.sim.scenarios") / "long.toml"
+    sc = tomllib.loads(src.read_text(encoding="utf-8"))
+    period = float(sc["duration_s"])
+    duration = minutes * 60.0
+    reps = max(1, math.ceil(duration / period))
+    lines = [
+        'name = "long_periodic"',
+        f'description = "the long scenario repeated every {period:g} s for {duration:g} s"',
+        f"duration_s = {duration!r}",
+        f"seed = {int(sc['seed'])}",
+        "",
+        "[sensors]",
+        *(f"{k} = {v!r}" for k, v in sc["sensors"].items()),
+    ]
+    for cmd in sc["command"]:
+        if cmd["kind"] == "chirp":  # one chirp over the whole log
+            lines += ["", "[[command]]", *_items({**cmd, "end_s": duration})]
+            continue
+        for k in range(reps):  # windows: once per period
+            shifted = {**cmd, "start_s": cmd["start_s"] + k * period}
+            shifted["end_s"] = cmd["end_s"] + k * period
+            if shifted["end_s"] <= duration:
+                lines += ["", "[[command]]", *_items(shifted)]
+    for fault in sc["fault"]:
+        wins = fault.get("windows") or [[fault["start_s"], fault["end_s"]]]
+        rep = [
+            [a + k * period, b + k * period]
+            for k in range(reps)
+            for a, b in wins
+            if b + k * period <= duration
+        ]
+        if not rep:
+            continue
+        body = {k: v for k, v in fault.items() if k not in ("windows", "start_s", "end_s")}
+        lines += ["", "[[fault]]", *_items({**body, "windows": rep})]
+    toml = out.with_suffix(".scenario.toml")
+    toml.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    _simulate(toml, out)
+
+
+def _items(d: dict[str, Any]) -> list[str]:
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            inner = ", ".join(f"{a} = {b!r}" for a, b in v.items())
+            out.append(f"{k} = {{ {inner} }}")
+        elif isinstance(v, str):
+            out.append(f'{k} = "{v}"')
+        else:
+            out.append(f"{k} = {v!r}")
+    return out
+
+
+def make_panda(out: Path, minutes: float) -> None:
+    """7-joint Panda log by inverse dynamics: bias on joint 2, 50 % loss on joint 4."""
+    import json
+
+    import pinocchio as pin
+
+    from fdi_replay.io.writers import JointLog, write_log
+    from fdi_replay.robots.urdf import panda_arm
+
+    model = panda_arm()
+    pm = model.pin_model
+    data = pm.createData()
+    rate = 1000.0
+    N = round(minutes * 60 * rate) + 1
+    t = np.arange(N) / rate
+    # the bundled Panda scenario's reference: q = q0 + A (1 − cos ωt), from rest
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    A = np.array([0.3, 0.2, 0.3, 0.3, 0.4, 0.3, 0.5])
+    w = np.array([0.9, 1.1, 0.7, 1.3, 1.7, 1.5, 2.1])
+    wt = np.outer(t, w)
+    q = q0 + A * (1.0 - np.cos(wt))
+    qd = A * w * np.sin(wt)
+    qdd = A * w * w * np.cos(wt)
+    tau = np.empty_like(q)
+    for k in range(N):  # (1): τ = M q̈ + c + g, then friction F_v q̇ + F_c tanh(q̇/v_s)
+        tau[k] = pin.rnea(pm, data, q[k], qd[k], qdd[k])
+    tau += np.asarray(model.viscous) * qd + np.asarray(model.coulomb) * np.tanh(qd / 0.01)
+    u_cmd = tau.copy()  # applied = τ; the command differs by the fault torque u_f
+    faults = []
+    for k0 in np.arange(0.0, minutes * 60.0, 600.0):
+        for joint, kind, start, params in (
+            (1, "bias", 300.0, {"b": 10.0}),
+            (3, "partial", 450.0, {"c": 0.5}),
+        ):
+            a, b = k0 + start, k0 + start + 1.0
+            if b > t[-1]:
+                continue
+            sl = slice(round(a * rate), round(b * rate))
+            if kind == "bias":  # applied = cmd − b
+                u_cmd[sl, joint] = tau[sl, joint] + params["b"]
+            else:  # applied = (1 − c) cmd
+                u_cmd[sl, joint] = tau[sl, joint] / (1.0 - params["c"])
+            name = model.joint_names[joint]
+            faults.append({"joint": name, "kind": kind, "start_s": a, "end_s": b, "params": params})
+    step = 2 * np.pi / (1 << 20)  # 20-bit encoders
+    q_meas = np.round(q / step) * step
+    t_ns = (1_700_000_000_000_000_000 + np.arange(N, dtype=np.int64) * 1_000_000).astype(np.int64)
+    write_log(out, JointLog(t_ns=t_ns, joint_names=tuple(model.joint_names),
+                            positions=q_meas, efforts=u_cmd))  # fmt: skip
+    truth = {"format_version": 1, "log": out.name, "rate_hz": rate, "faults": faults}
+    out.with_name(out.stem + ".truth.json").write_text(json.dumps(truth, indent=1))
+
+
+CASES = {
+    "10min": Case(
+        "10min", make_long, 10.0,
+        [
+            ("default scheme, HTML report", ["--report"], ("adapt-detect",), ("html",)),
+            ("--scheme all, HTML report", ["--scheme", "all", "--report"],
+             ("nominal", "adaptive", "adapt-detect"), ("html",)),
+        ],
+    ),
+    "1h": Case(
+        "1h", make_periodic, 60.0,
+        [
+            ("--scheme all, HTML + JSON", ["--scheme", "all", "--format", "html,json"],
+             ("nominal", "adaptive", "adapt-detect"), ("html", "json")),
+        ],
+    ),
+    "panda-1h": Case(
+        "panda-1h", make_panda, 60.0,
+        [("adapt-detect, HTML report", ["--robot", "panda", "--report"],
+          ("adapt-detect",), ("html",))],
+        robot="panda", needs="pinocchio",
+    ),
+}  # fmt: skip
+
+
+# -- measurements --------------------------------------------------------------------
+
+
+def decode_baseline(path: Path) -> tuple[float, int]:
+    """Seconds to iterate every message with mcap's reader and decode it with rosbags."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    n = 0
+    t0 = time.perf_counter()
+    with open(path, "rb") as fh:
+        for schema, _channel, message in make_reader(fh).iter_messages(log_time_order=False):
+            if schema is None:
+                continue
+            ts.deserialize_cdr(message.data, schema.name)
+            n += 1
+    return time.perf_counter() - t0, n
+
+
+@dataclass
+class Stages:
+    """Seconds per pipeline stage (summed over calls)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextlib.contextmanager
+    def timing(self) -> Iterator[None]:
+        """Wrap the functions ``analyze_log`` calls so each call adds to its stage."""
+        import fdi_replay.detect as det
+        import fdi_replay.differentiate as dif
+        import fdi_replay.io as fio
+        import fdi_replay.observers as obs
+        import fdi_replay.pipeline as pipe
+
+        targets = [
+            (fio, "load_signals", "read"),
+            (dif, "differentiate_signals", "differentiate"),
+            (obs, "run_observer", "observers"),
+            (det, "detect", "detect"),
+            (det, "score", "detect"),
+        ]
+        saved: list[tuple[Any, str, Any]] = []
+        for mod, attr, stage in targets:
+            for where in (mod, pipe):  # also where the pipeline may hold its own name
+                orig = getattr(where, attr, None)
+                if orig is None:
+                    continue
+                saved.append((where, attr, orig))
+                setattr(where, attr, self._timed(orig, stage))
+        try:
+            yield
+        finally:
+            for where, attr, orig in reversed(saved):
+                setattr(where, attr, orig)
+
+    def _timed(self, fn: Callable[..., Any], stage: str) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
+
+        return wrapper
+
+
+def run_stages(
+    path: Path, robot: str, schemes: tuple[str, ...], formats: tuple[str, ...], out: Path
+) -> Stages:
+    """The pipeline in this process, each stage timed, then the report."""
+    from fdi_replay.config import Settings
+    from fdi_replay.pipeline import analyze_log
+    from fdi_replay.report import write_reports
+
+    st = Stages()
+    settings = Settings(robot=robot, scheme=schemes, quiet=True)
+    t0 = time.perf_counter()
+    with st.timing():
+        result = analyze_log(path, settings)
+    total = time.perf_counter() - t0
+    st.seconds["setup"] = total - sum(st.seconds.values())  # settings, checks, warnings
+    t0 = time.perf_counter()
+    write_reports(result.report_input(), out, formats, settings_toml=result.settings_toml())
+    st.seconds["report"] = time.perf_counter() - t0
+    return st
+
+
+def run_command(args: list[str]) -> tuple[float, float | None]:
+    """Wall seconds and peak RSS [MB] of ``fdi-replay ARGS`` in a subprocess."""
+    if Path("/usr/bin/time").exists():
+        with tempfile.NamedTemporaryFile("r", suffix=".time") as rep:
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                ["/usr/bin/time", "-v", "-o", rep.name, *FDI, *args],
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False,
+            )  # fmt: skip
+            wall = time.perf_counter() - t0
+            report = Path(rep.name).read_text()
+        rss = None
+        for line in report.splitlines():
+            if "Maximum resident set size" in line:
+                rss = int(line.rsplit(":", 1)[1]) / 1024
+    else:
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [*FDI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            check=False,
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    if proc.returncode not in (0, 3):
+        raise SystemExit(f"fdi-replay {' '.join(args)} failed:\n{proc.stderr[-2000:]}")
+    return wall, rss
+
+
+# -- the table -----------------------------------------------------------------------
+
+
+def _row(what: str, seconds: float, base: float, rss: float | None = None) -> str:
+    ratio = base / seconds if seconds > 0 else float("inf")
+    mem = f"{rss:,.0f}" if rss is not None else ""
+    return f"| {what} | {seconds:.2f} | {ratio:.1f}× | {mem} |"
+
+
+def bench(case: Case, cache: Path, minutes: float | None, out: Path) -> list[str]:
+    """Make (or reuse) the case's log, measure everything, return its table rows."""
+    mins = case.minutes if minutes is None else minutes
+    log = cache / f"{case.name}-{mins:g}min.mcap"
+    if not log.exists():
+        t0 = time.perf_counter()
+        case.make(log, mins)
+        print(f"# made {log} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    base, n_msgs = decode_baseline(log)
+    size = log.stat().st_size / 1e6
+    rows = [
+        f"| **{case.name}** ({mins:g} min, {n_msgs:,} messages, {size:.0f} MB) | | | |",
+        _row("decode only: mcap reader + rosbags deserialize_cdr", base, base),
+    ]
+    for label, extra, schemes, formats in case.runs:
+        st = run_stages(log, case.robot, schemes, formats, out / "stages")
+        for stage in ("read", "differentiate", "observers", "detect", "report", "setup"):
+            rows.append(_row(f"  {label}: {stage}", st.seconds.get(stage, 0.0), base))
+        total = sum(st.seconds.values())
+        rows.append(_row(f"  {label}: all stages (in process)", total, base))
+        wall, rss = run_command([str(log), *extra, "-o", str(out / "cmd"), "-q"])
+        rows.append(_row(f"  `fdi-replay LOG {' '.join(extra)}` (whole command)", wall, base, rss))
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--only", default=",".join(CASES), help=f"comma-separated logs: {', '.join(CASES)}"
+    )
+    ap.add_argument(
+        "--cache", type=Path, default=Path(tempfile.gettempdir()) / "fdi-replay-bench",
+        help="folder for the generated logs (kept for later runs)",
+    )  # fmt: skip
+    ap.add_argument("--minutes", type=float, help="log length instead of each case's own")
+    args = ap.parse_args()
+    names = [n.strip() for n in args.only.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        ap.error(f"--only: unknown {', '.join(unknown)}; choose from {', '.join(CASES)}")
+    args.cache.mkdir(parents=True, exist_ok=True)
+    from fdi_replay.config import Settings
+    from fdi_replay.pipeline import analyze_log
+    from fdi_replay.report import write_reports
+
+    rows = ["| what | time [s] | × faster than decode only | peak RSS [MB] |", "|---|---|---|---|"]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for name in names:
+            case = CASES[name]
+            if case.needs and importlib.util.find_spec(case.needs) is None:
+                rows.append(f"| **{name}**: skipped, needs {case.needs} | | | |")
+                continue
+            # warm-up: compiled kernels loaded (numba caches them on disk) before timing
+            warm = SAMPLE
+            if case.robot != "pendubot":
+                warm = args.cache / f"{name}-warm.mcap"
+                if not warm.exists():
+                    case.make(warm, 0.25)
+            warm_result = analyze_log(warm, Settings(robot=case.robot, quiet=True,
+                                      scheme=("nominal", "adaptive", "adapt-detect")))  # fmt: skip
+            write_reports(warm_result.report_input(), out / "warm", ("html", "json"))
+            rows += bench(case, args.cache, args.minutes, out)
+    print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs")
+    print("\n".join(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
