@@ -610,9 +610,8 @@ def _pin_titles(fig: Figure) -> None:
         text = ax.get_title(loc="left")
         if not text or ax.get_title() or ax.get_title(loc="right"):
             continue
-        if ax.xaxis.get_ticks_position() not in ("bottom", "none"):
-            continue
-        if ax.xaxis.get_label_position() == "top":
+        ticks = ax.xaxis.get_tick_params(which="major")
+        if ticks.get("top") or ticks.get("labeltop") or ax.xaxis.get_label_position() == "top":
             continue
         formatter = ax.yaxis.get_major_formatter()
         # as the axis does when it draws: the formatter sees all the locator's ticks
