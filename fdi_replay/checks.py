@@ -29,7 +29,6 @@ __all__ = ["TORQUE_SCALE_FACTOR", "check_joints", "check_rate", "check_span", "r
 TORQUE_SCALE_FACTOR = 10.0
 
 
-
 def _min_gain(K: Gain) -> float:
     values = list(K.values()) if isinstance(K, Mapping) else np.ravel(K).tolist()
     return min(float(v) for v in values)

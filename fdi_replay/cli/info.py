@@ -77,8 +77,8 @@ def topic_table(topics: list[dict[str, object]]) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Print the description of ``args.log``."""
     from fdi_replay import budgets
-    from fdi_replay.io.describe import describe
     from fdi_replay.io.choice import SignalOptions
+    from fdi_replay.io.describe import describe
     from fdi_replay.io.open import open_log
 
     budgets.configure(getattr(args, "budget", None))

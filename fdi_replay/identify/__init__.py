@@ -8,7 +8,7 @@ adds an HTML page with the fit and the coefficients against the prior.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
