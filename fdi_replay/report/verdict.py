@@ -118,7 +118,13 @@ def evidence(event: Event) -> str:
         c = fit.get("c")
         parts.append("fit u_f = u (nothing delivered)" + (f", c = {c:.3g}" if c else ""))
     elif event.kind == "saturation":
-        parts.append("applied torque clipped")
+        level = fit.get("saturation")
+        parts.append(
+            "applied torque clipped"
+            + (f" at ±{float(level):.3g} N·m" if isinstance(level, float | int) else "")
+        )
+        if "tail_s" in fit and fit.get("rms_tail_saturation", 1.0) < fit.get("rms_tail", 0.0):
+            parts.append("the residual returned to zero where |u| fell below the limit")
     elif event.kind == "unknown":
         best = event.candidate or "none"
         parts.append(f"no type fits well enough; best candidate {best}")
