@@ -1,0 +1,92 @@
+"""Start-up imports only what the command needs (issue 16): ``--help`` stays light.
+
+Checked in a fresh interpreter through ``sys.modules`` (not by timing): the heavy
+packages (numba's compiler, matplotlib, pandas, Dask) are not imported at all.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
+HEAVY = ("numba", "matplotlib", "pandas", "dask")
+
+_PROBE = """
+import contextlib, io, json, sys
+from fdi_replay.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    code = main({argv!r})
+heavy = sorted({{k.split(".")[0] for k in sys.modules}} & set({heavy!r}))
+print(json.dumps({{"code": code, "heavy": heavy}}))
+"""
+
+
+def _imports(argv: list[str]) -> dict[str, object]:
+    """Run the CLI on ``argv`` in a fresh interpreter; its exit code and heavy imports."""
+    probe = _PROBE.format(argv=argv, heavy=HEAVY)
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=120
+    )
+    result: dict[str, object] = json.loads(done.stdout.splitlines()[-1])
+    return result
+
+
+def test_the_probe_sees_a_heavy_import() -> None:
+    """The check can fail: analysing a log does import numba (the compiled observers)."""
+    got = _imports([str(SAMPLES / "experiment1.mcap"), "-q", "--scheme", "nominal"])
+    assert got["code"] == 0
+    assert "numba" in got["heavy"]  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], []])
+def test_top_level_help_imports_none_of_the_heavy_packages(argv: list[str]) -> None:
+    got = _imports(argv)
+    assert got["code"] == (2 if not argv else 0)
+    assert got["heavy"] == []
+
+
+@pytest.mark.xfail(
+    reason="fdi_replay.io imports pandas (io/table.py) and numba (io/_scan.py) when the "
+    "package is imported; the I/O restructure of issue 15 makes those imports lazy",
+    strict=False,
+)
+def test_info_imports_none_of_the_heavy_packages() -> None:
+    got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
+    assert got["code"] == 0
+    assert got["heavy"] == []
+
+
+#: modules of other stages still being rebuilt (issue 15): their parsing/printing moves out
+_PENDING = {"io/options.py", "io/load.py", "report/browser.py"}
+
+
+def _uses(path: Path) -> set[str]:
+    """Which of ``argparse`` (imported) and ``print`` (called) a module's code uses."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+            if "argparse" in names:
+                found.add("argparse")
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
+            found.add("print")
+    return found
+
+
+def test_argparse_and_print_live_only_in_the_cli_package() -> None:
+    package = Path(__file__).resolve().parents[2] / "fdi_replay"
+    offenders = {
+        str(p.relative_to(package)): _uses(p)
+        for p in package.rglob("*.py")
+        if p.relative_to(package).parts[0] != "cli"
+    }
+    offenders = {k: v for k, v in offenders.items() if v and k not in _PENDING}
+    assert offenders == {}
+    assert _uses(package / "cli" / "main.py") == {"argparse", "print"}  # the check can fail

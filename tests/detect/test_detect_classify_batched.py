@@ -1,0 +1,60 @@
+"""The batched classification (all candidates of an event fitted at once) against the
+one-candidate-at-a-time reference: the same events, types and fits on sample logs."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdi_replay.config import Settings
+from fdi_replay.detect import assemble, classify
+from fdi_replay.detect.classify import lstsq_many
+from fdi_replay.pipeline import analyze_log
+
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
+
+
+def test_lstsq_many_matches_numpy_lstsq_also_rank_deficient() -> None:
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(5, 200, 3))
+    A[3, :, 2] = 2.0 * A[3, :, 0]  # a collinear design: minimum-norm solution
+    A[4] = 0.0  # an all-zero design: coefficients 0, rms of y
+    y = rng.normal(size=200)
+    coef, rms = lstsq_many(A, y)
+    for g in range(A.shape[0]):
+        ref = np.linalg.lstsq(A[g], y, rcond=None)[0]
+        np.testing.assert_allclose(coef[g], ref, rtol=1e-9, atol=1e-12)
+        e = y - A[g] @ ref
+        assert rms[g] == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-12)
+
+
+def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tuple]:
+    with monkeypatch.context() as m:
+        m.setattr(assemble, "classify", functools.partial(classify, method=method))
+        result = analyze_log(log, Settings(scheme=("nominal", "adaptive", "adapt-detect")))
+    return [
+        (e.scheme, e.joint, e.start_s, e.end_s, e.level, e.kind, dict(e.fit))
+        for o in result.outcomes
+        for e in o.detection.events
+    ]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name", ["saturation_joint1", "experiment1", "intermittent", "partial_joint1"]
+)
+def test_batched_classification_equals_reference(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    batched = _events(SAMPLES / f"{name}.mcap", monkeypatch, "batched")
+    reference = _events(SAMPLES / f"{name}.mcap", monkeypatch, "reference")
+    assert len(batched) == len(reference) > 0
+    for got, want in zip(batched, reference, strict=True):
+        assert got[:6] == want[:6]
+        assert got[6].keys() == want[6].keys()
+        for key, value in want[6].items():
+            assert got[6][key] == pytest.approx(value, rel=1e-7, abs=1e-12), key

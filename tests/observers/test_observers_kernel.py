@@ -1,0 +1,272 @@
+"""The compiled core against the reference, blocked against unblocked, settings and inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdi_replay.errors import ModelError, SignalError, UsageError
+from fdi_replay.observers import ObserverSettings, build_layout, run_observer
+from fdi_replay.observers.core import lag_index
+from fdi_replay.results import SCHEMES, Scheme
+from fdi_replay.robots import PlanarTwoR, load_robot, pendubot
+
+GEARED = load_robot("dfki_pendubot")  # rotor coupling: a6 ≠ 0 (negative)
+
+
+def _synthetic(
+    N: int, *, seed: int = 0, jitter: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Smooth trajectory with consistent q̇, arbitrary torques, optional time jitter."""
+    rng = np.random.default_rng(seed)
+    dt = 1e-3 * (1.0 + jitter * rng.uniform(-1, 1, N - 1))
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    w = np.array([1.3, 2.1])
+    ph = rng.uniform(0, np.pi, 2)
+    q = np.sin(w * t[:, None] + ph) * np.array([0.8, 1.5])
+    qd = np.cos(w * t[:, None] + ph) * w * np.array([0.8, 1.5])
+    u = np.stack([0.1 * np.sin(t) + 0.02 * rng.standard_normal(N), 0.01 * np.cos(3 * t)], axis=1)
+    return t, q, qd, u
+
+
+def _consistent(model: PlanarTwoR, N: int) -> tuple[np.ndarray, ...]:
+    """A smooth trajectory and the torques (1) that produce it (inverse dynamics)."""
+    t = np.arange(N) * 1e-3
+    w, amp = np.array([1.3, 2.1]), np.array([0.8, 1.5])
+    q = amp * np.sin(w * t[:, None])
+    qd = amp * w * np.cos(w * t[:, None])
+    qdd = -amp * w**2 * np.sin(w * t[:, None])
+    u = (
+        np.einsum("nij,nj->ni", model.mass_matrix(q), qdd) + model.coriolis(q, qd)
+        + model.gravity(q) + model.viscous * qd + model.coulomb * np.sign(qd)
+    )  # fmt: skip
+    return t, q, qd, u
+
+
+def _sim_realistic() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, PlanarTwoR]:
+    """Experiment 1 with realistic sensors, velocities by backward difference (as logs)."""
+    from fdi_replay.sim import simulate
+
+    res = simulate("experiment1", duration_s=1.5)
+    q = res.q_meas
+    qd = np.vstack([np.zeros((1, 2)), np.diff(q, axis=0) / np.diff(res.t_s)[:, None]])
+    return res.t_s, q, qd, res.u_cmd, res.model
+
+
+def _assert_same(a: object, b: object, tol: float) -> None:
+    from fdi_replay.results import ResidualResult
+
+    assert isinstance(a, ResidualResult) and isinstance(b, ResidualResult)
+    assert list(a.theta) == list(b.theta)
+    np.testing.assert_allclose(a.r, b.r, rtol=0, atol=tol)
+    for name in a.theta:
+        np.testing.assert_allclose(a.theta[name], b.theta[name], rtol=0, atol=tol, err_msg=name)
+
+
+CASES = {
+    "uniform": ({}, 0.0, None),
+    "jitter+Tfd3+segments": ({"T_fd": 3e-3}, 0.3, [(0, 900), (950, 2000), (2100, 3000)]),
+    "perjoint-gains": (
+        {"K": [40.0, 80.0], "gamma_alpha": {"a4": 0.5, "joint2.a5": 0.2}, "gamma_p": 0.3},
+        0.1,
+        None,
+    ),
+    "strong-adaptation": ({"gamma_alpha": 5.0, "gamma_p": 2.0, "bounds": (0.7, 1.2)}, 0.0, None),
+}
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("model", [pendubot(), GEARED], ids=["pendubot", "geared"])
+def test_compiled_matches_reference_on_synthetic(scheme: Scheme, case: str, model: object) -> None:
+    kw, jitter, segments = CASES[case]
+    if scheme == "adaptive" and case == "perjoint-gains":  # no per-joint copies there
+        kw = {**kw, "gamma_alpha": {"a4": 0.5, "a5": 0.2}}
+    t, q, qd, u = _synthetic(3000, seed=len(case), jitter=jitter)
+    s = ObserverSettings(**kw)
+    assert isinstance(model, PlanarTwoR)
+    fast = run_observer(model, t, q, qd, u, scheme=scheme, settings=s, segments=segments)
+    ref = run_observer(
+        model, t, q, qd, u, scheme=scheme, settings=s, segments=segments, backend="reference"
+    )
+    _assert_same(fast, ref, 1e-9)
+    assert np.nanmax(np.abs(fast.r)) > 1e-4  # something actually happened
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_compiled_matches_reference_on_a_simulated_log(scheme: Scheme) -> None:
+    t, q, qd, u, model = _sim_realistic()
+    fast = run_observer(model, t, q, qd, u, scheme=scheme)
+    ref = run_observer(model, t, q, qd, u, scheme=scheme, backend="reference")
+    _assert_same(fast, ref, 1e-9)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
+    t, q, qd, u = _synthetic(5000, seed=3, jitter=0.2)
+    segs = [(0, 1234), (1300, 5000)]
+    s = ObserverSettings(T_fd=5e-3, gamma_alpha=1.0, gamma_p=1.0)
+    whole = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, segments=segs,
+                         block_size=10**6)  # fmt: skip
+    for block in (1, 7, 256, 1299):
+        part = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, segments=segs,
+                            block_size=block)  # fmt: skip
+        np.testing.assert_array_equal(part.r, whole.r)
+        for name in whole.theta:
+            np.testing.assert_array_equal(part.theta[name], whole.theta[name])
+
+
+def test_theta_names_and_result_shape() -> None:
+    t, q, qd, u = _synthetic(200)
+    m = pendubot()
+    nom = run_observer(m, t, q, qd, u, scheme="nominal")
+    assert nom.theta == {} and nom.r.shape == (200, 2)
+    ada = run_observer(m, t, q, qd, u, scheme="adaptive")
+    assert list(ada.theta) == ["a1", "a2_p", "a3", "a2", "a4", "a5", "Fv1", "Fc1", "Fv2", "Fc2"]
+    aad = run_observer(m, t, q, qd, u, scheme="adapt-detect")
+    # paper Sec. VI: θ_p^1 = (a1, a2, a3), θ_α^1 = (a4, a5, Fv1, Fc1),
+    # θ_p^2 = (a2, a3), θ_α^2 = (a2, a5, Fv2, Fc2)
+    assert list(aad.theta) == [
+        "joint1.a1", "joint1.a2_p", "joint1.a3", "joint1.a4", "joint1.a5", "joint1.Fv1",
+        "joint1.Fc1", "joint2.a2_p", "joint2.a3", "joint2.a2", "joint2.a5", "joint2.Fv2",
+        "joint2.Fc2",
+    ]  # fmt: skip
+    assert aad.theta0["joint1.a4"] == pytest.approx(0.9 * m.a4)
+    assert aad.theta["joint1.a4"][0] == aad.theta0["joint1.a4"]
+    assert aad.r[0].tolist() == [0.0, 0.0]  # r(0) = 0
+    df = aad.to_pandas()
+    assert "theta_joint2_a2_p" in df.columns and "r_joint1" in df.columns
+    assert aad.settings["T_fd_s"] == pytest.approx(1e-3)
+
+
+def test_projection_keeps_estimates_in_bounds_and_zero_parameters_fixed() -> None:
+    t, q, qd, u = _synthetic(3000, seed=5)
+    u = u + 0.3  # a large unmodelled torque drives the estimates hard
+    m = GEARED  # a6 < 0: bounds must be taken between 1.5·θ̂(0) and 0.5·θ̂(0)
+    zero_fc = PlanarTwoR(**{**_coeffs(m), "fc": (0.0, 0.01)})
+    s = ObserverSettings(gamma_alpha=50.0, gamma_p=50.0, bounds=(0.5, 1.5))
+    for model in (m, zero_fc):
+        res = run_observer(model, t, q, qd, u, scheme="adapt-detect", settings=s)
+        hit = 0
+        for name, values in res.theta.items():
+            th0 = res.theta0[name]
+            lo, hi = sorted((0.5 * th0, 1.5 * th0))
+            assert values.min() >= lo and values.max() <= hi, name
+            hit += int(np.isclose(values, lo).any() or np.isclose(values, hi).any())
+        assert hit > 0  # the projection was active
+    fixed = run_observer(zero_fc, t, q, qd, u, scheme="adapt-detect", settings=s)
+    assert np.all(fixed.theta["joint1.Fc1"] == 0.0)
+    assert fixed.theta["joint2.Fc2"].std() > 0
+
+
+def _coeffs(m: PlanarTwoR) -> dict[str, object]:
+    return {
+        "a1": m.a1, "a2": m.a2, "a3": m.a3, "a4": m.a4, "a5": m.a5, "a6": m.a6, "fv": m.fv,
+        "fc": m.fc, "joints": m.joints, "actuation": m.actuation,
+    }  # fmt: skip
+
+
+def test_segments_restart_residual_and_carry_estimates() -> None:
+    t, q, qd, u = _consistent(pendubot(), 2000)
+    wide = (0.0, 100.0)  # projection inactive, so the two runs below can be compared
+    # adapt the gravity terms a4, a5 and, slowly, θ_p (θ_α order: a2 a4 a5 Fv1 Fc1 Fv2 Fc2)
+    gains: dict[str, object] = {"gamma_alpha": [0, 0.01, 0.01, 0, 0, 0, 0], "gamma_p": 1e-5}
+    s = ObserverSettings(**gains, bounds=wide)  # type: ignore[arg-type]
+    res = run_observer(pendubot(), t, q, qd, u, scheme="adapt-detect", settings=s,
+                       segments=[(0, 800), (1000, 2000)])  # fmt: skip
+    assert np.isnan(res.r[800:1000]).all()
+    assert res.r[1000].tolist() == [0.0, 0.0]
+    for name, v in res.theta.items():  # the projection never acted
+        assert v.min() / res.theta0[name] > 0 and v.max() / res.theta0[name] < 10, name
+    a4 = res.theta["joint1.a4"]
+    assert np.all(a4[800:1001] == a4[799])  # held in the gap, carried into segment 2
+    # segment 2 alone, started from the estimates where segment 1 ended
+    theta0 = {name: float(v[799]) for name, v in res.theta.items()}
+    s2 = ObserverSettings(**gains, bounds=wide, theta0=theta0)  # type: ignore[arg-type]
+    alone = run_observer(pendubot(), t[1000:], q[1000:], qd[1000:], u[1000:],
+                         scheme="adapt-detect", settings=s2)  # fmt: skip
+    assert a4[1500] != a4[1000]  # the estimates do move in segment 2
+    np.testing.assert_array_equal(alone.r, res.r[1000:])
+    np.testing.assert_array_equal(alone.theta["joint1.a4"], a4[1000:])
+
+
+def test_lag_index_picks_the_sample_nearest_t_minus_T() -> None:
+    t = np.array([0.0, 1.0, 2.0, 2.9, 4.2, 5.0])
+    j = lag_index(t, 1.0, 0, 0, 6)
+    # t−T: −1, 0, 1, 1.9, 3.2, 4.0 → nearest earlier sample (segment start at 0)
+    assert j.tolist() == [0, 0, 1, 2, 3, 4]
+    assert lag_index(t, 2.5, 2, 2, 6).tolist() == [2, 2, 2, 3]
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"K": -1.0}, "K must be positive"),
+        ({"K": 0.0}, "K must be positive"),
+        ({"K": [50.0, -2.0]}, r"K\[1\] must be positive"),
+        ({"gamma_alpha": -0.01}, "gamma_alpha must be non-negative"),
+        ({"gamma_p": {"a1": -1.0}}, r"gamma_p\[a1\] must be non-negative"),
+        ({"gamma_p": float("nan")}, "gamma_p must be a finite number"),
+        ({"T_fd": 0.0}, "T_fd must be a positive"),
+        ({"init_fraction": -0.9}, "init_fraction must be positive"),
+        ({"bounds": (1.2, 1.5)}, "bounds must satisfy"),
+    ],
+)
+def test_settings_validation(kw: dict[str, object], match: str) -> None:
+    with pytest.raises(UsageError, match=match):
+        ObserverSettings(**kw)  # type: ignore[arg-type]
+
+
+def test_bad_names_and_shapes_raise_tool_errors() -> None:
+    t, q, qd, u = _synthetic(50)
+    m = pendubot()
+    with pytest.raises(UsageError, match="unknown parameter"):
+        build_layout(m, "adapt-detect", ObserverSettings(gamma_alpha={"a9": 1.0}))
+    with pytest.raises(UsageError, match="theta0: unknown"):
+        build_layout(m, "adaptive", ObserverSettings(theta0={"joint7.a1": 1.0}))
+    with pytest.raises(UsageError, match="K has 3 values"):
+        run_observer(m, t, q, qd, u, scheme="nominal", settings=ObserverSettings(K=[1.0] * 3))
+    with pytest.raises(UsageError, match="unknown scheme"):
+        run_observer(m, t, q, qd, u, scheme="kalman")  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match="3 joints but robot 'pendubot' has 2"):
+        run_observer(m, t, np.zeros((50, 3)), qd, u, scheme="nominal")
+    bad = u.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(SignalError, match="u of joint joint2 is not finite"):
+        run_observer(m, t, q, qd, bad, scheme="nominal")
+    back = t.copy()
+    back[10] = back[8]
+    with pytest.raises(SignalError, match="goes backwards at sample 10"):
+        run_observer(m, back, q, qd, u, scheme="nominal")
+    with pytest.raises(UsageError, match="segment"):
+        run_observer(m, t, q, qd, u, scheme="nominal", segments=[(10, 5)])
+
+
+def test_theta0_overrides_and_per_joint_K_by_name() -> None:
+    t, q, qd, u = _synthetic(100)
+    m = pendubot()
+    s = ObserverSettings(K={"joint1": 30.0, "joint2": 70.0}, theta0={"a2": 1e-3, "joint1.a4": 0.3})
+    res = run_observer(m, t, q, qd, u, scheme="adapt-detect", settings=s)
+    assert res.settings["K_per_joint"] == [30.0, 70.0]
+    assert res.theta0["joint1.a2_p"] == 1e-3 and res.theta0["joint2.a2"] == 1e-3
+    assert res.theta0["joint1.a4"] == 0.3
+    assert res.theta0["joint1.a5"] == pytest.approx(0.9 * m.a5)
+
+
+@pytest.mark.parametrize("log", ["experiment1.mcap", "experiment2_ros1.bag"])
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_compiled_matches_reference_on_the_sample_logs(log: str, scheme: Scheme) -> None:
+    """The stored sample logs as read from disk: quantized positions, backward differences."""
+    from pathlib import Path
+
+    from fdi_replay.differentiate import differentiate_signals
+    from fdi_replay.io import SignalOptions, load_signals
+
+    path = Path(__file__).resolve().parents[2] / "sample_logs" / log
+    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")), quiet=True)
+    differentiate_signals(sig, "backward")
+    assert sig.qd is not None
+    kw = dict(scheme=scheme, segments=sig.segments)
+    fast = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, **kw)  # type: ignore[arg-type]
+    ref = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, backend="reference", **kw)  # type: ignore[arg-type]
+    _assert_same(fast, ref, 1e-9)
