@@ -19,8 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.io._scan import gather_matching
-
 __all__ = ["FIELDS", "Layout", "decode_same_layout", "parse_f64array_layout", "parse_layout"]
 
 #: float64 array fields of JointState, in message order
@@ -161,6 +159,8 @@ def decode_same_layout(
     spans = np.array(
         stamp_span + [(off, 8 * count) for off, count in layout.arrays], dtype=np.int64
     ).reshape(-1, 2)
+    from fdi_replay.io._scan import gather_matching  # compiled: loaded when first used
+
     ok, rows = gather_matching(buf, offsets, fixed_idx, layout.template[fixed_idx], spans)
     if layout.stamp_off >= 0:
         signed = "<i4" if layout.kind == "cdr" else "<u4"

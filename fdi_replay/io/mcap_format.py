@@ -17,13 +17,12 @@ import struct
 import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fdi_replay.errors import LogFormatError, LogReadError
-from fdi_replay.io._scan import ChunkRecords, scan_records
 from fdi_replay.io.chunks import decompress_chunk
 from fdi_replay.io.source import BaseReader, Batch, TopicInfo
 from fdi_replay.signals import QualityFinding
@@ -38,6 +37,9 @@ _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
 #: records that end a run of unchunked messages (a chunk, or the end of the data)
 _RUN_ENDS = np.array([OP_CHUNK, OP_DATA_END, OP_FOOTER], np.int64)
+
+if TYPE_CHECKING:
+    from fdi_replay.io._scan import ChunkRecords
 
 
 class _Buf:
@@ -236,6 +238,9 @@ class McapReader(BaseReader):
     # -- data -----------------------------------------------------------------------------------
     def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
         """Yield (buffer, scanned records) for each chunk and each top-level message run."""
+        # the compiled scan (numba) is loaded only when a chunk is read, not by `info`
+        from fdi_replay.io._scan import ChunkRecords, scan_records
+
         fh = self._fh
         pos = 8
         ended = False

@@ -51,9 +51,9 @@ def test_top_level_help_imports_none_of_the_heavy_packages(argv: list[str]) -> N
 
 
 @pytest.mark.xfail(
-    reason="fdi_replay.io imports pandas (io/table.py) and numba (io/_scan.py) when the "
-    "package is imported; the I/O restructure of issue 15 makes those imports lazy",
-    strict=False,
+    reason="info reads the first message of the chosen topics for their joint names, and "
+    "an MCAP chunk is scanned by the compiled record scan (numba); pandas is not imported",
+    strict=True,
 )
 def test_info_imports_none_of_the_heavy_packages() -> None:
     got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
