@@ -23,8 +23,17 @@ CASES = {
     "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1"], None),
 }
 
+#: simulate, decode and analyse (and spawn the command): tens of seconds
+SLOW = {"bench_end_to_end.py", "bench_urdf.py"}
 
-@pytest.mark.parametrize("script", sorted(CASES))
+
+@pytest.mark.parametrize(
+    "script",
+    [
+        pytest.param(name, marks=pytest.mark.slow) if name in SLOW else name
+        for name in sorted(CASES)
+    ],
+)
 def test_benchmark_script_runs(script: str) -> None:
     args, needs = CASES[script]
     if needs is not None and importlib.util.find_spec(needs) is None:

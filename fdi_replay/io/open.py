@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
 
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.mcap_format import MAGIC
-from fdi_replay.io.source import ProgressCallback, Source
+from fdi_replay.io.source import BaseReader, ProgressCallback, Source
 from fdi_replay.naming import is_bag_folder
 
-__all__ = ["detect_format", "open_log"]
+__all__ = ["READERS", "detect_format", "open_log"]
+
+#: format (from :func:`detect_format`) → the container that reads it: module, class
+#: and extra keyword arguments; each class implements :class:`Source`. A new format
+#: is a row here and a case in :func:`detect_format`. Imported when first used.
+READERS: dict[str, tuple[str, str, dict[str, str]]] = {
+    "mcap": ("fdi_replay.io.mcap_format", "McapReader", {}),
+    "ros1": ("fdi_replay.io.ros1", "Ros1Reader", {}),
+    "ros2-folder": ("fdi_replay.io.ros2", "Ros2Reader", {}),
+    "ros2-sqlite3": ("fdi_replay.io.ros2", "SqliteReader", {}),
+    "csv": ("fdi_replay.io.table", "TableReader", {"kind": "csv"}),
+    "parquet": ("fdi_replay.io.table", "TableReader", {"kind": "parquet"}),
+}
 
 _ROSBAG = b"#ROSBAG V"
 _SQLITE = b"SQLite format 3\x00"
@@ -90,27 +103,9 @@ def open_log(
     fmt = detect_format(path)
     path = Path(path)
     msg_dir = Path(msg_dir) if msg_dir is not None else None
-    reader: Source
-    if fmt == "mcap":
-        from fdi_replay.io.mcap_format import McapReader
-
-        reader = McapReader(path, msg_dir=msg_dir, strict=strict)
-    elif fmt == "ros1":
-        from fdi_replay.io.ros1 import Ros1Reader
-
-        reader = Ros1Reader(path, msg_dir=msg_dir, strict=strict)
-    elif fmt == "ros2-folder":
-        from fdi_replay.io.ros2 import Ros2Reader
-
-        reader = Ros2Reader(path, msg_dir=msg_dir, strict=strict)
-    elif fmt == "ros2-sqlite3":
-        from fdi_replay.io.ros2 import SqliteReader
-
-        reader = SqliteReader(path, msg_dir=msg_dir, strict=strict)
-    else:
-        from fdi_replay.io.table import TableReader
-
-        reader = TableReader(path, kind=fmt, msg_dir=msg_dir, strict=strict)
+    module, cls, extra = READERS[fmt]
+    reader_cls = getattr(importlib.import_module(module), cls)
+    reader: BaseReader = reader_cls(path, msg_dir=msg_dir, strict=strict, **extra)
     if sum(t.count for t in reader.topics.values()) == 0:
         reader.close()
         names = ", ".join(sorted(reader.topics)) or "none"

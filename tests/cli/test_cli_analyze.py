@@ -240,6 +240,7 @@ def test_joint_names_map_by_name(
     assert "joint2 ← &lt;script&gt;elbow&lt;/script&gt;" in page
 
 
+@pytest.mark.slow
 def test_sigint_stops_a_run_with_130_and_keeps_the_old_report(exp1: Path, tmp_path: Path) -> None:
     import signal
     import subprocess

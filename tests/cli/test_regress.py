@@ -108,6 +108,7 @@ def test_warnings_and_early_events_are_not_false_alarms() -> None:
     assert check_run("x", RUN, events).passed
 
 
+@pytest.mark.slow
 def test_regress_passes_on_the_sample_logs(capsys: pytest.CaptureFixture[str]) -> None:
     """The whole regression, as `fdi-replay regress sample_logs/` runs it."""
     rc = main(["regress", str(SAMPLES), "--format", "json", "--quiet"])

@@ -28,6 +28,9 @@ from fdi_replay.fleet.worker import RECORD
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
+#: worker processes and Dask clusters: tens of seconds
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[str]:

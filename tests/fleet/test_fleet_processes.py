@@ -29,6 +29,9 @@ distributed = pytest.importorskip("distributed")
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 DASK = [sys.executable, "-m", "dask"]
 
+#: worker processes and Dask clusters: tens of seconds
+pytestmark = pytest.mark.slow
+
 
 def _wait_for(what: str, check: Any, limit_s: float = 120.0) -> Any:
     t0 = time.monotonic()

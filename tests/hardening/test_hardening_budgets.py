@@ -161,6 +161,7 @@ def test_unindexed_ros1_bag_of_bz2_bombs(tmp_path: Path, bz2_bomb: bytes) -> Non
         assert_refused(run_limited(argv), str(log), "decompressed budget", "--budget decompressed=")
 
 
+@pytest.mark.slow
 def test_parquet_of_forty_million_constant_rows(tmp_path: Path) -> None:
     """A few MB of Parquet that expands to 40 M rows: refused from the footer."""
     import pyarrow as pa
@@ -368,6 +369,7 @@ def test_unchunked_mcap_with_an_empty_record_after_each_message(tmp_path: Path) 
     assert_clean(run_limited(argv))
 
 
+@pytest.mark.slow
 def test_unchunked_mcap_with_65k_channels(tmp_path: Path) -> None:
     """A channel record before each of 65 000 messages: info reads the file a few times over."""
     recs = [mcap_schema(1, JS_JSON, "jsonschema", b"{}")]
@@ -464,6 +466,7 @@ def test_out_under_a_file_is_one_line(tmp_path: Path) -> None:
     assert_refused(proc, str(blocker))
 
 
+@pytest.mark.slow
 def test_batch_folder_with_a_symlink_loop(tmp_path: Path) -> None:
     """loop.mcap -> loop.mcap is reported as a failed log; the other log is analysed."""
     folder = tmp_path / "logs"

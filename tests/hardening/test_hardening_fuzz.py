@@ -362,6 +362,7 @@ def test_corrupt_record_length_mid_file_is_reported_and_strict_refuses(tmp_path:
 
 
 # -- atheris (coverage-guided), when it is installed ------------------------------------------
+@pytest.mark.slow
 def test_atheris_harness_runs_clean(tmp_path: Path) -> None:
     pytest.importorskip("atheris")
     proc = subprocess.run(
@@ -388,6 +389,7 @@ def test_atheris_harness_runs_clean(tmp_path: Path) -> None:
 
 
 # -- Ctrl-C on a real long run ----------------------------------------------------------------
+@pytest.mark.slow
 def test_sigint_stops_a_long_real_run_promptly(tmp_path: Path) -> None:
     """No stand-in: a 5-minute log analysed by ``python -m fdi_replay``, interrupted mid-run."""
     import numpy as np

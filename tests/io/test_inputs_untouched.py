@@ -105,6 +105,7 @@ def _realdata_logs() -> list[Path]:
     return logs
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not REALDATA.is_dir(), reason="the shared realdata folder is absent")
 def test_info_analysis_and_batch_leave_every_real_log_unchanged(tmp_path: Path) -> None:
     logs = _realdata_logs()

@@ -135,6 +135,7 @@ def test_every_time_figure_has_the_logs_range_and_the_same_plot_area() -> None:
     assert len(lefts) == 1 and len(rights) == 1
 
 
+@pytest.mark.slow
 def test_many_joints_get_small_multiples_untruncated_legends_and_no_layout_warning() -> None:
     import warnings
 
