@@ -9,14 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fdi_replay.report.decimate import minmax_decimate, minmax_indices
-from fdi_replay.report.figures import (
-    PIXELS,
-    fig_parameters,
-    fig_positions,
-    fig_residuals,
-    figure_png,
-    render_figures,
-)
+from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
+from fdi_replay.report.scheme_figures import fig_parameters, fig_residuals, render_figures
 from fdi_replay.report.synthetic import synthetic_input
 
 
@@ -95,7 +89,7 @@ def test_png_size_matches_width() -> None:
 
 
 def test_gaps_between_segments_are_not_bridged() -> None:
-    from fdi_replay.report.figures import _trace
+    from fdi_replay.report.figures import trace as _trace
 
     t = np.arange(100, dtype=np.float64)
     y = np.sin(t)
