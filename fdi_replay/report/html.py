@@ -14,16 +14,20 @@ charts' glue) by their SHA-256, so an injected ``<script>`` would not run.
 from __future__ import annotations
 
 import base64
-import html
-import math
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from typing import Any
 
 from fdi_replay import __version__
+from fdi_replay.report.html_blocks import esc, fmt, table, value_html
+from fdi_replay.report.html_log import (
+    quality_section,
+    summary_section,
+    truth_section,
+    warnings_section,
+)
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import SchemeOutcome
-from fdi_replay.signals import INFO_KINDS  # kinds that describe the log, not a problem
 
 __all__ = ["esc", "render_html"]
 
@@ -41,75 +45,11 @@ def csp(script_hashes: Sequence[str]) -> str:
     return CSP + "; script-src " + " ".join(script_hashes)
 
 
-def esc(value: object) -> str:
-    """HTML-escape ``value`` (quotes too) after turning it into text."""
-    return html.escape(_fmt(value), quote=True)
-
-
-def _fmt(value: object) -> str:
-    if isinstance(value, bool) or value is None:
-        return "—" if value is None else str(value).lower()
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "—"
-        if value != 0 and (abs(value) < 1e-3 or abs(value) >= 1e6):
-            return f"{value:.4g}"
-        return f"{value:.4f}".rstrip("0").rstrip(".") if "." in f"{value:.4f}" else str(value)
-    if isinstance(value, list | tuple):
-        return ", ".join(_fmt(v) for v in value)
-    return str(value)
-
-
 def _css() -> str:
     try:
         return (resources.files("fdi_replay.report") / "report.css").read_text(encoding="utf-8")
     except (OSError, ModuleNotFoundError):
         return ""
-
-
-def _table(headers: Sequence[str], rows: Sequence[Sequence[object]], cls: str = "") -> str:
-    head = "".join(f"<th>{esc(h)}</th>" for h in headers)
-    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in rows)
-    klass = f' class="{esc(cls)}"' if cls else ""
-    return f"<table{klass}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-
-def _kv(rows: Sequence[tuple[str, object]]) -> str:
-    body = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>" for k, v in rows)
-    return f'<table class="kv"><tbody>{body}</tbody></table>'
-
-
-def _value(value: Any, depth: int = 0) -> str:
-    """Render a metrics value generically: dicts as key/value, lists of dicts as tables."""
-    if isinstance(value, Mapping):
-        if not value:
-            return "<p>—</p>"
-        scalars = [(str(k), v) for k, v in value.items() if not isinstance(v, Mapping | list)]
-        nested = [(str(k), v) for k, v in value.items() if isinstance(v, Mapping | list)]
-        parts = [_kv(scalars)] if scalars else []
-        for k, v in nested:
-            tag = "h4" if depth == 0 else "h5"
-            parts.append(f"<{tag}>{esc(k)}</{tag}>{_value(v, depth + 1)}")
-        return "".join(parts)
-    if isinstance(value, list):
-        if not value:
-            return "<p>none</p>"
-        if all(isinstance(v, Mapping) for v in value):
-            keys: list[str] = []
-            for v in value:
-                for k in v:
-                    if str(k) not in keys:
-                        keys.append(str(k))
-            rows = [[_cell(v.get(k)) for k in keys] for v in value]
-            return _table(keys, rows)
-        return f"<p>{esc(value)}</p>"
-    return f"<p>{esc(value)}</p>"
-
-
-def _cell(v: Any) -> object:
-    if isinstance(v, Mapping):
-        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items())
-    return v
 
 
 def _comparison(outcomes: Sequence[SchemeOutcome]) -> str:
@@ -127,135 +67,7 @@ def _comparison(outcomes: Sequence[SchemeOutcome]) -> str:
             if str(k) not in keys:
                 keys.append(str(k))
     rows = [[name, *[sm.get(k) for k in keys]] for name, sm in summaries]
-    return "<h3>Scheme comparison</h3>" + _table(["scheme", *keys], rows, cls="events")
-
-
-#: metadata keys the summary shows by name; the rest are listed under "More from the log"
-_SHOWN_META = frozenset(
-    {
-        "path", "format", "duration_s", "rate_hz", "start_ns", "end_ns", "position_topic",
-        "command_topic", "topics", "joint_map", "n_samples",
-    }
-)  # fmt: skip
-
-
-def _clip(value: object, limit: int = 300) -> str:
-    text = _fmt(value)
-    return text if len(text) <= limit else text[: limit - 1] + "…"
-
-
-def _joints(data: ReportInput) -> str:
-    mapping = data.meta("joint_map", {})
-    if not isinstance(mapping, Mapping):
-        mapping = {}
-    parts = []
-    for j in data.joint_names:
-        src = mapping.get(j, j)
-        parts.append(j if src == j else f"{j} ← {src}")
-    return ", ".join(parts)
-
-
-def _summary(data: ReportInput) -> str:
-    s = data.signals
-    t = s.t_s
-    duration = data.meta("duration_s", float(t[-1]) if t.size else 0.0)
-    rate = data.meta("rate_hz")
-    if rate is None and t.size > 1:
-        rate = (t.size - 1) / float(t[-1] - t[0]) if t[-1] > t[0] else None
-    topics = data.meta("topics", [])
-    if isinstance(topics, Mapping):
-        topics = [
-            {"name": k, **(v if isinstance(v, Mapping) else {"type": v})} for k, v in topics.items()
-        ]
-    rows: list[tuple[str, object]] = [
-        ("File", str(data.meta("path", data.log_path))),
-        ("Format", data.meta("format", "")),
-        ("Duration [s]", duration),
-        ("Samples", s.n_samples),
-        ("Rate [Hz]", rate),
-        ("Start [ns]", data.meta("start_ns", int(s.t_ns[0]) if s.n_samples else None)),
-        ("End [ns]", data.meta("end_ns", int(s.t_ns[-1]) if s.n_samples else None)),
-        ("Position topic", data.meta("position_topic", "")),
-        ("Command topic", data.meta("command_topic", "")),
-        ("Joints (model ← log)", _joints(data)),
-        ("Segments (split at gaps)", len(s.segments)),
-        ("Robot model", data.robot),
-        ("Truth file", str(data.truth_path) if data.truth_path else "none"),
-        ("Schemes", [o.scheme for o in data.outcomes]),
-    ]
-    html_rows = _kv(rows)
-    extra = [(str(k), _clip(v)) for k, v in data.signals.meta.items() if str(k) not in _SHOWN_META]
-    if extra:
-        html_rows += "<h3>More from the log</h3>" + _kv(extra)
-    if topics and isinstance(topics, list):
-        used = [str(data.meta("position_topic", "")), str(data.meta("command_topic", ""))]
-        if all(isinstance(x, Mapping) and x.get("type") == "column" for x in topics):
-            sig = data.settings.get("signals") if isinstance(data.settings, Mapping) else None
-            given = sig.get("time_column") if isinstance(sig, Mapping) else None
-            used.append(str(given or "time"))  # a table's time column
-        html_rows += "<h3>Topics in the log</h3>"
-        if all(isinstance(x, Mapping) for x in topics):
-            trows = [
-                [
-                    x.get("name", ""),
-                    x.get("msgtype", x.get("type", "")),
-                    x.get("count", ""),
-                    x.get("rate_hz"),
-                    _used_as(str(x.get("name", "")), used),
-                ]
-                for x in topics
-            ]
-            html_rows += _table(["topic", "type", "messages", "rate [Hz]", "used"], trows)
-        else:
-            html_rows += "<ul class='topics'>"
-            html_rows += "".join(f"<li><code>{esc(x)}</code></li>" for x in topics)
-            html_rows += "</ul>"
-    return html_rows
-
-
-def _is_used(topic: str, used: Sequence[str]) -> bool:
-    return bool(_used_as(topic, used))
-
-
-def _used_as(topic: str, used: Sequence[str]) -> str:
-    """What ``topic`` (or a table's column) was used for: ``positions``, ``commands`` or ""
-    (``used`` = the position and command topics, a table's as comma-separated columns,
-    then a table's time column)."""
-    roles = []
-    for role, spec in zip(("positions", "commands", "time stamps"), used, strict=False):
-        for raw in spec.split(",") if spec else []:
-            u = raw.strip()
-            if u and (u == topic or u.startswith(topic + ".")):
-                roles.append(role)
-                break
-    return ", ".join(roles)
-
-
-def _quality(data: ReportInput) -> str:
-    q = data.signals.quality
-    problems = [f for f in q if f.kind not in INFO_KINDS]
-    notes = [f for f in q if f.kind in INFO_KINDS]
-    headers = ["kind", "finding", "start [s]", "end [s]", "count"]
-    out = []
-    if problems:
-        out.append(
-            f"<p class='warn'>{len(problems)} data-quality finding(s): this log is not clean; "
-            "read the results with them in mind.</p>"
-        )
-        out.append(
-            _table(headers, [[f.kind, f.message, f.start_s, f.end_s, f.count] for f in problems])
-        )
-    else:
-        out.append(
-            "<p class='ok'>No data-quality findings: no gaps, duplicates, bad values or "
-            "recovered bytes.</p>"
-        )
-    if notes:
-        out.append("<h3>Notes from reading</h3>")
-        out.append(
-            _table(headers, [[f.kind, f.message, f.start_s, f.end_s, f.count] for f in notes])
-        )
-    return "".join(out)
+    return "<h3>Scheme comparison</h3>" + table(["scheme", *keys], rows, cls="events")
 
 
 #: classification keys shown in the events table (the full fit is in the JSON)
@@ -263,7 +75,7 @@ FIT_KEYS = (("b", "b"), ("c", "c"), ("r2", "R²"))
 
 
 def _fit_brief(fit: Mapping[str, float]) -> str:
-    return ", ".join(f"{label}={_fmt(fit[k])}" for k, label in FIT_KEYS if k in fit)
+    return ", ".join(f"{label}={fmt(fit[k])}" for k, label in FIT_KEYS if k in fit)
 
 
 def _event_table(events: Sequence[Any]) -> str:
@@ -284,7 +96,7 @@ def _event_table(events: Sequence[Any]) -> str:
     ]
     headers = ["joint", "level", "start [s]", "end [s]", "duration [s]", "peak [N·m]"]
     headers += ["mean [N·m]", "sign", "type", "fit"]
-    return _table(headers, rows, cls="events")
+    return table(headers, rows, cls="events")
 
 
 #: rows shown per events table; the events JSON always has them all
@@ -314,40 +126,6 @@ def _events(outcome: SchemeOutcome) -> str:
             f"</summary>{_capped(warnings)}</details>"
         )
     return "".join(out)
-
-
-def _truth(data: ReportInput) -> str:
-    if data.truth is None:
-        return ""
-    rows = [
-        [
-            f.joint,
-            f.kind,
-            f.start_s,
-            f.end_s,
-            ", ".join(f"{k}={_fmt(v)}" for k, v in f.params.items()),
-        ]
-        for f in data.truth.faults
-    ]
-    return "<h3>True faults</h3>" + _table(
-        ["joint", "type", "start [s]", "end [s]", "params"], rows
-    )
-
-
-def _warnings(data: ReportInput) -> str:
-    """Report-wide warnings and data-quality problems, at the top."""
-    items = [esc(w) for w in data.warnings]
-    problems = [f for f in data.signals.quality if f.kind not in INFO_KINDS]
-    if problems:
-        kinds = sorted({f.kind for f in problems})
-        items.append(
-            f"{len(problems)} data-quality finding(s) ({esc(', '.join(kinds))}): this log is "
-            "not clean; read the results with them in mind (<a href='#quality'>details</a>)."
-        )
-    if not items:
-        return ""
-    body = "".join(f"<li>{i}</li>" for i in items)
-    return f"<div class='warnbox' role='alert'><strong>Warnings</strong><ul>{body}</ul></div>"
 
 
 _BADGE = {
@@ -498,9 +276,9 @@ def _events_section(data: ReportInput) -> str:
             parts.append(
                 "<p class='warn'>Model mismatch: these joints' residuals are off from the "
                 "start, so their events are not fault evidence.</p>"
-                + _table(["joint", "typical |r| [N·m]", "time beyond warning", "advice"], rows)
+                + table(["joint", "typical |r| [N·m]", "time beyond warning", "advice"], rows)
             )
-    parts.append(_truth(data))
+    parts.append(truth_section(data))
     parts.append("<h3 id='metrics'>Metrics against the truth</h3>")
     if data.truth is None:
         parts.append("<p>No truth file: metrics need <code>&lt;log stem&gt;.truth.json</code> ")
@@ -510,7 +288,7 @@ def _events_section(data: ReportInput) -> str:
         for o in data.outcomes:
             parts.append(
                 f"<details><summary>{esc(o.scheme)}: per fault and false alarms</summary>"
-                f"{_value(o.metrics or {})}</details>"
+                f"{value_html(o.metrics or {})}</details>"
             )
     parts.append("</section>")
     return "".join(parts)
@@ -562,7 +340,7 @@ def render_html(
         "</head><body>",
         f"<h1>{esc(title)}</h1>",
         f"<p class='sub'>{sub}</p>",
-        _warnings(data),
+        warnings_section(data),
         "<nav><a href='#verdict'>Verdict</a> · <a href='#events'>Events</a> · "
         "<a href='#figures'>Figures</a> · <a href='#glossary'>Glossary</a> · "
         "<a href='#log'>Log details</a> · <a href='#settings'>Settings</a></nav>",
@@ -572,8 +350,8 @@ def render_html(
         _glossary(),
         "<section id='log'><details><summary><h2>Log details</h2> (file, time stamps, "
         "topics, reader counters, data quality)</summary>",
-        f"<h3>Log</h3>{_summary(data)}",
-        f"<section id='quality'><h3>Data quality</h3>{_quality(data)}</section>",
+        f"<h3>Log</h3>{summary_section(data)}",
+        f"<section id='quality'><h3>Data quality</h3>{quality_section(data)}</section>",
         "</details></section>",
         _settings_section(data, settings_toml, command),
         f"<footer>Made by fdi-replay {esc(__version__)}.</footer>",

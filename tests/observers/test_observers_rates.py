@@ -205,7 +205,7 @@ def test_a_rate_too_slow_for_K_is_a_data_quality_finding(tmp_path: Path) -> None
     (the report's headline and the summary name it), not as a mere note."""
     from fdi_replay.config import Settings
     from fdi_replay.pipeline import analyze_log
-    from fdi_replay.report.html import INFO_KINDS
+    from fdi_replay.signals import INFO_KINDS
 
     slow = analyze_log(_log_at(tmp_path, 50.0), Settings(scheme=("nominal",), quiet=True))
     (f,) = [q for q in slow.signals.quality if q.kind == "observer_rate"]
