@@ -10,16 +10,8 @@ import pytest
 
 from fdi_replay.cli import main
 from fdi_replay.errors import ConfigError
-from fdi_replay.regress import (
-    TOLERANCES,
-    ExpectedEvent,
-    ExpectedRun,
-    check_run,
-    derive,
-    dump,
-    load_expectation,
-    truth_cases,
-)
+from fdi_replay.expectations import TOLERANCES, ExpectedEvent, ExpectedRun, load_expectation
+from fdi_replay.regress import check_run, derive, dump, truth_cases
 from fdi_replay.results import Event, load_truth
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
