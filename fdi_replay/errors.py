@@ -41,8 +41,8 @@ class ConfigError(FdiReplayError, ValueError):
     """A TOML config or robot file is malformed (names file, line and key)."""
 
 
-class LogReadError(FdiReplayError):
-    """A log cannot be opened or read (missing, empty, truncated, corrupt)."""
+class LogReadError(FdiReplayError, OSError):
+    """A log cannot be opened or read (missing, empty, truncated, corrupt); an ``OSError``."""
 
 
 class LogFormatError(LogReadError):

@@ -114,17 +114,17 @@ class QualityFinding:
     @property
     def is_damage(self) -> bool:
         """Bytes of the log were lost."""
-        return self.role is FindingRole.DAMAGE
+        return FindingKind(self.kind).is_damage
 
     @property
     def is_info(self) -> bool:
         """A note, not a data-quality problem."""
-        return self.role is FindingRole.INFO
+        return FindingKind(self.kind).is_info
 
     @property
     def drops_samples(self) -> bool:
         """Samples were dropped from the signals."""
-        return self.role is FindingRole.DROP
+        return FindingKind(self.kind).drops_samples
 
     def as_dict(self) -> dict[str, object]:
         """Plain dict for JSON reports."""

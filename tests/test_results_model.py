@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from fdi_replay.config import load_config
-from fdi_replay.errors import ConfigError, FdiReplayError, SignalError, TopicError, UsageError
+from fdi_replay.errors import (
+    ConfigError,
+    FdiReplayError,
+    LogReadError,
+    SignalError,
+    TopicError,
+    UsageError,
+)
 from fdi_replay.results import DetectionView, Event, JointMismatch, ResidualResult
 from fdi_replay.robots.loader import load_robot
 from fdi_replay.sim.scenario import load_scenario
@@ -52,6 +59,7 @@ def test_detection_view_copies_a_detection_and_names_the_scheme() -> None:
         (ConfigError, ValueError),
         (SignalError, ValueError),
         (TopicError, LookupError),
+        (LogReadError, OSError),
     ],
 )
 def test_errors_are_also_the_builtin_a_caller_expects(
@@ -61,6 +69,13 @@ def test_errors_are_also_the_builtin_a_caller_expects(
         raise error("x")
     assert error("x").exit_code == 2
     assert str(error("one line")) == "one line"
+
+
+def test_a_missing_log_is_an_os_error_for_a_library_user(tmp_path: Path) -> None:
+    from fdi_replay.io import load_signals
+
+    with pytest.raises(OSError, match="no such file"):
+        load_signals(tmp_path / "absent.mcap")
 
 
 def test_a_bad_config_is_a_value_error_for_a_library_user(tmp_path: Path) -> None:

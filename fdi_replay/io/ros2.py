@@ -49,6 +49,9 @@ class SqliteReader(BaseReader):
         except sqlite3.Error as err:
             self._close_quietly()
             raise self._sql_error(err, "not a readable rosbag2 sqlite3 file") from None
+        except LogReadError:  # an OSError too, but already one clear line (a budget, say)
+            self._close_quietly()
+            raise
         except OSError as err:
             self._close_quietly()
             raise LogReadError(f"{self.path}: cannot read the sqlite3 bag ({err})") from None
@@ -303,6 +306,8 @@ class Ros2Reader(BaseReader):
                     dst.write(block)
         except zstandard.ZstdError as err:
             raise LogReadError(f"{fp}: zstd decompression failed ({err})") from None
+        except LogReadError:  # a budget: an OSError too, but already one clear line
+            raise
         except OSError as err:  # a full disk, say
             raise LogReadError(
                 f"{fp}: cannot write its decompressed copy in {self._tmp.name} "
