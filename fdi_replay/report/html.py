@@ -171,10 +171,12 @@ def _verdict_rows(data: ReportInput) -> tuple[list[str], str]:
             f"<td>{size}</td><td>{kind}</td><td>{ev}</td><td>{'; '.join(notes) or '—'}</td></tr>"
         )
     if quiet:
-        label = "joint" if len(quiet) == 1 else f"{len(quiet)} joints"
+        # one healthy joint is named in its row; several share one row that lists them
+        label = esc(quiet[0]) if len(quiet) == 1 else f"{len(quiet)} joints"
+        which = "" if len(quiet) == 1 else f"{esc(', '.join(quiet))}: "
         rows.append(
             f"<tr><th class='joint'>{label}</th><td><span class='badge ok'>healthy</span></td>"
-            f"<td colspan='5'>{esc(', '.join(quiet))}: no event in any scheme</td></tr>"
+            f"<td colspan='5'>{which}no event in any scheme</td></tr>"
         )
     by: dict[str, list[str]] = {}
     for v in verdicts:

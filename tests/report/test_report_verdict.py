@@ -91,6 +91,17 @@ def test_report_puts_warnings_verdict_and_timeline_first(tmp_path: Path) -> None
     assert "id='fig-timeline'" in top
 
 
+def test_a_single_healthy_joint_is_named_in_its_row(tmp_path: Path) -> None:
+    data = synthetic_input()
+    det = data.outcomes[0].detection
+    det.events = [e for e in det.events if e.joint != "joint2"]
+    (page,) = write_reports(data, tmp_path, ["html"])
+    top = page.read_text(encoding="utf-8").split("<h2>Events</h2>")[0]
+    row = re.search(r"<tr><th class='joint'>joint2</th>(.*?)</tr>", top)
+    assert row is not None and ">healthy<" in row.group(1)
+    assert "no event in any scheme" in row.group(1)
+
+
 def test_glossary_covers_the_words_of_the_issue(tmp_path: Path) -> None:
     terms = " ".join(t for t, _ in GLOSSARY)
     for word in ("residual", "threshold", "warning vs fault", "peak", "mean", "b and c"):
