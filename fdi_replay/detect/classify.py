@@ -102,6 +102,11 @@ def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     return coef, np.sqrt(np.mean(e * e, axis=1))
 
 
+def _smooth(t: FloatArray, x: FloatArray, m: int, lowpass_tau_s: float, skip: int) -> FloatArray:
+    """The fit's smoothing (the detection filter, at least ``_SMOOTH_S``), start-up dropped."""
+    return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
+
+
 def _tail_rms(
     t: FloatArray,
     r: FloatArray,
@@ -124,7 +129,7 @@ def _tail_rms(
     with the coefficients fitted inside the window; and the number of samples."""
 
     def smooth(x: FloatArray) -> FloatArray:
-        return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
+        return _smooth(t, x, m, lowpass_tau_s, skip)
 
     H = (np.arange(t.shape[0]) >= onset).astype(np.float64)
     free = smooth(np.exp(-K * (t - t[0])))
@@ -209,7 +214,7 @@ def classify(
     uu = np.asarray(u[start:stop], dtype=np.float64)
 
     def smooth(x: FloatArray) -> FloatArray:
-        return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
+        return _smooth(t, x, m, lowpass_tau_s, skip)
 
     y = smooth(np.asarray(r[start:stop], dtype=np.float64))
     free = smooth(np.exp(-K * (t - t[0])))  # free response of the lag's initial state
@@ -342,7 +347,7 @@ def classify(
         if gain > _SIGNIFICANT:
             fit["saturation"] = best_sat[0]
             kind, rms = "saturation", best_sat[1]
-        elif tail_stop is not None and -gain < _SIGNIFICANT and kind != "saturation":
+        elif tail_stop is not None and -gain < _SIGNIFICANT:
             # as good as the chosen model inside the window: decide by how the event
             # ended. A saturation stops loading the joint where |u| falls below its
             # limit; a bias or a c·u fault would go on (or need an end of its own)

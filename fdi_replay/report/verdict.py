@@ -123,7 +123,7 @@ def evidence(event: Event) -> str:
             "applied torque clipped"
             + (f" at ±{float(level):.3g} N·m" if isinstance(level, float | int) else "")
         )
-        if "tail_s" in fit and fit.get("rms_tail_saturation", 1.0) < fit.get("rms_tail", 0.0):
+        if "tail_s" in fit:  # a saturation typed by how its event ended
             parts.append("the residual returned to zero where |u| fell below the limit")
     elif event.kind == "unknown":
         best = event.candidate or "none"
