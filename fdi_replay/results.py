@@ -4,6 +4,7 @@
 * :class:`Event` — one threshold event on one joint (detection).
 * :class:`JointMismatch` — a joint whose residual is off throughout (detection).
 * :class:`DetectionView` — one scheme's events and thresholds, shapes normalised.
+* :class:`Metrics` — events measured against the truth (:func:`fdi_replay.detect.score`).
 * :class:`SchemeOutcome` — one scheme's residuals, detection and metrics (pipeline).
 * :class:`TrueFault`, :class:`Truth` — a log's ground truth (``<stem>.truth.json``).
 
@@ -34,11 +35,15 @@ __all__ = [
     "DetectionRecord",
     "DetectionView",
     "Event",
+    "FalseAlarms",
     "FaultKind",
+    "FaultScore",
     "JointMismatch",
+    "Metrics",
     "ResidualResult",
     "Scheme",
     "SchemeOutcome",
+    "ScoreSummary",
     "TrueFault",
     "Truth",
     "gains_per_joint",
@@ -249,13 +254,118 @@ def _as_grid(value: FloatArray | float | None, shape: tuple[int, int]) -> FloatA
         return None
 
 
+@dataclass(frozen=True)
+class FaultScore:
+    """One true fault measured against the events attributed to it.
+
+    ``delay_s``, ``confirm_delay_s`` and ``peak`` are None when it was not detected.
+    """
+
+    joint: str
+    kind: str
+    start_s: float
+    end_s: float
+    joint_known: bool
+    detected: bool
+    wrong_joint_events: int
+    isolated: bool
+    isolated_at_detection: bool
+    type_detected: str | None
+    type_correct: bool
+    events: int
+    delay_s: float | None = None
+    confirm_delay_s: float | None = None
+    peak: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; an undetected fault has no delay or peak keys."""
+        d = asdict(self)
+        if not self.detected:
+            for key in ("delay_s", "confirm_delay_s", "peak"):
+                d.pop(key)
+        return d
+
+
+@dataclass(frozen=True)
+class FalseAlarms:
+    """Counted events attributed to no true fault."""
+
+    count: int
+    total_s: float
+    fraction: float
+    per_minute: float
+    events: tuple[Event, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; each event as joint, span, level, type and peak."""
+        return {
+            "count": self.count,
+            "total_s": self.total_s,
+            "fraction": self.fraction,
+            "per_minute": self.per_minute,
+            "events": [
+                {
+                    "joint": e.joint,
+                    "start_s": e.start_s,
+                    "end_s": e.end_s,
+                    "level": e.level,
+                    "type": e.kind,
+                    "peak": e.peak,
+                }
+                for e in self.events
+            ],
+        }
+
+
+@dataclass(frozen=True)
+class ScoreSummary:
+    """The counts a scheme comparison shows."""
+
+    faults: int
+    detected: int
+    isolated: int
+    type_correct: int
+    max_confirm_delay_s: float | None
+    mean_confirm_delay_s: float | None
+    false_alarms: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """One scheme's events measured against the log's ground truth."""
+
+    level: str
+    after_s: float
+    tail_s: float
+    duration_s: float
+    faults: tuple[FaultScore, ...]
+    false_alarms: FalseAlarms
+    summary: ScoreSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``metrics`` object of ``events.json``."""
+        return {
+            "level": self.level,
+            "after_s": self.after_s,
+            "tail_s": self.tail_s,
+            "duration_s": self.duration_s,
+            "faults": [f.to_dict() for f in self.faults],
+            "false_alarms": self.false_alarms.to_dict(),
+            "summary": self.summary.to_dict(),
+        }
+
+
 @dataclass
 class SchemeOutcome:
     """One scheme's residuals, detection and (with truth) metrics."""
 
     result: ResidualResult
     detection: DetectionView
-    metrics: dict[str, Any] | None = None
+    metrics: Metrics | None = None
 
     @property
     def scheme(self) -> str:

@@ -37,6 +37,7 @@ from fdi_replay.errors import UsageError
 
 if TYPE_CHECKING:
     from fdi_replay.pipeline import AnalysisResult
+    from fdi_replay.results import Metrics
 
 __all__ = [
     "EXIT_FAULT",
@@ -312,7 +313,7 @@ def summary_lines(result: AnalysisResult) -> list[str]:
         if mism:
             sizes = ", ".join(f"{m.joint} {m.size:+.3g} N·m" for m in mism)
             lines.append(f"    model mismatch (not faults; identify the robot): {sizes}")
-        brief = _metrics_brief(o.metrics or {})
+        brief = _metrics_brief(o.metrics) if o.metrics else ""
         if brief:
             lines.append(f"    vs truth: {brief}")
     n_fault = sum(len(o.fault_events) for o in result.outcomes)
@@ -325,22 +326,13 @@ def summary_lines(result: AnalysisResult) -> list[str]:
     return lines
 
 
-def _metrics_brief(m: dict[str, Any]) -> str:
-    summary = m.get("summary", m)
-    if not isinstance(summary, dict):
-        return ""
-    parts = []
-    for key, label in (
-        ("detected", "detected"),
-        ("faults", "of"),
-        ("isolated", "isolated"),
-        ("type_correct", "type right"),
-        ("max_confirm_delay_s", "max delay [s]"),
-        ("false_alarms", "false alarms"),
-    ):
-        v = summary.get(key)
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            parts.append(f"{label} {v:.3f}" if isinstance(v, float) else f"{label} {v}")
+def _metrics_brief(m: Metrics) -> str:
+    s = m.summary
+    parts = [f"detected {s.detected}", f"of {s.faults}", f"isolated {s.isolated}"]
+    parts.append(f"type right {s.type_correct}")
+    if s.max_confirm_delay_s is not None:
+        parts.append(f"max delay [s] {s.max_confirm_delay_s:.3f}")
+    parts.append(f"false alarms {s.false_alarms}")
     return ", ".join(parts)
 
 

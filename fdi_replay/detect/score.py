@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 from fdi_replay.errors import UsageError
-from fdi_replay.results import Event, TrueFault, Truth
+from fdi_replay.results import (
+    Event,
+    FalseAlarms,
+    FaultScore,
+    Metrics,
+    ScoreSummary,
+    TrueFault,
+    Truth,
+)
 
 __all__ = ["score"]
 
@@ -31,7 +38,7 @@ def score(
     after_s: float = 0.0,
     level: str = "fault",
     tail_s: float = 0.1,
-) -> dict[str, Any]:
+) -> Metrics:
     """Per true fault and overall: detected, delay, isolated, type; false alarms.
 
     Only events at ``level`` or above count (``"fault"``: fault-level events;
@@ -61,7 +68,7 @@ def score(
     def attributed_any(e: Event) -> bool:
         return any(_attributed(e, f, tail_s) for f in faults)
 
-    per_fault: list[dict[str, Any]] = []
+    per_fault: list[FaultScore] = []
     for f in faults:
         mine = [e for e in counted if _attributed(e, f, tail_s)]
         others = [
@@ -72,74 +79,57 @@ def score(
             and e.end_s >= f.start_s
             and not attributed_any(e)
         ]
-        rec: dict[str, Any] = {
-            "joint": f.joint,
-            "kind": f.kind,
-            "start_s": f.start_s,
-            "end_s": f.end_s,
-            "joint_known": f.joint in joints,
-            "detected": bool(mine),
-            "wrong_joint_events": len(others),
-        }
-        if mine:
-            e = mine[0]
-            rec["delay_s"] = e.start_s - f.start_s
+        e = mine[0] if mine else None
+        confirm_delay: float | None = None
+        if e is not None:
             confirm = e.fit.get("confirm_s")
-            rec["confirm_delay_s"] = (float(confirm) if confirm is not None else e.start_s) - (
-                f.start_s
+            confirm_delay = (float(confirm) if confirm is not None else e.start_s) - f.start_s
+        t_det = f.start_s + (confirm_delay or 0.0)
+        per_fault.append(
+            FaultScore(
+                joint=f.joint,
+                kind=f.kind,
+                start_s=f.start_s,
+                end_s=f.end_s,
+                joint_known=f.joint in joints,
+                detected=e is not None,
+                wrong_joint_events=len(others),
+                isolated=e is not None and not others,
+                isolated_at_detection=e is not None
+                and not [o for o in others if o.start_s <= t_det],
+                type_detected=e.kind if e is not None else None,
+                type_correct=e is not None and e.kind == f.kind,
+                events=len(mine),
+                delay_s=e.start_s - f.start_s if e is not None else None,
+                confirm_delay_s=confirm_delay,
+                peak=e.peak if e is not None else None,
             )
-            rec["isolated"] = not others
-            t_det = f.start_s + rec["confirm_delay_s"]
-            rec["isolated_at_detection"] = not [o for o in others if o.start_s <= t_det]
-            rec["type_detected"] = e.kind
-            rec["type_correct"] = e.kind == f.kind
-            rec["events"] = len(mine)
-            rec["peak"] = e.peak
-        else:
-            rec.update(
-                isolated=False,
-                isolated_at_detection=False,
-                type_detected=None,
-                type_correct=False,
-                events=0,
-            )
-        per_fault.append(rec)
+        )
 
     false = [e for e in counted if not attributed_any(e) and e.end_s >= after_s]
     total_s = sum(max(0.0, e.end_s - max(e.start_s, after_s)) for e in false)
     span = max(duration_s - after_s, 1e-12)
-    detected = [p for p in per_fault if p["detected"]]
-    delays = [float(p["confirm_delay_s"]) for p in detected]
-    return {
-        "level": level,
-        "after_s": after_s,
-        "tail_s": tail_s,
-        "duration_s": duration_s,
-        "faults": per_fault,
-        "false_alarms": {
-            "count": len(false),
-            "total_s": total_s,
-            "fraction": total_s / span,
-            "per_minute": 60.0 * len(false) / span,
-            "events": [
-                {
-                    "joint": e.joint,
-                    "start_s": e.start_s,
-                    "end_s": e.end_s,
-                    "level": e.level,
-                    "type": e.kind,
-                    "peak": e.peak,
-                }
-                for e in false
-            ],
-        },
-        "summary": {
-            "faults": len(per_fault),
-            "detected": len(detected),
-            "isolated": sum(1 for p in per_fault if p["isolated"]),
-            "type_correct": sum(1 for p in per_fault if p["type_correct"]),
-            "max_confirm_delay_s": max(delays) if delays else None,
-            "mean_confirm_delay_s": sum(delays) / len(delays) if delays else None,
-            "false_alarms": len(false),
-        },
-    }
+    delays = [p.confirm_delay_s for p in per_fault if p.confirm_delay_s is not None]
+    return Metrics(
+        level=level,
+        after_s=after_s,
+        tail_s=tail_s,
+        duration_s=duration_s,
+        faults=tuple(per_fault),
+        false_alarms=FalseAlarms(
+            count=len(false),
+            total_s=total_s,
+            fraction=total_s / span,
+            per_minute=60.0 * len(false) / span,
+            events=tuple(false),
+        ),
+        summary=ScoreSummary(
+            faults=len(per_fault),
+            detected=sum(1 for p in per_fault if p.detected),
+            isolated=sum(1 for p in per_fault if p.isolated),
+            type_correct=sum(1 for p in per_fault if p.type_correct),
+            max_confirm_delay_s=max(delays) if delays else None,
+            mean_confirm_delay_s=sum(delays) / len(delays) if delays else None,
+            false_alarms=len(false),
+        ),
+    )

@@ -221,7 +221,7 @@ def _analyse(task: LogTask) -> dict[str, Any]:
             d = e.to_dict()
             d["scheme"] = d.get("scheme") or o.scheme
             events.append(d)
-    metrics = {o.scheme: (o.metrics or {}).get("summary", {}) for o in result.outcomes if o.metrics}
+    metrics = {o.scheme: o.metrics.summary.to_dict() for o in result.outcomes if o.metrics}
     rec: dict[str, Any] = jsonable(
         {
             "status": "ok",

@@ -60,10 +60,14 @@ def _event_dicts(outcome: SchemeOutcome) -> list[dict[str, Any]]:
     return out
 
 
+def _metrics(outcome: SchemeOutcome) -> dict[str, Any]:
+    return outcome.metrics.to_dict() if outcome.metrics is not None else {}
+
+
 def events_document(data: ReportInput) -> dict[str, Any]:
     """The JSON document for ``data`` (see module docstring)."""
     by_scheme: dict[str, dict[str, Any]] = {
-        o.scheme: {"events": _event_dicts(o), "metrics": o.metrics or {}} for o in data.outcomes
+        o.scheme: {"events": _event_dicts(o), "metrics": _metrics(o)} for o in data.outcomes
     }
     single = len(data.outcomes) == 1
     events = [d for v in by_scheme.values() for d in v["events"]]
@@ -75,9 +79,9 @@ def events_document(data: ReportInput) -> dict[str, Any]:
         "schemes": [o.scheme for o in data.outcomes],
         "joints": list(data.joint_names),
         "events": events,
-        "metrics": (data.outcomes[0].metrics or {})
+        "metrics": _metrics(data.outcomes[0])
         if single
-        else {o.scheme: o.metrics or {} for o in data.outcomes},
+        else {o.scheme: _metrics(o) for o in data.outcomes},
         "by_scheme": by_scheme,
         "settings": dict(data.settings),
         "quality": [asdict(f) for f in data.signals.quality],

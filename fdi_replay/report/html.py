@@ -56,9 +56,8 @@ def _comparison(outcomes: Sequence[SchemeOutcome]) -> str:
     """One row per scheme from each metrics' ``summary`` (scheme comparison)."""
     summaries: list[tuple[str, Mapping[str, Any]]] = []
     for o in outcomes:
-        sm = (o.metrics or {}).get("summary")
-        if isinstance(sm, Mapping):
-            summaries.append((o.scheme, sm))
+        if o.metrics is not None:
+            summaries.append((o.scheme, o.metrics.summary.to_dict()))
     if not summaries:
         return ""
     keys: list[str] = []
@@ -290,7 +289,7 @@ def _events_section(data: ReportInput) -> str:
         for o in data.outcomes:
             parts.append(
                 f"<details><summary>{esc(o.scheme)}: per fault and false alarms</summary>"
-                f"{value_html(o.metrics or {})}</details>"
+                f"{value_html(o.metrics.to_dict() if o.metrics else {})}</details>"
             )
     parts.append("</section>")
     return "".join(parts)

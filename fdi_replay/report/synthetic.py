@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fdi_replay.detect.score import score
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import DetectionView, Event, ResidualResult, SchemeOutcome, TrueFault, Truth
 from fdi_replay.signals import QualityFinding, Signals
@@ -111,13 +112,7 @@ def synthetic_input(
         ),
         raw={"scenario": {"name": "synthetic"}},
     )
-    metrics = {
-        "faults": [
-            {"joint": joints[0], "detected": True, "delay_s": 0.014},
-            {"joint": joints[1], "detected": True, "delay_s": 0.011},
-        ],
-        "false_alarms": {"count": 0, "total_s": 0.0},
-    }
+    metrics = score(events, truth, joint_names=joints, duration_s=float(t_s[-1]))
     return ReportInput(
         log_path=Path(f"/logs/{log_name}"),
         signals=signals,

@@ -48,8 +48,8 @@ def test_nominal_scheme_on_exact_model_finds_both_faults(exp1_ideal: Path) -> No
     assert bias.sign == 1 and bias.peak == pytest.approx(0.05, rel=0.3)
     total = next(e for e in faults if e.joint == "joint2")
     assert total.sign == -1  # r2 → u_f,2 = u2 = −0.05 N·m
-    summary = o.metrics["summary"]  # type: ignore[index]
-    assert summary["detected"] == 2 and summary["isolated"] == 2
+    assert o.metrics is not None
+    assert o.metrics.summary.detected == 2 and o.metrics.summary.isolated == 2
 
 
 def test_all_schemes_and_effective_settings(exp1_ideal: Path) -> None:

@@ -21,7 +21,7 @@ from fdi_replay.detect import (
 )
 from fdi_replay.differentiate import differentiate
 from fdi_replay.observers import ObserverSettings, run_observer
-from fdi_replay.results import Truth
+from fdi_replay.results import Metrics, Truth
 from fdi_replay.robots.loader import load_robot
 from fdi_replay.sim import simulate
 
@@ -54,7 +54,7 @@ def run(name: str, scheme: str, obs: ObserverSettings, settings: Any) -> tuple[A
     }
 
 
-def scored(det: Any, ctx: dict[str, Any], after_s: float) -> dict[str, Any]:
+def scored(det: Any, ctx: dict[str, Any], after_s: float) -> Metrics:
     return score(
         det.events,
         ctx["truth"],
@@ -71,13 +71,13 @@ TUNED = ObserverSettings(**recommended_observer_settings())
 def test_nominal_exact_model_detects_isolates_and_types_within_50ms(name: str) -> None:
     det, ctx = run(name, "nominal", ObserverSettings(), defaults_for("nominal"))
     sc = scored(det, ctx, after_s=1.0)
-    assert len(sc["faults"]) == 2
-    for f in sc["faults"]:
-        assert f["detected"], f
-        assert f["isolated"], f
-        assert 0.0 <= f["confirm_delay_s"] <= 0.050, f
-        assert f["type_correct"], f
-    assert sc["false_alarms"]["count"] == 0
+    assert len(sc.faults) == 2
+    for f in sc.faults:
+        assert f.detected, f
+        assert f.isolated, f
+        assert 0.0 <= (f.confirm_delay_s or -1.0) <= 0.050, f
+        assert f.type_correct, f
+    assert sc.false_alarms.count == 0
     # the concurrent faults are two events on two joints overlapping in time
     ev = [e for e in det.events if e.level == "fault"]
     j1 = [e for e in ev if e.joint == "joint1"]
@@ -90,19 +90,19 @@ def test_nominal_exact_model_detects_isolates_and_types_within_50ms(name: str) -
 def test_adapt_detect_defaults_detect_and_isolate_within_100ms(name: str) -> None:
     det, ctx = run(name, "adapt-detect", TUNED, DEFAULTS)
     sc = scored(det, ctx, after_s=2.0)
-    for f in sc["faults"]:
-        assert f["detected"], f
-        assert 0.0 <= f["confirm_delay_s"] <= 0.100, f
-        assert f["isolated_at_detection"], f
+    for f in sc.faults:
+        assert f.detected, f
+        assert 0.0 <= (f.confirm_delay_s or -1.0) <= 0.100, f
+        assert f.isolated_at_detection, f
 
 
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_adapt_detect_defaults_no_false_alarm_after_2s(name: str) -> None:
     det, ctx = run(name, "adapt-detect", TUNED, DEFAULTS)
     sc = scored(det, ctx, after_s=2.0)
-    assert sc["false_alarms"]["count"] == 0
-    assert all(f["isolated"] for f in sc["faults"])
-    assert all(f["type_correct"] for f in sc["faults"])
+    assert sc.false_alarms.count == 0
+    assert all(f.isolated for f in sc.faults)
+    assert all(f.type_correct for f in sc.faults)
 
 
 def test_momentum_adaptation_on_noisy_velocities_raises_false_alarms() -> None:

@@ -201,17 +201,13 @@ def test_concurrent_faults_are_separate_events() -> None:
         raw={},
     )
     sc = score(det.events, truth, joint_names=JOINTS, duration_s=3.0)
-    assert sc["summary"] == {
-        **sc["summary"],
-        "faults": 2,
-        "detected": 2,
-        "isolated": 2,
-        "type_correct": 2,
-        "false_alarms": 0,
-    }
-    for f in sc["faults"]:
-        assert 0.0 < f["delay_s"] < 0.03
-        assert f["confirm_delay_s"] >= f["delay_s"]
+    s = sc.summary
+    assert (s.faults, s.detected, s.isolated, s.type_correct, s.false_alarms) == (2, 2, 2, 2, 0)
+    for f in sc.faults:
+        assert f.delay_s is not None and f.confirm_delay_s is not None
+        assert 0.0 < f.delay_s < 0.03
+        assert f.confirm_delay_s >= f.delay_s
+    assert s.max_confirm_delay_s == max(f.confirm_delay_s or 0.0 for f in sc.faults)
 
 
 def test_score_counts_false_alarms_and_wrong_joint() -> None:
@@ -224,11 +220,14 @@ def test_score_counts_false_alarms_and_wrong_joint() -> None:
     det = detect(res, u, t_ns, FIXED)
     truth = Truth(faults=(TrueFault("joint1", "bias", 1.0, 1.5),), raw={})
     sc = score(det.events, truth, joint_names=JOINTS, duration_s=3.0)
-    assert sc["faults"][0]["detected"] is False
-    assert sc["false_alarms"]["count"] == 2
-    assert 0.6 < sc["false_alarms"]["total_s"] < 0.9
+    assert sc.faults[0].detected is False
+    assert sc.faults[0].wrong_joint_events == 1  # the joint2 event overlaps the joint1 fault
+    assert "delay_s" not in sc.faults[0].to_dict()  # undetected: no delay in the JSON
+    assert sc.false_alarms.count == 2 == len(sc.false_alarms.events)
+    assert 0.6 < sc.false_alarms.total_s < 0.9
+    assert sc.false_alarms.per_minute == pytest.approx(60.0 * 2 / 3.0)
     late = score(det.events, truth, joint_names=JOINTS, duration_s=3.0, after_s=2.0)
-    assert late["false_alarms"]["count"] == 1
+    assert late.false_alarms.count == 1
 
 
 def test_blanking_hides_the_start() -> None:

@@ -48,10 +48,10 @@ def test_small_bias_under_a_pid_hold_is_found(
     res = analyze_log(pid45, Settings(scheme=(scheme,), quiet=True))
     m = res.outcomes[0].metrics
     assert m is not None
-    (fault,) = m["faults"]
-    assert fault["detected"] and fault["isolated"] and fault["type_correct"], fault
-    assert 0.0 <= fault["confirm_delay_s"] <= delay
-    late = [e for e in m["false_alarms"]["events"] if e["start_s"] >= after]
+    (fault,) = m.faults
+    assert fault.detected and fault.isolated and fault.type_correct, fault
+    assert fault.confirm_delay_s is not None and 0.0 <= fault.confirm_delay_s <= delay
+    late = [e for e in m.false_alarms.events if e.start_s >= after]
     assert late == []
 
 

@@ -187,8 +187,8 @@ def test_identify_cli_writes_a_profile_that_the_analysis_uses(tmp_path: Path) ->
     )
     m = res.outcomes[0].metrics
     assert m is not None
-    assert m["summary"]["detected"] == 2 and m["summary"]["type_correct"] == 2
-    assert m["summary"]["false_alarms"] == 0
+    assert m.summary.detected == 2 and m.summary.type_correct == 2
+    assert m.summary.false_alarms == 0
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,14 +63,17 @@ def test_events_json_is_strict_json_and_tags_schemes(tmp_path: Path) -> None:
         r=np.full_like(first.result.r, np.nan),
         joint_names=first.result.joint_names,
     )
-    data.outcomes.append(SchemeOutcome(nominal, first.detection, {"x": float("nan")}))
+    assert first.metrics is not None
+    summary = replace(first.metrics.summary, mean_confirm_delay_s=float("nan"))
+    metrics = replace(first.metrics, summary=summary)
+    data.outcomes.append(SchemeOutcome(nominal, first.detection, metrics))
     (path,) = write_reports(data, tmp_path, ["json"])
     text = path.read_text(encoding="utf-8")
     assert "NaN" not in text
     doc = json.loads(text)
     assert doc["scheme"] == "all"
     assert doc["schemes"] == ["adapt-detect", "nominal"]
-    assert doc["metrics"]["nominal"] == {"x": None}
+    assert doc["metrics"]["nominal"]["summary"]["mean_confirm_delay_s"] is None
     assert len(doc["by_scheme"]["nominal"]["events"]) == 2
 
 
