@@ -59,7 +59,7 @@ def _zstd(data: bytes) -> bytes:
 
 
 def _csv_text() -> bytes:
-    sig = load_signals(SAMPLES / "experiment1.mcap", quiet=True)
+    sig = load_signals(SAMPLES / "experiment1.mcap")
     lines = ["time,pos_meas1,pos_meas2,tau_con1,tau_con2"]
     t = sig.t_s
     for k in range(0, min(sig.n_samples, 2000)):

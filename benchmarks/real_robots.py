@@ -59,7 +59,7 @@ def _args() -> argparse.Namespace:
 
 
 def _logdata(path: Path, joints: tuple[str, ...], velocity: str) -> LogData:
-    sig = load_signals(path, SignalOptions(joints=joints), quiet=True)
+    sig = load_signals(path, SignalOptions(joints=joints))
     differentiate_signals(sig, velocity)
     assert sig.qd is not None
     return LogData(path.name, sig.t_s, sig.q, sig.qd, sig.u, sig.segments)

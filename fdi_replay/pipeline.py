@@ -166,17 +166,24 @@ def _settings_dict(obj: SignalOptions | ObserverSettings | DetectSettings) -> di
     return dict(obj.to_dict())
 
 
+def _silent(total: float, label: str) -> Progress:
+    return Progress(total, label, quiet=True)
+
+
 def analyze_log(
     path: str | Path,
     settings: Settings | None = None,
     *,
     progress_label: str = "replay",
     on_note: Callable[[str], None] | None = None,
+    progress: Callable[[float, str], Progress] | None = None,
 ) -> AnalysisResult:
     """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot).
 
     ``on_note`` receives the reader's notes on how topics were chosen (the command
-    line prints them on stderr); they are also ``topic_choice`` quality findings."""
+    line prints them on stderr); they are also ``topic_choice`` quality findings.
+    ``progress(total, label)`` makes the meter each stage advances (the command line
+    passes a terminal bar); without it nothing is drawn."""
     from fdi_replay.detect import (
         DetectSettings,
         detect,
@@ -259,7 +266,8 @@ def analyze_log(
         defaults=det_defaults,
     )
 
-    with Progress(1.0, "read", quiet=settings.quiet) as bar:
+    meter = progress if progress is not None else _silent
+    with meter(1.0, "read") as bar:
         signals = load_signals(
             log_path,
             sig_opts,
@@ -290,7 +298,7 @@ def analyze_log(
         from fdi_replay.robots.profile import apply_actuator
 
         u_used = apply_actuator(t_s, signals.u, profile.actuator, signals.segments)
-    with Progress(total, progress_label, quiet=settings.quiet) as bar:
+    with meter(total, progress_label) as bar:
         for scheme in settings.scheme:
             scheme_name: Scheme = scheme  # type: ignore[assignment]
             result = run_observer(

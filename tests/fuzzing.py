@@ -66,7 +66,7 @@ def read_checked(path: Path, *, cut: bool, intact: int | None = None) -> Outcome
     only the index or summary loses nothing, and then must give all of them.
     """
     try:
-        sig = load_signals(path, quiet=True)
+        sig = load_signals(path)
     except FdiReplayError as err:
         text = str(err)
         assert text.strip(), f"{path}: an empty error message"

@@ -344,8 +344,12 @@ def run(args: argparse.Namespace) -> int:
     budgets.configure(list(settings.budget))
     log = Path(args.log)
     from fdi_replay.pipeline import analyze_log
+    from fdi_replay.progress import Progress
 
-    result = analyze_log(log, settings, on_note=say_note)
+    def bar(total: float, label: str) -> Progress:
+        return Progress(total, label, quiet=settings.quiet)
+
+    result = analyze_log(log, settings, on_note=say_note, progress=bar)
     for warning in result.warnings:
         print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     formats = list(settings.formats)

@@ -29,15 +29,13 @@ def load_signals(
     *,
     on_note: NoteCallback | None = None,
     on_progress: ProgressCallback | None = None,
-    quiet: bool = False,
 ) -> Signals:
     """Read positions and commands of ``path`` and align them.
 
     ``on_note`` receives each note on how a topic was chosen (they are also
     ``topic_choice`` findings); ``on_progress`` the fraction of the log read.
-    ``quiet`` is accepted for older callers: nothing is printed either way.
+    Nothing is printed.
     """
-    del quiet
     options = options or SignalOptions()
     options.validate()
     try:
@@ -75,6 +73,8 @@ def _load(
             # damage found while reading (after opening) belongs with the reader's findings
             quality[n_open:n_open] = [f for f in reader.quality if f not in quality]
             origin = reader.start_ns if options.time_base == "log" and reader.start_ns else None
+        if on_progress is not None:
+            on_progress(1.0)  # the readers report where each chunk starts; now it is all read
         meta["position_topic"] = raw.position_name
         meta["command_topic"] = raw.command_name
         meta["joint_map"] = {j: options.joint_map.get(j, j) for j in raw.joints}

@@ -76,7 +76,7 @@ def bag_without_index(data: bytes) -> bytes:
 @pytest.fixture(scope="module")
 def base() -> Signals:
     """The first 1.5 s of experiment 1 (positions and commands as recorded)."""
-    return load_signals(MCAP, quiet=True)
+    return load_signals(MCAP)
 
 
 def js_topics(
@@ -490,8 +490,8 @@ def test_truncated_mcap_is_recovered_and_the_loss_reported(
     assert "not clean" in quality_section(page)
     assert "data quality:" in stdout and "cut off" in stdout
     # the recovered part is what was analysed: two whole chunks of the 6 s run
-    full = load_signals(MCAP, quiet=True)
-    recovered = load_signals(log, quiet=True)
+    full = load_signals(MCAP)
+    recovered = load_signals(log)
     assert 0 < recovered.n_samples < full.n_samples
     np.testing.assert_array_equal(recovered.q, full.q[: recovered.n_samples])
 
@@ -502,14 +502,14 @@ def test_mcap_without_summary_and_bag_without_index_are_scanned(
     (tmp_path / "nosummary.mcap").write_bytes(mcap_without_summary(MCAP.read_bytes()))
     (tmp_path / "noindex.bag").write_bytes(bag_without_index(BAG.read_bytes()))
     out = tmp_path / "out"
-    reference = load_signals(MCAP, quiet=True)
+    reference = load_signals(MCAP)
     for stem, kind in (("nosummary", "no_summary"), ("noindex", "no_index")):
         suffix = ".mcap" if stem == "nosummary" else ".bag"
         run_ok([str(tmp_path / f"{stem}{suffix}"), *FMT, "--out", str(out)], capsys)
         doc, page = outputs(out, stem)
         assert_reported_in_both(doc, page, [kind])
         # a linear scan reads every message: the whole run is analysed
-        sig = load_signals(tmp_path / f"{stem}{suffix}", quiet=True)
+        sig = load_signals(tmp_path / f"{stem}{suffix}")
         assert sig.n_samples == reference.n_samples
 
 

@@ -423,7 +423,7 @@ def sample_table(tmp_path: Path, n: int = 3000) -> tuple[Path, list[list[str]]]:
     """Rows time,q1,q2,u1,u2 of the first 3 s of experiment 1 (as text cells)."""
     from fdi_replay.io import load_signals
 
-    sig = load_signals(MCAP, quiet=True)
+    sig = load_signals(MCAP)
     t = (sig.t_ns[:n] - sig.t_ns[0]) * 1e-9
     rows = [[repr(float(t[k])), *map(repr, map(float, sig.q[k])), *map(repr, map(float, sig.u[k]))]
             for k in range(n)]  # fmt: skip

@@ -97,7 +97,7 @@ def test_fuzzed_sample_logs_read_or_fail_cleanly(kind: str, tmp_path: Path) -> N
     samples_before = snapshot(SAMPLES)
     recompress = False
     if kind.endswith("-plain") or kind == "mcap-unchunked":
-        sig = load_signals(SAMPLES / "experiment1.mcap", quiet=True)
+        sig = load_signals(SAMPLES / "experiment1.mcap")
         topics = _topics_of(sig, 1000)
         if kind == "mcap-plain":
             made = write_mcap(
@@ -124,7 +124,7 @@ def test_fuzzed_sample_logs_read_or_fail_cleanly(kind: str, tmp_path: Path) -> N
         target = read_path = tmp_path / "case" / name
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_bytes(zstandard.ZstdCompressor().compress(base) if recompress else base)
-    intact = load_signals(read_path, quiet=True).n_samples
+    intact = load_signals(read_path).n_samples
     rng = np.random.default_rng(KINDS.index(kind) + 1900)
     outcomes: dict[str, int] = {}
     for k in range(N_MUTATIONS):
@@ -171,7 +171,7 @@ def test_unchunked_mcap_with_a_too_short_message_record_does_not_hang(tmp_path: 
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(poke(base, p + 1, "<Q", 1))
     with time_limit(EXAMPLE_LIMIT_S), pytest.raises(LogReadError, match="malformed"):
-        load_signals(bad, quiet=True)
+        load_signals(bad)
 
 
 def test_metadata_yaml_alias_bomb_is_refused_quickly(tmp_path: Path) -> None:
@@ -191,7 +191,7 @@ def test_metadata_yaml_alias_bomb_is_refused_quickly(tmp_path: Path) -> None:
     tracemalloc.start()
     try:
         with time_limit(EXAMPLE_LIMIT_S), pytest.raises(LogReadError, match=r"metadata\.yaml"):
-            load_signals(folder, quiet=True)
+            load_signals(folder)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -222,7 +222,7 @@ def peak_while_reading(path: Path, *, strict: bool = False) -> tuple[str, int]:
     tracemalloc.start()
     try:
         with pytest.raises(FdiReplayError) as err:
-            load_signals(path, SignalOptions(strict=strict), quiet=True)
+            load_signals(path, SignalOptions(strict=strict))
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -268,7 +268,7 @@ def test_huge_declared_lengths_in_a_message(tmp_path: Path, encoding: str, field
     assert "cannot be decoded" in message and "2147483632" in message
     assert peak < MAX_PEAK
     # without --strict the one corrupt message is skipped, and said so
-    sig = load_signals(bad, quiet=True)
+    sig = load_signals(bad)
     (skipped,) = [f for f in sig.quality if f.kind == "undecodable"]
     assert skipped.count == 1 and "2147483632" in skipped.message
     assert sig.n_samples == 299
@@ -327,7 +327,7 @@ def test_huge_declared_ros1_record_lengths(tmp_path: Path, where: str, indexed: 
     tracemalloc.start()
     try:
         try:
-            sig = load_signals(bad, quiet=True)
+            sig = load_signals(bad)
         except FdiReplayError as err:
             assert "bad.bag" in str(err)
         else:  # a linear scan stops at the impossible length: the loss is reported
@@ -349,16 +349,16 @@ def test_corrupt_record_length_mid_file_is_reported_and_strict_refuses(tmp_path:
         p += 9 + struct.unpack_from("<Q", data, p + 1)[0]
     bad = tmp_path / "midcut.mcap"
     bad.write_bytes(poke(data, chunks[2] + 1, "<Q", 1 << 50))
-    sig = load_signals(bad, quiet=True)
+    sig = load_signals(bad)
     (lost,) = [f for f in sig.quality if f.kind == "truncated"]
     assert f"recovered {chunks[2]} of {len(data)} bytes" in lost.message
     assert "corrupt length" in lost.message and lost.count == len(data) - chunks[2]
-    full = load_signals(SAMPLES / "experiment1.mcap", quiet=True)
+    full = load_signals(SAMPLES / "experiment1.mcap")
     assert 0 < sig.n_samples < full.n_samples
     with pytest.raises(LogReadError, match=r"corrupt length.*without --strict"):
         from fdi_replay.io import SignalOptions
 
-        load_signals(bad, SignalOptions(strict=True), quiet=True)
+        load_signals(bad, SignalOptions(strict=True))
 
 
 # -- atheris (coverage-guided), when it is installed ------------------------------------------

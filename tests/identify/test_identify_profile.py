@@ -206,7 +206,7 @@ def test_real_pendubot_profile_left_out_run_raises_no_fault(tmp_path: Path) -> N
     left = DFKI / "unperturbed_ilqr_experiment04.csv"
     logs = []
     for path in [r for r in runs if r != left]:
-        sig = load_signals(path, SignalOptions(joints=prior.joint_names), quiet=True)
+        sig = load_signals(path, SignalOptions(joints=prior.joint_names))
         differentiate_signals(sig, "savgol")
         logs.append(LogData(path.name, sig.t_s, sig.q, sig.qd, sig.u, sig.segments))
     p = identify_profile(logs, prior, ProfileSettings(K=5.0))  # type: ignore[arg-type]

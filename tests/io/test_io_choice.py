@@ -48,8 +48,8 @@ def test_obvious_topics_are_picked_and_said(
 def test_ambiguous_positions_list_the_candidates(tmp_path: Path) -> None:
     path = arm_log(tmp_path / "x.mcap", extra_state_topic=True)
     with pytest.raises(TopicError, match=r"/arm/joint_states, /gripper/joint_states"):
-        load_signals(path, quiet=True)
-    sig = load_signals(path, SignalOptions(position_topic="/gripper/joint_states"), quiet=True)
+        load_signals(path)
+    sig = load_signals(path, SignalOptions(position_topic="/gripper/joint_states"))
     assert sig.n_samples == 30
 
 
@@ -67,7 +67,7 @@ def test_parquet_table(tmp_path: Path) -> None:
     path = tmp_path / "run.data"  # the suffix says nothing; the content does
     df.to_parquet(path)
     assert detect_format(path) == "parquet"
-    sig = load_signals(path, quiet=True)
+    sig = load_signals(path)
     np.testing.assert_array_equal(sig.q[:, 0], np.sin(t))
     np.testing.assert_array_equal(sig.u[:, 1], -0.1 * t)
     assert sig.meta["format"] == "parquet"

@@ -98,8 +98,8 @@ def test_truncated_mcap_recovers_complete_chunks(tmp_path: Path) -> None:
     off, length = chunks[2]
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: off + length // 2])  # mid-way through the third chunk
-    full = load_signals(p, quiet=True)
-    sig = load_signals(cut, quiet=True)
+    full = load_signals(p)
+    sig = load_signals(cut)
     # exactly the messages of the two complete chunks survive, with their values
     assert 0 < sig.n_samples < full.n_samples
     np.testing.assert_array_equal(sig.q, full.q[: sig.n_samples])
@@ -108,7 +108,7 @@ def test_truncated_mcap_recovers_complete_chunks(tmp_path: Path) -> None:
     assert f"recovered {off} of {off + length // 2} bytes" in trunc[0].message
     assert trunc[0].count == length // 2
     with pytest.raises(LogReadError, match="cut off"):
-        load_signals(cut, SignalOptions(strict=True), quiet=True)
+        load_signals(cut, SignalOptions(strict=True))
 
 
 def test_corrupt_chunk_crc(tmp_path: Path) -> None:
@@ -118,7 +118,7 @@ def test_corrupt_chunk_crc(tmp_path: Path) -> None:
     data[off + length - 20] ^= 0xFF  # inside the records of the second chunk
     p.write_bytes(bytes(data))
     with pytest.raises(LogReadError, match="CRC"):
-        load_signals(p, quiet=True)
+        load_signals(p)
 
 
 def test_mcap_without_summary_is_scanned(tmp_path: Path) -> None:
@@ -132,7 +132,7 @@ def test_mcap_without_summary_is_scanned(tmp_path: Path) -> None:
     with open_log(q) as r:
         assert r.topics["/joint_states"].count == 400
         assert any(f.kind == "no_summary" for f in r.quality)
-    np.testing.assert_array_equal(load_signals(q, quiet=True).q, load_signals(p, quiet=True).q)
+    np.testing.assert_array_equal(load_signals(q).q, load_signals(p).q)
 
 
 def test_mcap_declared_chunk_size_checked_before_allocation(tmp_path: Path) -> None:
@@ -155,12 +155,12 @@ def test_huge_array_count_in_a_message(tmp_path: Path) -> None:
     struct.pack_into("<I", data, at, 0x7FFFFFFF)
     p.write_bytes(bytes(data))
     # the one corrupt message is skipped and reported; --strict refuses the log
-    sig = load_signals(p, quiet=True)
+    sig = load_signals(p)
     (skipped,) = [f for f in sig.quality if f.kind == "undecodable"]
     assert skipped.count == 1 and "/joint_states" in skipped.message
     assert sig.n_samples == 49
     with pytest.raises(FdiReplayError, match="cannot be decoded"):
-        load_signals(p, SignalOptions(strict=True), quiet=True)
+        load_signals(p, SignalOptions(strict=True))
 
 
 def unindex(path: Path) -> bytes:
@@ -179,7 +179,7 @@ def test_ros1_bag_without_index_is_scanned(tmp_path: Path, compression: str) -> 
         assert r.topics["/joint_states"].count == 300
         assert r.topics["/joint_states"].msgtype == "sensor_msgs/JointState"
         assert any(f.kind == "no_index" for f in r.quality)
-    full, scanned = load_signals(p, quiet=True), load_signals(q, quiet=True)
+    full, scanned = load_signals(p), load_signals(q)
     np.testing.assert_array_equal(scanned.q, full.q)
     np.testing.assert_array_equal(scanned.u, full.u)
     np.testing.assert_array_equal(scanned.t_ns, full.t_ns)
@@ -214,14 +214,14 @@ def test_ros1_bag_cut_off_while_recording(tmp_path: Path) -> None:
     data = unindex(p)
     cut = tmp_path / "cut.bag"
     cut.write_bytes(data[: len(data) // 2])
-    full = load_signals(p, quiet=True)
-    sig = load_signals(cut, quiet=True)
+    full = load_signals(p)
+    sig = load_signals(cut)
     assert 0 < sig.n_samples < full.n_samples
     np.testing.assert_array_equal(sig.q, full.q[: sig.n_samples])
     trunc = next(f for f in sig.quality if f.kind == "truncated")
     assert f"of {len(data) // 2} bytes" in trunc.message
     with pytest.raises(LogReadError, match="cut off"):
-        load_signals(cut, SignalOptions(strict=True), quiet=True)
+        load_signals(cut, SignalOptions(strict=True))
 
 
 def test_ros2_folder_without_metadata(tmp_path: Path) -> None:
@@ -231,26 +231,26 @@ def test_ros2_folder_without_metadata(tmp_path: Path) -> None:
         open_log(p)
     # the storage file itself still opens
     (db,) = p.glob("*.db3")
-    assert load_signals(db, quiet=True).n_samples == 50
+    assert load_signals(db).n_samples == 50
 
 
 def test_missing_topics_are_listed(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=50))
     with pytest.raises(TopicError, match=r"it has: /joint_commands, /joint_states"):
-        load_signals(p, SignalOptions(position_topic="/arm/joint_states"), quiet=True)
+        load_signals(p, SignalOptions(position_topic="/arm/joint_states"))
     with pytest.raises(TopicError, match="/joint_commands"):
-        load_signals(p, SignalOptions(command_topic="/cmd"), quiet=True)
+        load_signals(p, SignalOptions(command_topic="/cmd"))
 
 
 def test_unknown_joint_names_name_both_sides(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=50))
     with pytest.raises(SignalError, match=r"'shoulder'.*joint1, joint2"):
-        load_signals(p, SignalOptions(joints=("shoulder", "joint2")), quiet=True)
+        load_signals(p, SignalOptions(joints=("shoulder", "joint2")))
 
 
 def test_nan_samples_dropped_and_reported(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=100, nan_at=40))
-    sig = load_signals(p, quiet=True)
+    sig = load_signals(p)
     assert sig.n_samples == 99 and np.isfinite(sig.q).all()
     nan = [q for q in sig.quality if q.kind == "nan"]
     assert len(nan) == 1 and nan[0].count == 1 and nan[0].start_s == pytest.approx(0.040)
@@ -262,7 +262,7 @@ def test_repeated_and_backward_stamps(tmp_path: Path) -> None:
     pos[50].stamp_ns = pos[49].stamp_ns  # repeat
     pos[70].stamp_ns, pos[71].stamp_ns = pos[71].stamp_ns, pos[70].stamp_ns  # backwards
     p = write_mcap(tmp_path / "x.mcap", t)
-    sig = load_signals(p, quiet=True)
+    sig = load_signals(p)
     assert (np.diff(sig.t_ns) > 0).all()
     kinds = {q.kind: q for q in sig.quality}
     assert kinds["duplicate"].count == 1 and kinds["non_monotonic"].count == 1
@@ -273,7 +273,7 @@ def test_command_late_start_and_early_end(tmp_path: Path) -> None:
     t = topics(n=300)
     t["/joint_commands"] = t["/joint_commands"][100:200]
     p = write_mcap(tmp_path / "x.mcap", t)
-    sig = load_signals(p, SignalOptions(max_gap_s=0.01), quiet=True)
+    sig = load_signals(p, SignalOptions(max_gap_s=0.01))
     # samples 100..209: a held command counts as current for max_gap_s = 10 ms after 199
     assert sig.t_ns[0] == T0 + 100 * DT and sig.t_ns[-1] == T0 + 209 * DT
     kinds = {q.kind: q for q in sig.quality}
@@ -284,7 +284,7 @@ def test_command_late_start_and_early_end(tmp_path: Path) -> None:
 def test_too_few_samples(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=1))
     with pytest.raises(SignalError, match="at least 2"):
-        load_signals(p, quiet=True)
+        load_signals(p)
 
 
 @pytest.mark.parametrize(
@@ -300,14 +300,14 @@ def test_too_few_samples(tmp_path: Path) -> None:
 def test_options_out_of_range(tmp_path: Path, opts: SignalOptions) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=20))
     with pytest.raises(UsageError):
-        load_signals(p, opts, quiet=True)
+        load_signals(p, opts)
 
 
 def test_log_is_not_modified(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics(n=50))
     before = p.read_bytes()
     os.chmod(p, 0o444)
-    load_signals(p, quiet=True)
+    load_signals(p)
     assert p.read_bytes() == before
 
 
@@ -338,7 +338,7 @@ def test_fuzz_mutated_logs(tmp_path: Path, kind: str) -> None:
     case.mkdir()
     p = case / ("f.mcap" if kind.startswith("mcap") else "f.bag")
     p.write_bytes(base)
-    intact = load_signals(p, quiet=True).n_samples
+    intact = load_signals(p).n_samples
     rng = np.random.default_rng(["mcap-nocrc", "mcap-zstd", "ros1", "ros1-noindex"].index(kind))
     seen: dict[str, int] = {}
     for _ in range(40):

@@ -85,7 +85,7 @@ def test_real_joint_bags_show_their_joints(
 def test_panda_loads_with_efforts_as_commands() -> None:
     path = REAL / "ros1" / "panda_joint_states.bag"
     opts = SignalOptions(command_topic="/joint_states", max_gap_s=0.2)
-    sig = load_signals(path, opts, quiet=True)
+    sig = load_signals(path, opts)
     assert len(sig.joint_names) == 9 and sig.n_samples > 900
     assert 25 < float(sig.meta["rate_hz"]) < 35  # type: ignore[arg-type]
     assert np.isfinite(sig.u).all()
@@ -102,7 +102,7 @@ def test_panda_loads_with_efforts_as_commands() -> None:
 def test_dfki_csv_positions_and_commands(name: str) -> None:
     path = REAL / "dfki_pendubot" / name
     table = pd.read_csv(path)
-    sig = load_signals(path, SignalOptions(max_gap_s=0.05), quiet=True)
+    sig = load_signals(path, SignalOptions(max_gap_s=0.05))
     assert sig.joint_names == ("joint1", "joint2")
     t = np.round(table["time"].to_numpy() * 1e9).astype(np.int64)
     rows = np.searchsorted(t, sig.t_ns)
@@ -121,7 +121,7 @@ def test_dfki_csv_explicit_columns() -> None:
         position_columns=("pos_filt1", "pos_filt2"),
         command_columns=("tau_meas1", "tau_meas2"),
     )
-    sig = load_signals(path, opts, quiet=True)
+    sig = load_signals(path, opts)
     table = pd.read_csv(path)
     np.testing.assert_array_equal(sig.q[:, 1], table["pos_filt2"].to_numpy()[: sig.n_samples])
     assert sig.joint_names == ("shoulder", "elbow")

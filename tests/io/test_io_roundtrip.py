@@ -120,7 +120,7 @@ def same_arrays(path: Path) -> None:
 @pytest.mark.parametrize("fmt", list(WRITERS))
 def test_round_trip_every_format(tmp_path: Path, fmt: str) -> None:
     path = WRITERS[fmt](tmp_path, make_topics())
-    sig = load_signals(path, quiet=True)
+    sig = load_signals(path)
     assert sig.joint_names == ("joint1", "joint2")
     assert sig.n_samples == 300
     check_values(sig)
@@ -135,7 +135,7 @@ def test_round_trip_every_format(tmp_path: Path, fmt: str) -> None:
 @pytest.mark.parametrize("fmt", ["mcap-zstd", "ros1", "ros2-sqlite3"])
 def test_shuffled_order_and_extra_joints(tmp_path: Path, fmt: str) -> None:
     path = WRITERS[fmt](tmp_path, make_topics(shuffle=True, extra=("finger",)))
-    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")), quiet=True)
+    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")))
     check_values(sig)
     same_arrays(path)
 
@@ -145,32 +145,32 @@ def test_joint_map_renames(tmp_path: Path) -> None:
     opts = SignalOptions(
         joints=("shoulder", "elbow"), joint_map={"shoulder": "joint1", "elbow": "joint2"}
     )
-    sig = load_signals(path, opts, quiet=True)
+    sig = load_signals(path, opts)
     assert sig.joint_names == ("shoulder", "elbow")
     check_values(sig)
     # order of the robot's joints decides the column order, not the log's
     opts = SignalOptions(joints=("joint2", "joint1"))
-    sig2 = load_signals(path, opts, quiet=True)
+    sig2 = load_signals(path, opts)
     check_values(sig2, joints=("joint2", "joint1"))
 
 
 @pytest.mark.parametrize("fmt", ["mcap-zstd", "ros2-mcap", "ros1"])
 def test_float64_multiarray_commands(tmp_path: Path, fmt: str) -> None:
     path = WRITERS[fmt](tmp_path, make_topics(array_cmd=True))
-    sig = load_signals(path, quiet=True)
+    sig = load_signals(path)
     check_values(sig)
     assert any(q.kind == "command_order" for q in sig.quality)
     # a user-given order swaps the columns
-    sig2 = load_signals(path, SignalOptions(command_joint_order=("joint2", "joint1")), quiet=True)
+    sig2 = load_signals(path, SignalOptions(command_joint_order=("joint2", "joint1")))
     np.testing.assert_array_equal(sig2.u[:, 0], sig.u[:, 1])
     # the same through a field path
-    sig3 = load_signals(path, SignalOptions(command_topic="/joint_commands.data"), quiet=True)
+    sig3 = load_signals(path, SignalOptions(command_topic="/joint_commands.data"))
     np.testing.assert_array_equal(sig3.u, sig.u)
 
 
 def test_missing_header_stamps_fall_back_to_log_time(tmp_path: Path) -> None:
     path = WRITERS["mcap-zstd"](tmp_path, make_topics(stamps=False))
-    sig = load_signals(path, quiet=True)
+    sig = load_signals(path)
     check_values(sig)
     assert any(q.kind == "time_base" and "log time" in q.message for q in sig.quality)
 
@@ -182,22 +182,22 @@ def test_header_and_log_time_bases_differ(tmp_path: Path) -> None:
             assert isinstance(m, JS)
             m.log_ns += 3_000_000  # recorder receives 3 ms after the stamp
     path = write_mcap(tmp_path / "x.mcap", topics)
-    head = load_signals(path, quiet=True)
-    log = load_signals(path, SignalOptions(time_base="log"), quiet=True)
+    head = load_signals(path)
+    log = load_signals(path, SignalOptions(time_base="log"))
     np.testing.assert_array_equal(log.t_ns - head.t_ns, np.full(100, 3_000_000))
     np.testing.assert_array_equal(log.q, head.q)
 
 
 def test_gap_splits_segments_and_is_reported(tmp_path: Path) -> None:
     path = WRITERS["mcap-zstd"](tmp_path, make_topics(n=400, skip=range(150, 250)))
-    sig = load_signals(path, SignalOptions(max_gap_s=0.05), quiet=True)
+    sig = load_signals(path, SignalOptions(max_gap_s=0.05))
     assert sig.n_samples == 300
     assert sig.segments == [(0, 150), (150, 300)]
     gaps = [q for q in sig.quality if q.kind == "gap"]
     assert len(gaps) == 1
     assert gaps[0].start_s == pytest.approx(0.149) and gaps[0].end_s == pytest.approx(0.250)
     # a gap shorter than the limit is reported but does not split
-    sig2 = load_signals(path, SignalOptions(max_gap_s=0.2), quiet=True)
+    sig2 = load_signals(path, SignalOptions(max_gap_s=0.2))
     assert sig2.segments == [(0, 300)]
     assert len([q for q in sig2.quality if q.kind == "gap"]) == 1
 
@@ -212,13 +212,13 @@ def test_layout_change_mid_log(tmp_path: Path, fmt: str) -> None:
     assert set(a.names) == {"joint1", "joint2", "gripper"}
     g = a.names.index("gripper")
     assert not a.has["position"][:120, g].any() and a.has["position"][120:, g].all()
-    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")), quiet=True)
+    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")))
     check_values(sig)
 
 
 def test_time_window(tmp_path: Path) -> None:
     path = WRITERS["mcap-zstd"](tmp_path, make_topics(n=500))
-    sig = load_signals(path, SignalOptions(start_s=0.1, end_s=0.2), quiet=True)
+    sig = load_signals(path, SignalOptions(start_s=0.1, end_s=0.2))
     assert sig.t_ns[0] == T0 + 100 * DT and sig.t_ns[-1] == T0 + 200 * DT
     check_values(sig)
 

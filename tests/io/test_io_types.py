@@ -51,7 +51,7 @@ def write_custom(path: Path, *, carry_definition: bool) -> Path:
 
 def test_definition_carried_by_the_log(tmp_path: Path) -> None:
     p = write_custom(tmp_path / "x.mcap", carry_definition=True)
-    sig = load_signals(p, SignalOptions(command_topic="/arm/cmd.torque"), quiet=True)
+    sig = load_signals(p, SignalOptions(command_topic="/arm/cmd.torque"))
     np.testing.assert_array_equal(sig.u[:, 0], 0.5 * np.arange(50))
     np.testing.assert_array_equal(sig.u[:, 1], -0.5 * np.arange(50))
 
@@ -60,21 +60,21 @@ def test_definition_from_msg_dir(tmp_path: Path) -> None:
     p = write_custom(tmp_path / "x.mcap", carry_definition=False)
     opts = SignalOptions(command_topic="/arm/cmd.torque")
     with pytest.raises(TopicError, match="--msg-dir"):
-        load_signals(p, opts, quiet=True)
+        load_signals(p, opts)
     msg_dir = tmp_path / "msgs"
     (msg_dir / "my_robot" / "msg").mkdir(parents=True)
     (msg_dir / "my_robot" / "msg" / "Cmd.msg").write_text(CMD_DEF)
     opts.msg_dir = msg_dir
-    sig = load_signals(p, opts, quiet=True)
+    sig = load_signals(p, opts)
     np.testing.assert_array_equal(sig.u[:, 0], 0.5 * np.arange(50))
 
 
 def test_field_that_does_not_exist(tmp_path: Path) -> None:
     p = write_custom(tmp_path / "x.mcap", carry_definition=True)
     with pytest.raises(TopicError, match="no field 'effort'"):
-        load_signals(p, SignalOptions(command_topic="/arm/cmd.effort"), quiet=True)
+        load_signals(p, SignalOptions(command_topic="/arm/cmd.effort"))
     with pytest.raises(TopicError, match="not numeric"):
-        load_signals(p, SignalOptions(command_topic="/arm/cmd.label"), quiet=True)
+        load_signals(p, SignalOptions(command_topic="/arm/cmd.label"))
 
 
 def test_signal_options_take_what_a_config_or_command_line_gives() -> None:

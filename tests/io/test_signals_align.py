@@ -42,7 +42,7 @@ def test_commands_are_zero_order_held(tmp_path: Path) -> None:
         )
         for i in range(10)
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd))
     # sample k (at k ms) sees the last command at or before it: i = floor((k - 0.3) / 10)
     k = (sig.t_ns - T0) // MS
     expect = np.floor((k - 0.3) / 10.0)
@@ -59,7 +59,7 @@ def test_positions_never_invented_when_a_joint_is_missing(tmp_path: Path) -> Non
     cmd: list[JS | F64Array] = [
         JS(p.log_ns, ("joint1", "joint2"), effort=(0.0, 0.0), stamp_ns=p.stamp_ns) for p in pos
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd))
     assert T0 + 20 * MS not in set(sig.t_ns.tolist())
     miss = next(q for q in sig.quality if q.kind == "joint_missing")
     assert miss.count == 1 and "joint2" in miss.message
@@ -71,7 +71,7 @@ def test_uniform_grid_interpolates_only_between_close_samples(tmp_path: Path) ->
         JS(T0 + i * MS, ("joint1", "joint2"), effort=(1.0, 2.0), stamp_ns=T0 + i * MS)
         for i in range(400)
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), SignalOptions(rate_hz=1000.0), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd), SignalOptions(rate_hz=1000.0))
     t_ms = (sig.t_ns - T0) / MS
     np.testing.assert_allclose(np.diff(t_ms)[np.diff(t_ms) < 1.5], 1.0)
     # linear positions are reproduced exactly (to rounding) at grid points between samples
@@ -88,7 +88,7 @@ def test_rate_and_jitter_reported(tmp_path: Path) -> None:
     cmd: list[JS | F64Array] = [
         JS(int(times[0]) - MS, ("joint1", "joint2"), effort=(0.0, 0.0), stamp_ns=int(times[0]) - MS)
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), SignalOptions(max_gap_s=1.0), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd), SignalOptions(max_gap_s=1.0))
     dt = np.diff(times)
     rate = next(q for q in sig.quality if q.kind == "rate")
     assert f"{1e9 / np.median(dt):.2f} Hz" in rate.message
@@ -102,7 +102,7 @@ def test_meta_has_the_keys_the_report_needs(tmp_path: Path) -> None:
         JS(p.log_ns, ("joint1", "joint2"), effort=(0.0, 0.0), stamp_ns=p.stamp_ns) for p in pos
     ]
     path = write(tmp_path, pos, cmd)
-    sig = load_signals(path, quiet=True)
+    sig = load_signals(path)
     for key in (
         "path",
         "format",
@@ -149,7 +149,7 @@ def test_slow_command_stream_is_held_between_its_samples(tmp_path: Path) -> None
         )
         for i in range(4)
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd))
     # held up to twice the command period after the last command (300 ms + 200 ms > 399 ms)
     assert sig.n_samples == 400
     np.testing.assert_array_equal(sig.u[:, 0], ((sig.t_ns - T0) // (100 * MS)).astype(float))
@@ -161,7 +161,7 @@ def test_quality_finding_as_dict(tmp_path: Path) -> None:
         JS(T0 + i * MS, ("joint1", "joint2"), effort=(0.0, 0.0), stamp_ns=T0 + i * MS)
         for i in range(20)
     ]
-    sig = load_signals(write(tmp_path, pos, cmd), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd))
     gap = next(q for q in sig.quality if q.kind == "gap").as_dict()
     assert gap["start_s"] == pytest.approx(0.004) and gap["end_s"] == pytest.approx(0.008)
 
@@ -178,7 +178,7 @@ def test_header_clock_differs_from_log_clock_of_commands(tmp_path: Path) -> None
         for k in range(100)
     ]
     cmd: list[JS | F64Array] = [F64Array(T0 + k * MS, (float(k), 0.0)) for k in range(100)]
-    sig = load_signals(write(tmp_path, pos, cmd), quiet=True)
+    sig = load_signals(write(tmp_path, pos, cmd))
     assert sig.n_samples == 100
     np.testing.assert_array_equal(sig.u[:, 0], np.arange(100.0))
     assert any(q.kind == "time_base" and "log time for positions" in q.message for q in sig.quality)

@@ -263,7 +263,7 @@ def test_compiled_matches_reference_on_the_sample_logs(log: str, scheme: Scheme)
     from fdi_replay.io import SignalOptions, load_signals
 
     path = Path(__file__).resolve().parents[2] / "sample_logs" / log
-    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")), quiet=True)
+    sig = load_signals(path, SignalOptions(joints=("joint1", "joint2")))
     differentiate_signals(sig, "backward")
     assert sig.qd is not None
     kw = dict(scheme=scheme, segments=sig.segments)
