@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 from types import TracebackType
+from typing import ClassVar
 
 import pytest
 
@@ -25,7 +26,7 @@ LOG = SAMPLES / "bias_joint1.mcap"
 class Recorder(Progress):
     """A meter that remembers its label, total and how far it was advanced."""
 
-    seen: list[Recorder] = []
+    seen: ClassVar[list[Recorder]] = []
 
     def __init__(self, total: float, label: str) -> None:
         super().__init__(total, label, quiet=True)
@@ -92,5 +93,6 @@ def test_no_bar_when_stderr_is_not_a_terminal() -> None:
         capture_output=True,
         text=True,
         timeout=120,
+        check=False,
     )
     assert "replay [" not in done.stderr and "\r" not in done.stderr
