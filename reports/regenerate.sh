@@ -31,7 +31,7 @@ python -m fdi_replay sample_logs/panda_faults.mcap --robot panda --gamma 1e-05 \
 echo "report for sample_logs/panda_faults.mcap written"
 if command -v chromium >/dev/null 2>&1; then
     for name in experiment1 experiment2 panda_faults; do
-        python -m fdi_replay.report.browser "$out/$name.html" "$out/$name.screenshot.png" \
+        python -m fdi_replay.cli.screenshot "$out/$name.html" "$out/$name.screenshot.png" \
             --width 1280 --height 900
     done
     echo "screenshots written"

@@ -214,7 +214,7 @@ def choose_command_topic(
 
 def first_joint_names(reader: BaseReader, topic: str) -> tuple[str, ...]:
     """Joint names of the first message of a JointState topic (for ``info``)."""
-    for m in reader.messages([topic]):
-        msg = reader.decode(topic, m.data)
-        return tuple(str(n) for n in get_field(msg, "name"))
-    return ()
+    m = reader.first_message(topic)
+    if m is None:
+        return ()
+    return tuple(str(n) for n in get_field(reader.decode(topic, m.data), "name"))

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.chunks import decompress_chunk
-from fdi_replay.io.source import BaseReader, Batch, TopicInfo
+from fdi_replay.io.source import BaseReader, Batch, Message, TopicInfo
 from fdi_replay.signals import QualityFinding
 
 __all__ = ["MAGIC", "McapReader"]
@@ -94,6 +94,8 @@ class McapReader(BaseReader):
             self._schemas: dict[int, tuple[str, str, bytes]] = {}
             self._channels: dict[int, tuple[str, int, str]] = {}
             self.has_summary = False
+            #: (first log time, chunk record offset, channel ids) per chunk, from the summary
+            self._chunk_index: list[tuple[int, int, frozenset[int]]] = []
             self._open()
         except BaseException:
             self._fh.close()
@@ -152,6 +154,8 @@ class McapReader(BaseReader):
                     stats = rec
                 elif isinstance(rec, ChunkIndex):
                     t0, t1 = rec.message_start_time, rec.message_end_time
+                    chans = frozenset(rec.message_index_offsets)
+                    self._chunk_index.append((t0, rec.chunk_start_offset, chans))
                     for cid in rec.message_index_offsets:
                         lo_hi = chunk_bounds.setdefault(cid, [t0, t1])
                         lo_hi[0] = min(lo_hi[0], t0)
@@ -159,7 +163,9 @@ class McapReader(BaseReader):
         except (McapError, struct.error, UnicodeDecodeError, ValueError):
             return False  # a damaged summary: the scan reads the data section instead
         if stats is None:
+            self._chunk_index = []
             return False
+        self._chunk_index.sort()
         self.has_summary = True
         for sid, sch in schemas.items():
             self._schemas[sid] = (sch.name, sch.encoding, bytes(sch.data))
@@ -343,6 +349,36 @@ class McapReader(BaseReader):
         if crc and zlib.crc32(out) != crc:
             raise LogReadError(f"{where}: chunk fails its CRC check; the log is corrupt")
         return np.frombuffer(out, np.uint8)
+
+    def first_message(self, topic: str) -> Message | None:
+        """The first message of ``topic``: the summary's index names the chunk, which is
+        decompressed and walked here record by record up to that message (no bulk scan,
+        so ``info`` stays light); without an index, the bulk read's first message."""
+        self.check_topics([topic])
+        cids = {cid for cid, ch in self._channels.items() if ch[0] == topic}
+        chunk = next((off for _, off, chans in self._chunk_index if chans & cids), None)
+        if chunk is None or not 8 <= chunk <= self.size - 9:
+            return super().first_message(topic)
+        where = f"{self.path} (record at byte {chunk})"
+        self._fh.seek(chunk)
+        head = self._fh.read(9)
+        (length,) = struct.unpack_from("<Q", head, 1)
+        if head[0] != OP_CHUNK or length > self.size - chunk - 9:
+            return super().first_message(topic)
+        buf = self._decompress(self._fh.read(length), where).tobytes()
+        i, end = 0, len(buf)
+        while i + 9 <= end:
+            op = buf[i]
+            (n,) = struct.unpack_from("<Q", buf, i + 1)
+            if n > end - i - 9:
+                raise LogReadError(f"{where}: chunk records are malformed; the log is corrupt")
+            if op == OP_MESSAGE and n >= 22:  # channel u16, sequence u32, two u64 times
+                (cid,) = struct.unpack_from("<H", buf, i + 9)
+                if cid in cids:
+                    (log_ns,) = struct.unpack_from("<Q", buf, i + 15)
+                    return Message(topic, int(log_ns), buf[i + 31 : i + 9 + n])
+            i += 9 + n
+        return super().first_message(topic)
 
     def batches(self, topics: set[str]) -> Iterator[Batch]:
         """Message batches of ``topics``, chunk by chunk (one batch per topic and chunk)."""

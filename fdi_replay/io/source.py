@@ -145,6 +145,8 @@ class Source(Protocol):
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[Message]: ...
 
+    def first_message(self, topic: str) -> Message | None: ...
+
     def decode(self, topic: str, data: bytes) -> Any: ...
 
     def load_joint_states(
@@ -263,6 +265,10 @@ class BaseReader:
                 off, ln = int(b.offsets[k]), int(b.lengths[k])
                 data = raw[off : off + ln] if raw is not None else b.buf[off : off + ln].tobytes()
                 yield Message(b.topic, int(b.log_ns[k]), data)
+
+    def first_message(self, topic: str) -> Message | None:
+        """The first raw message of ``topic`` (None if it has none)."""
+        return next(iter(self.messages([topic])), None)
 
     def decode(self, topic: str, data: bytes) -> Any:
         """Decode one raw message of ``topic`` with the generic decoder."""

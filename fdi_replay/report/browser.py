@@ -13,7 +13,6 @@ writes a screenshot of the top of a page.
 
 from __future__ import annotations
 
-import argparse
 import base64
 import contextlib
 import json
@@ -238,19 +237,3 @@ def screenshot(page: Path, out: Path, *, width: int = 1280, height: int = 900) -
     with Browser() as b:
         b.open(page, width=width, height=height)
         b.screenshot(out)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m fdi_replay.report.browser PAGE OUT.png``."""
-    ap = argparse.ArgumentParser(prog="python -m fdi_replay.report.browser")
-    ap.add_argument("page", type=Path)
-    ap.add_argument("out", type=Path)
-    ap.add_argument("--width", type=int, default=1280)
-    ap.add_argument("--height", type=int, default=900)
-    args = ap.parse_args(argv)
-    screenshot(args.page, args.out, width=args.width, height=args.height)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -50,19 +50,10 @@ def test_top_level_help_imports_none_of_the_heavy_packages(argv: list[str]) -> N
     assert got["heavy"] == []
 
 
-@pytest.mark.xfail(
-    reason="info reads the first message of the chosen topics for their joint names, and "
-    "an MCAP chunk is scanned by the compiled record scan (numba); pandas is not imported",
-    strict=True,
-)
 def test_info_imports_none_of_the_heavy_packages() -> None:
     got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
     assert got["code"] == 0
     assert got["heavy"] == []
-
-
-#: modules of other stages still being rebuilt (issue 15): their parsing/printing moves out
-_PENDING = {"io/options.py", "io/load.py", "report/browser.py"}
 
 
 def _uses(path: Path) -> set[str]:
@@ -87,6 +78,6 @@ def test_argparse_and_print_live_only_in_the_cli_package() -> None:
         for p in package.rglob("*.py")
         if p.relative_to(package).parts[0] != "cli"
     }
-    offenders = {k: v for k, v in offenders.items() if v and k not in _PENDING}
+    offenders = {k: v for k, v in offenders.items() if v}
     assert offenders == {}
     assert _uses(package / "cli" / "main.py") == {"argparse", "print"}  # the check can fail

@@ -239,3 +239,29 @@ def test_float64_multiarray_fast_equals_generic(tmp_path: Path, fmt: str) -> Non
     np.testing.assert_array_equal(fast.log_ns, slow.log_ns)
     assert (fast.lengths[:120] == 2).all() and (fast.lengths[120:] == 3).all()
     assert np.isnan(fast.values[:120, 2]).all() and (fast.values[120:, 2] == 9.0).all()
+
+
+@pytest.mark.parametrize(
+    ("encoding", "compression", "chunked"),
+    [("cdr", "zstd", True), ("ros1", "lz4", True), ("json", "none", True), ("cdr", "none", False)],
+)
+def test_first_message_is_the_first_of_the_bulk_read(
+    tmp_path: Path, encoding: str, compression: str, chunked: bool
+) -> None:
+    """``info`` takes each topic's first message through the summary's chunk index (a short
+    walk of one chunk); it must be the message the bulk read yields first."""
+    topics = make_topics(n=500, shuffle=True, extra=("/other",))
+    path = write_mcap(
+        tmp_path / "log.mcap",
+        topics,
+        encoding=encoding,
+        compression=compression,
+        chunk_size=4096,  # many chunks: the topic's first chunk must be looked up
+        chunked=chunked,
+    )
+    with open_log(path) as reader:
+        assert reader.topics
+        for topic in reader.topics:
+            first = reader.first_message(topic)
+            assert first is not None
+            assert first == next(iter(reader.messages([topic])))
