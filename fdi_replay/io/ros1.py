@@ -336,18 +336,11 @@ def _read_head(fh: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], int
 
 def _read_record(fh: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], bytes, int] | None:
     """One top-level record at ``pos``; None when it is incomplete (end of a cut-off file)."""
-    if pos + 4 > size:
+    head = _read_head(fh, pos, size)
+    if head is None:
         return None
-    fh.seek(pos)
-    (hlen,) = struct.unpack("<I", fh.read(4))
-    if hlen > size - pos - 8:
-        return None
-    header = fh.read(hlen)
-    (dlen,) = struct.unpack("<I", fh.read(4))
-    if dlen > size - pos - 8 - hlen:
-        return None
-    data = fh.read(dlen)
-    return _fields(header, f"record at byte {pos}"), data, pos + 8 + hlen + dlen
+    fields, end = head
+    return fields, fh.read(end - fh.tell()), end  # _read_head stopped where the data starts
 
 
 def _split_record(buf: bytes, p: int) -> tuple[dict[str, bytes], bytes, int] | None:

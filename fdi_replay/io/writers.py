@@ -268,16 +268,23 @@ def write_ros1_bag(path: str | os.PathLike[str], log: JointLog) -> Path:
         tmp.unlink()  # rosbags refuses to overwrite an existing file
         w = Writer(tmp)
         w.set_compression(Writer.CompressionFormat.LZ4)
-        w.open()
-        try:
-            c_s = w.add_connection(STATES_TOPIC, JOINT_STATE, typestore=ts)
-            c_c = w.add_connection(COMMANDS_TOPIC, JOINT_STATE, typestore=ts)
-            for k, t in enumerate(log.t_ns.tolist()):
-                w.write(c_s, t, states[k])
-                w.write(c_c, t, commands[k])
-        finally:
-            w.close()
+        _write_pairs(w, ts, log, states, commands)
     return Path(path)
+
+
+def _write_pairs(
+    w: Any, ts: Any, log: JointLog, states: list[bytes], commands: list[bytes]
+) -> None:
+    """Open a rosbags writer, write each sample's state and command message, close it."""
+    w.open()
+    try:
+        c_s = w.add_connection(STATES_TOPIC, JOINT_STATE, typestore=ts)
+        c_c = w.add_connection(COMMANDS_TOPIC, JOINT_STATE, typestore=ts)
+        for k, t in enumerate(log.t_ns.tolist()):
+            w.write(c_s, t, states[k])
+            w.write(c_c, t, commands[k])
+    finally:
+        w.close()
 
 
 def write_ros2_bag(
@@ -304,15 +311,7 @@ def write_ros2_bag(
             w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         elif compress_file:
             w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
-        w.open()
-        try:
-            c_s = w.add_connection(STATES_TOPIC, JOINT_STATE, typestore=ts)
-            c_c = w.add_connection(COMMANDS_TOPIC, JOINT_STATE, typestore=ts)
-            for k, t in enumerate(log.t_ns.tolist()):
-                w.write(c_s, t, states[k])
-                w.write(c_c, t, commands[k])
-        finally:
-            w.close()
+        _write_pairs(w, ts, log, states, commands)
     return Path(path)
 
 

@@ -24,7 +24,6 @@ import tempfile
 import time
 import urllib.request
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 __all__ = ["FLAGS", "Browser", "find_chromium", "screenshot"]
@@ -115,12 +114,7 @@ class Browser:
         self.send("Page.addScriptToEvaluateOnNewDocument", source=_PROBE)
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:

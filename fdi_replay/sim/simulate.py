@@ -20,15 +20,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from fdi_replay.errors import ConfigError
-from fdi_replay.results import TrueFault
 from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.planar2r import PlanarTwoR, pendubot
 from fdi_replay.sim.controllers import feedforward, pid_table, window_mask
 from fdi_replay.sim.dynamics import coefficient_vector, run_kernel
 from fdi_replay.sim.faults import fault_arrays, true_faults
+from fdi_replay.sim.runs import SimArrays
 from fdi_replay.sim.scenario import Scenario, load_scenario
 from fdi_replay.sim.sensors import draw_sensors
 
@@ -36,27 +35,12 @@ __all__ = ["SimResult", "build_model", "simulate"]
 
 
 @dataclass
-class SimResult:
+class SimResult(SimArrays):
     """Everything one simulated run produced (see the module docstring for shapes)."""
 
-    t_s: FloatArray
-    t_ns: NDArray[np.int64]
-    q_true: FloatArray
-    qd_true: FloatArray
-    q_meas: FloatArray
-    u_cmd: FloatArray
-    u_applied: FloatArray
-    u_dist: FloatArray
-    faults: list[TrueFault]
     model: PlanarTwoR
     scenario: Scenario
     encoder_step: FloatArray
-
-    @property
-    def u_f(self) -> FloatArray:
-        """Fault torque u_f = u_cmd − u_applied, (N, 2)."""
-        out: FloatArray = self.u_cmd - self.u_applied
-        return out
 
     @property
     def tau(self) -> FloatArray:

@@ -26,14 +26,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from fdi_replay.errors import ConfigError
-from fdi_replay.results import TrueFault
 from fdi_replay.robots.base import FloatArray
 from fdi_replay.robots.urdf import UrdfRobot, require_pinocchio
 from fdi_replay.sim.dynamics import FAULT_CODES, applied_torque
 from fdi_replay.sim.faults import FaultArrays, fault_arrays, true_faults
+from fdi_replay.sim.runs import SimArrays
 from fdi_replay.sim.scenario import FaultSpec, SensorSpec
 from fdi_replay.sim.sensors import draw_sensors
 
@@ -86,26 +85,11 @@ class UrdfScenario:
 
 
 @dataclass
-class UrdfRun:
+class UrdfRun(SimArrays):
     """Result of :func:`simulate_urdf`; arrays (N, n) like the Pendubot's SimResult."""
 
-    t_s: FloatArray
-    t_ns: NDArray[np.int64]
-    q_true: FloatArray
-    qd_true: FloatArray
-    q_meas: FloatArray
-    u_cmd: FloatArray
-    u_applied: FloatArray
-    u_dist: FloatArray
-    faults: list[TrueFault]
     model: UrdfRobot
     scenario: UrdfScenario
-
-    @property
-    def u_f(self) -> FloatArray:
-        """Fault torque u_f = u_cmd − u_applied."""
-        out: FloatArray = self.u_cmd - self.u_applied
-        return out
 
     def truth(self, log_name: str) -> dict[str, Any]:
         """Ground truth in the simulator's ``<stem>.truth.json`` layout."""

@@ -11,12 +11,12 @@ import pty
 import subprocess
 import sys
 from pathlib import Path
-from types import TracebackType
 from typing import ClassVar
 
 import pytest
 
-from fdi_replay.pipeline import Settings, analyze_log
+from fdi_replay.config import Settings
+from fdi_replay.pipeline import analyze_log
 from fdi_replay.progress import Progress
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
@@ -32,12 +32,7 @@ class Recorder(Progress):
         super().__init__(total, label, quiet=True)
         Recorder.seen.append(self)
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.closed = True
 
 
