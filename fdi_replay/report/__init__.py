@@ -68,7 +68,7 @@ def write_reports(
     stem = data.stem
     figures = None
     if "html" in fmts or "png" in fmts:
-        from fdi_replay.report.scheme_figures import render_figures
+        from fdi_replay.report.render import render_figures
 
         figures = render_figures(data)
     if "html" in fmts and figures is not None:

@@ -1,7 +1,7 @@
 """The report's figures (matplotlib, Agg backend), like the paper's Figs. 2–7.
 
 Each ``fig_*`` function returns a :class:`matplotlib.figure.Figure`;
-:func:`fdi_replay.report.scheme_figures.render_figures` renders all of them
+:func:`fdi_replay.report.render.render_figures` renders all of them
 (and the per-scheme figures) to PNG bytes by name. Traces are
 decimated to min/max per pixel column; gaps between signal segments stay gaps.
 Text from the log (joint names, parameter names) is passed through

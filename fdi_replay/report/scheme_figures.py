@@ -2,8 +2,7 @@
 
 Per scheme: residuals with their thresholds (:func:`fig_residuals`), close-ups of the
 first fault events (:func:`fig_event_zooms`) and the parameter estimates
-(:func:`fig_parameters`); :func:`render_figures` renders every figure of the report,
-those of :mod:`fdi_replay.report.figures` too, to PNG bytes by name.
+(:func:`fig_parameters`). :mod:`fdi_replay.report.render` draws them all.
 """
 
 from __future__ import annotations
@@ -29,11 +28,6 @@ from fdi_replay.report.figures import (
     WIDTH_IN,
     FloatArray,
     draw_band,
-    fig_positions,
-    fig_timeline,
-    fig_torques,
-    fig_velocities,
-    figure_png,
     finish_axes,
     plain,
     segments_of,
@@ -49,7 +43,7 @@ from fdi_replay.results import SchemeOutcome
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["MAX_ZOOMS", "fig_event_zooms", "fig_parameters", "fig_residuals", "render_figures"]
+__all__ = ["MAX_ZOOMS", "fig_event_zooms", "fig_parameters", "fig_residuals"]
 
 
 def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
@@ -248,42 +242,3 @@ def fig_parameters(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
         )  # fmt: skip
     axes[-1].set_xlabel("time [s]")
     return fig
-
-
-def render_figures(data: ReportInput) -> dict[str, tuple[str, bytes]]:
-    """All figures as PNG: ``{name: (caption, png_bytes)}`` in report order
-    (the timeline first)."""
-    out: dict[str, tuple[str, bytes]] = {}
-    out["timeline"] = (
-        "Timeline: events per joint and scheme over the log (fault: full bar, warning: "
-        "half bar; true faults grey)",
-        figure_png(fig_timeline(data)),
-    )
-    for o in data.outcomes:
-        out[f"residuals-{o.scheme}"] = (
-            f"Residuals, {o.scheme} scheme: filtered r (line), raw r (faint band), "
-            "thresholds (dashed: fault, dotted: warning), true faults (grey), "
-            "detected intervals (bars at the bottom)",
-            figure_png(fig_residuals(data, o)),
-        )
-        zf = fig_event_zooms(data, o)
-        if zf is not None:
-            out[f"closeups-{o.scheme}"] = (
-                f"Close-ups of the first fault events, {o.scheme} scheme "
-                "(bar at the bottom: detected interval; grey: true fault)",
-                figure_png(zf),
-            )
-    out["positions"] = ("Joint positions q", figure_png(fig_positions(data)))
-    out["torques"] = ("Commanded torques u", figure_png(fig_torques(data)))
-    out["velocities"] = (
-        "Velocities estimated from positions",
-        figure_png(fig_velocities(data)),
-    )
-    for o in data.outcomes:
-        pf = fig_parameters(data, o)
-        if pf is not None:
-            out[f"parameters-{o.scheme}"] = (
-                f"Parameter estimates relative to θ̂(0), {o.scheme} scheme",
-                figure_png(pf),
-            )
-    return out

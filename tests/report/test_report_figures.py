@@ -10,7 +10,8 @@ from hypothesis.extra.numpy import arrays
 
 from fdi_replay.report.decimate import minmax_decimate, minmax_indices
 from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
-from fdi_replay.report.scheme_figures import fig_parameters, fig_residuals, render_figures
+from fdi_replay.report.render import render_figures
+from fdi_replay.report.scheme_figures import fig_parameters, fig_residuals
 from fdi_replay.report.synthetic import synthetic_input
 
 
@@ -200,3 +201,31 @@ def test_raw_band_is_faint_and_the_filtered_residual_prominent() -> None:
     assert band and line
     assert band[0].get_alpha() is not None and band[0].get_alpha() <= 0.15
     assert line[0].get_linewidth() >= 1.3
+
+
+def test_figures_drawn_side_by_side_are_the_ones_drawn_in_turn() -> None:
+    """Forked workers draw the same bytes, in report order, as one process does."""
+    data = synthetic_input(duration_s=2.0)
+    alone = render_figures(data, workers=1)
+    side = render_figures(data, workers=2)
+    assert list(side) == list(alone)
+    assert list(alone)[0] == "timeline"
+    for name, (caption, png) in alone.items():
+        assert side[name] == (caption, png), name
+
+
+def test_no_fork_from_a_process_with_threads() -> None:
+    """A fork copies only the calling thread: with another thread alive, draw in turn."""
+    import threading
+
+    from fdi_replay.report.render import default_workers
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert default_workers(7) == 1
+    finally:
+        stop.set()
+        other.join()
+    assert default_workers(1) == 1  # one figure: nothing to share
