@@ -33,11 +33,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 from fdi_replay.atomic import atomic_path
 from fdi_replay.errors import UsageError
@@ -94,6 +96,8 @@ def timeseries_frame(data: ReportInput) -> pd.DataFrame:
     for o in data.outcomes:
         if o is not primary:
             cols.update(_scheme_columns(data, o, t, f"{o.scheme}/"))
+    import pandas as pd  # only an export needs it (0.9 s to import)
+
     return pd.DataFrame(cols)
 
 

@@ -50,6 +50,15 @@ def test_top_level_help_imports_none_of_the_heavy_packages(argv: list[str]) -> N
     assert got["heavy"] == []
 
 
+def test_an_analysis_without_a_table_export_does_not_import_pandas(tmp_path: Path) -> None:
+    """pandas (about 0.9 s to import) serves the CSV/Parquet tables only."""
+    got = _imports([str(SAMPLES / "experiment1.mcap"), "-q", "--scheme", "nominal", "--format",
+                    "html,json", "--out", str(tmp_path)])  # fmt: skip
+    assert got["code"] == 0
+    assert "pandas" not in got["heavy"]  # type: ignore[operator]
+    assert "matplotlib" in got["heavy"]  # type: ignore[operator]  # the figures were drawn
+
+
 def test_info_imports_none_of_the_heavy_packages() -> None:
     got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
     assert got["code"] == 0

@@ -209,7 +209,7 @@ def test_figures_drawn_side_by_side_are_the_ones_drawn_in_turn() -> None:
     alone = render_figures(data, workers=1)
     side = render_figures(data, workers=2)
     assert list(side) == list(alone)
-    assert list(alone)[0] == "timeline"
+    assert next(iter(alone)) == "timeline"
     for name, (caption, png) in alone.items():
         assert side[name] == (caption, png), name
 
