@@ -21,7 +21,11 @@ from fdi_replay.detect.thresholds import (
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.results import Event, JointMismatch, ResidualResult, gains_per_joint
+from fdi_replay.parallel import fork_map
+from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult, gains_per_joint
+
+#: events from which classifying them in forked workers pays for the fork
+_PARALLEL_EVENTS = 64
 
 __all__ = ["STARTUP_S", "Detection", "detect", "envelope", "observer_gains"]
 
@@ -296,7 +300,11 @@ def detect(
 
     events: list[Event] = []
     mismatch: list[JointMismatch] = []
-    for i, joint in enumerate(joints):
+    # the events of every joint first, then all of them classified at once (side by
+    # side where that is safe: each fit reads only its joint's r and u), then each
+    # joint's events merged, screened and recorded
+    per_joint: list[tuple[list[Found], dict[int, int], JointFit]] = []
+    for i in range(len(joints)):
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
@@ -330,8 +338,29 @@ def detect(
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
-        ctx = JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
-        fits = [ctx.classify(f) for f in found]
+        per_joint.append(
+            (found, first_idx, JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings))
+        )
+    tasks = [(i, f) for i, (found, _, _) in enumerate(per_joint) for f in found]
+
+    def fit_one(k: int) -> tuple[FaultKind, dict[str, float]]:
+        i, f = tasks[k]
+        return per_joint[i][2].classify(f)
+
+    # forking pays off from a few dozen events on; long events first balance the workers
+    order = sorted(range(len(tasks)), key=lambda k: tasks[k][1].start - tasks[k][1].stop)
+    fitted = fork_map(
+        fit_one,
+        len(tasks),
+        workers=None if len(tasks) >= _PARALLEL_EVENTS else 1,
+        order=order,
+        chunksize=max(1, len(tasks) // 64),
+    )
+    done = 0
+    for i, joint in enumerate(joints):
+        found, first_idx, ctx = per_joint[i]
+        fits = fitted[done : done + len(found)]
+        done += len(found)
         found, fits = merge_fragments(found, fits, ctx)
         live_all = ~blanked
         frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0

@@ -218,7 +218,7 @@ def test_no_fork_from_a_process_with_threads() -> None:
     """A fork copies only the calling thread: with another thread alive, draw in turn."""
     import threading
 
-    from fdi_replay.report.render import default_workers
+    from fdi_replay.parallel import default_workers
 
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)

@@ -1,0 +1,83 @@
+"""Independent pieces of one analysis run side by side in forked worker processes.
+
+:func:`fork_map` runs ``fn(k)`` for ``k = 0 … n−1`` in worker processes started by
+``fork``: they inherit the arrays the tasks read, so nothing but the small results
+is pickled. It runs in the calling process instead (same results, same order) where
+a fork is unsafe or useless: one core, a process with other Python threads (a fork
+copies only the calling thread; pytest-xdist, Dask and the batch's threads have
+them), a daemonic process (it may not have children), a nested call, or
+``FDI_REPLAY_WORKERS=1`` in the environment (a number caps the workers).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+__all__ = ["default_workers", "fork_map"]
+
+T = TypeVar("T")
+
+#: the job the forked workers run (inherited by fork, never pickled)
+_JOB: list[Callable[[int], Any]] = []
+_MAX_WORKERS = 4
+
+
+def _run(k: int) -> Any:
+    return _JOB[0](k)
+
+
+def _worker_start() -> None:
+    """A worker leaves Ctrl-C to the parent and dies at once on SIGTERM."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def default_workers(n_tasks: int) -> int:
+    """Worker processes for ``n_tasks``: one per core up to 4; 1 where a fork is unsafe."""
+    if n_tasks < 2 or _JOB or threading.active_count() > 1:
+        return 1
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if multiprocessing.current_process().daemon:
+        return 1
+    cap = _MAX_WORKERS
+    given = os.environ.get("FDI_REPLAY_WORKERS", "").strip()
+    if given.isdigit():
+        cap = max(1, int(given))
+    return max(1, min(len(os.sched_getaffinity(0)), cap, n_tasks))
+
+
+def fork_map(
+    fn: Callable[[int], T],
+    n: int,
+    *,
+    workers: int | None = None,
+    order: Sequence[int] | None = None,
+    chunksize: int = 1,
+) -> list[T]:
+    """``[fn(0), …, fn(n − 1)]``, computed by up to ``workers`` forked processes.
+
+    ``order``: the order tasks are handed out in (the costliest first balances the
+    workers); the result is in index order whatever it is. ``workers=1`` or an unsafe
+    fork (see the module docstring) computes them here, one after another.
+    """
+    w = default_workers(n) if workers is None else max(1, min(workers, n))
+    if w == 1 or _JOB:
+        return [fn(k) for k in range(n)]
+    idx = list(range(n)) if order is None else list(order)
+    _JOB.append(fn)
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(w, initializer=_worker_start) as pool:  # exit: workers terminated
+            got = pool.map(_run, idx, chunksize=max(1, chunksize))
+    finally:
+        _JOB.clear()
+    out: list[Any] = [None] * n
+    for k, value in zip(idx, got, strict=True):
+        out[k] = value
+    return out
