@@ -3,7 +3,7 @@
 :func:`fork_map` runs ``fn(k)`` for ``k = 0 … n−1`` in worker processes started by
 ``fork``: they inherit the arrays the tasks read, so nothing but the small results
 is pickled. It runs in the calling process instead (same results, same order) where
-a fork is unsafe or useless: one core, a process with other Python threads (a fork
+a fork is unsafe or useless: not Linux, one core, a process with other Python threads (a fork
 copies only the calling thread; pytest-xdist, Dask and the batch's threads have
 them), a daemonic process (it may not have children), a nested call, or
 ``FDI_REPLAY_WORKERS=1`` in the environment (a number caps the workers).
@@ -14,6 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
@@ -41,7 +42,7 @@ def default_workers(n_tasks: int) -> int:
     """Worker processes for ``n_tasks``: one per core up to 4; 1 where a fork is unsafe."""
     if n_tasks < 2 or _JOB or threading.active_count() > 1:
         return 1
-    if "fork" not in multiprocessing.get_all_start_methods():
+    if not sys.platform.startswith("linux"):  # macOS: system libraries break after fork
         return 1
     if multiprocessing.current_process().daemon:
         return 1
@@ -67,7 +68,7 @@ def fork_map(
     fork (see the module docstring) computes them here, one after another.
     """
     w = default_workers(n) if workers is None else max(1, min(workers, n))
-    if w == 1 or _JOB:
+    if w == 1 or _JOB or not sys.platform.startswith("linux"):
         return [fn(k) for k in range(n)]
     idx = list(range(n)) if order is None else list(order)
     _JOB.append(fn)
