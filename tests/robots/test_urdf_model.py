@@ -131,6 +131,31 @@ def test_dynamics_methods_match_pinocchio(arm) -> None:  # type: ignore[no-untyp
         np.testing.assert_allclose(tau[s], rnea, rtol=0, atol=1e-10)
 
 
+def test_dynamics_over_more_samples_than_a_block_match_pinocchio(arm) -> None:  # type: ignore[no-untyped-def]
+    """Over a whole log the dynamics run in blocks of samples (bounded memory); samples on
+    both sides of every block boundary still match Pinocchio."""
+    from fdi_replay.robots.urdf.robot import _BLOCK
+
+    pm = arm.pin_model
+    N = 2 * _BLOCK + 3
+    q, qd, qdd = _states(7, N, 7)
+    M, C, G, tau = (
+        arm.mass_matrix(q),
+        arm.coriolis(q, qd),
+        arm.gravity(q),
+        arm.inverse_dynamics(q, qd, qdd),
+    )
+    assert M.shape == (N, 7, 7) and G.shape == tau.shape == (N, 7)
+    for s in (0, _BLOCK - 1, _BLOCK, 2 * _BLOCK - 1, 2 * _BLOCK, N - 1):
+        Mp, d = _pin_dense(pm, q[s])
+        np.testing.assert_allclose(M[s], Mp, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(G[s], pin.computeGeneralizedGravity(pm, d, q[s]), atol=1e-10)
+        nle = pin.nonLinearEffects(pm, d, q[s], qd[s])
+        np.testing.assert_allclose(C[s] + G[s], nle, rtol=0, atol=1e-10)
+        rnea = pin.rnea(pm, d, q[s], qd[s], qdd[s]) + arm.viscous * qd[s]
+        np.testing.assert_allclose(tau[s] - arm.coulomb * np.sign(qd[s]), rnea, atol=1e-10)
+
+
 def test_compiled_kernel_matches_numpy_reference(panda9) -> None:  # type: ignore[no-untyped-def]
     q, qd, _ = _states(9, 200, 6)
     Yp, Ya = panda9.regressors(q, qd)

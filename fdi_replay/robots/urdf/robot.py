@@ -18,6 +18,9 @@ from fdi_replay.robots.urdf.chain import (
 )
 from fdi_replay.robots.urdf.reduce import Reduced, random_states, reduce_columns, row_basis
 
+#: samples per block where dynamics over a whole log go through the standard regressor
+_BLOCK = 1 << 13
+
 
 @dataclass(frozen=True)
 class UrdfRobot:
@@ -217,6 +220,10 @@ class UrdfRobot:
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """M(q), (N, n, n): M_ij = Σ_k K(S_i, S_j)·φ_k over links k below both."""
         q = self._as2(q)
+        if q.shape[0] > _BLOCK:  # the kinematics of every sample at once would not fit
+            return np.concatenate(
+                [self.mass_matrix(q[a : a + _BLOCK]) for a in range(0, q.shape[0], _BLOCK)]
+            )
         N, n = q.shape
         R, p, S, _ = self.chain.kinematics(q, np.zeros_like(q))
         M = np.zeros((N, n, n))
@@ -231,25 +238,33 @@ class UrdfRobot:
                         M[:, j, i] += m
         return M
 
+    def _contracted(self, *args: FloatArray) -> FloatArray:
+        """``standard_regressors(chain, *args)[1] @ φ``, (N, n), in blocks of samples: the
+        standard regressor of an hour-long 7-joint log alone would take about 45 GB."""
+        phi = self.chain.phi.ravel()
+        N, n = args[0].shape
+        out = np.empty((N, n))
+        for a in range(0, N, _BLOCK):
+            b = min(a + _BLOCK, N)
+            _, y = standard_regressors(self.chain, *(x[a:b] for x in args))
+            out[a:b] = y @ phi
+        return out
+
     def gravity(self, q: FloatArray) -> FloatArray:
         """g(q), (N, n)."""
         q = self._as2(q)
-        _, ya = standard_regressors(self.chain, q, np.zeros_like(q))
-        out: FloatArray = ya @ self.chain.phi.ravel()
-        return out
+        return self._contracted(q, np.zeros_like(q))
 
     def coriolis(self, q: FloatArray, qd: FloatArray) -> FloatArray:
         """c(q, q̇) = C(q, q̇) q̇ of (1), (N, n)."""
         q, qd = self._as2(q), self._as2(qd)
-        _, y = standard_regressors(self.chain, q, qd, np.zeros_like(q))
-        out: FloatArray = y @ self.chain.phi.ravel() - self.gravity(q)
+        out: FloatArray = self._contracted(q, qd, np.zeros_like(q)) - self.gravity(q)
         return out
 
     def inverse_dynamics(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
         """τ = M q̈ + c + g + F_v q̇ + F_c sign q̇, (N, n)."""
         q, qd, qdd = self._as2(q), self._as2(qd), self._as2(qdd)
-        _, y = standard_regressors(self.chain, q, qd, qdd)
-        out: FloatArray = y @ self.chain.phi.ravel() + self.fv * qd + self.fc * np.sign(qd)
+        out: FloatArray = self._contracted(q, qd, qdd) + self.fv * qd + self.fc * np.sign(qd)
         return out
 
     def _as2(self, x: FloatArray) -> FloatArray:
