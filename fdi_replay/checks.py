@@ -27,6 +27,8 @@ __all__ = ["TORQUE_SCALE_FACTOR", "check_joints", "check_rate", "check_span", "r
 #: a commanded torque this many times off the model's own torque scale (either way)
 #: says the robot model is not this log's robot
 TORQUE_SCALE_FACTOR = 10.0
+#: samples the torque-scale check compares at most (evenly spaced over the log)
+_SCALE_SAMPLES = 1 << 14
 
 
 def _min_gain(K: Gain) -> float:
@@ -140,13 +142,17 @@ def robot_fit_warnings(
     from fdi_replay.robots.base import DynamicsModel
 
     if isinstance(model, DynamicsModel) and act_idx and u.size:
+        # a scale: evenly spaced samples, at most _SCALE_SAMPLES of them, tell it as well
+        # as every sample (g(q) of a 7-joint arm costs about 30 µs a sample)
+        step = max(1, -(-u.shape[0] // _SCALE_SAMPLES))
+        us = u[::step]
         try:
-            g = np.asarray(model.gravity(signals.q), dtype=np.float64)
+            g = np.asarray(model.gravity(signals.q[::step]), dtype=np.float64)
         except (ValueError, TypeError, IndexError):  # pragma: no cover - shape mismatch
-            g = np.zeros_like(u)
+            g = np.zeros_like(us)
         # over all driven joints together: a joint whose axis is vertical holds no gravity
         g_scale = float(np.sqrt(np.mean(g[:, act_idx] ** 2)))
-        u_scale = float(np.sqrt(np.mean(u[:, act_idx] ** 2)))
+        u_scale = float(np.sqrt(np.mean(us[:, act_idx] ** 2)))
         if g_scale > 0 and u_scale > 0:
             ratio = u_scale / g_scale
             if ratio > TORQUE_SCALE_FACTOR or ratio < 1.0 / TORQUE_SCALE_FACTOR:
