@@ -11,6 +11,7 @@ process). The PNG bytes are identical either way.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import TYPE_CHECKING
 
 from fdi_replay.parallel import fork_map
@@ -44,7 +45,7 @@ def figure_plan(data: ReportInput) -> Plan:
             "timeline",
             "Timeline: events per joint and scheme over the log (fault: full bar, warning: "
             "half bar; true faults grey)",
-            lambda: fig_timeline(data),
+            partial(fig_timeline, data),
         )
     ]
     for o in data.outcomes:
@@ -54,7 +55,7 @@ def figure_plan(data: ReportInput) -> Plan:
                 f"Residuals, {o.scheme} scheme: filtered r (line), raw r (faint band), "
                 "thresholds (dashed: fault, dotted: warning), true faults (grey), "
                 "detected intervals (bars at the bottom)",
-                lambda o=o: fig_residuals(data, o),  # type: ignore[misc]
+                partial(fig_residuals, data, o),
             )
         )
         plan.append(
@@ -62,18 +63,20 @@ def figure_plan(data: ReportInput) -> Plan:
                 f"closeups-{o.scheme}",
                 f"Close-ups of the first fault events, {o.scheme} scheme "
                 "(bar at the bottom: detected interval; grey: true fault)",
-                lambda o=o: fig_event_zooms(data, o),  # type: ignore[misc]
+                partial(fig_event_zooms, data, o),
             )
         )
-    plan.append(("positions", "Joint positions q", lambda: fig_positions(data)))
-    plan.append(("torques", "Commanded torques u", lambda: fig_torques(data)))
-    plan.append(("velocities", "Velocities estimated from positions", lambda: fig_velocities(data)))
+    plan.append(("positions", "Joint positions q", partial(fig_positions, data)))
+    plan.append(("torques", "Commanded torques u", partial(fig_torques, data)))
+    plan.append(
+        ("velocities", "Velocities estimated from positions", partial(fig_velocities, data))
+    )
     for o in data.outcomes:
         plan.append(
             (
                 f"parameters-{o.scheme}",
                 f"Parameter estimates relative to θ̂(0), {o.scheme} scheme",
-                lambda o=o: fig_parameters(data, o),  # type: ignore[misc]
+                partial(fig_parameters, data, o),
             )
         )
     return plan
