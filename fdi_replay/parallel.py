@@ -38,11 +38,14 @@ def _worker_start() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def _can_fork() -> bool:
+    """Linux (macOS's system libraries break after a fork) and not already a worker."""
+    return sys.platform.startswith("linux") and not _JOB
+
+
 def default_workers(n_tasks: int) -> int:
     """Worker processes for ``n_tasks``: one per core up to 4; 1 where a fork is unsafe."""
-    if n_tasks < 2 or _JOB or threading.active_count() > 1:
-        return 1
-    if not sys.platform.startswith("linux"):  # macOS: system libraries break after fork
+    if n_tasks < 2 or not _can_fork() or threading.active_count() > 1:
         return 1
     if multiprocessing.current_process().daemon:
         return 1
@@ -68,7 +71,7 @@ def fork_map(
     fork (see the module docstring) computes them here, one after another.
     """
     w = default_workers(n) if workers is None else max(1, min(workers, n))
-    if w == 1 or _JOB or not sys.platform.startswith("linux"):
+    if w == 1 or not _can_fork():
         return [fn(k) for k in range(n)]
     idx = list(range(n)) if order is None else list(order)
     _JOB.append(fn)
