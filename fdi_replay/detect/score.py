@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 
 from fdi_replay.errors import UsageError
 from fdi_replay.results import (
@@ -79,30 +80,41 @@ def score(
             and e.end_s >= f.start_s
             and not attributed_any(e)
         ]
-        e = mine[0] if mine else None
-        confirm_delay: float | None = None
-        if e is not None:
-            confirm = e.fit.get("confirm_s")
-            confirm_delay = (float(confirm) if confirm is not None else e.start_s) - f.start_s
-        t_det = f.start_s + (confirm_delay or 0.0)
+        scored = partial(
+            FaultScore,
+            joint=f.joint,
+            kind=f.kind,
+            start_s=f.start_s,
+            end_s=f.end_s,
+            joint_known=f.joint in joints,
+            wrong_joint_events=len(others),
+            events=len(mine),
+        )
+        if not mine:
+            per_fault.append(
+                scored(
+                    detected=False,
+                    isolated=False,
+                    isolated_at_detection=False,
+                    type_detected=None,
+                    type_correct=False,
+                )
+            )
+            continue
+        e = mine[0]
+        confirm = e.fit.get("confirm_s")
+        confirm_delay = (float(confirm) if confirm is not None else e.start_s) - f.start_s
+        t_det = f.start_s + confirm_delay
         per_fault.append(
-            FaultScore(
-                joint=f.joint,
-                kind=f.kind,
-                start_s=f.start_s,
-                end_s=f.end_s,
-                joint_known=f.joint in joints,
-                detected=e is not None,
-                wrong_joint_events=len(others),
-                isolated=e is not None and not others,
-                isolated_at_detection=e is not None
-                and not [o for o in others if o.start_s <= t_det],
-                type_detected=e.kind if e is not None else None,
-                type_correct=e is not None and e.kind == f.kind,
-                events=len(mine),
-                delay_s=e.start_s - f.start_s if e is not None else None,
+            scored(
+                detected=True,
+                isolated=not others,
+                isolated_at_detection=not any(o.start_s <= t_det for o in others),
+                type_detected=e.kind,
+                type_correct=e.kind == f.kind,
+                delay_s=e.start_s - f.start_s,
                 confirm_delay_s=confirm_delay,
-                peak=e.peak if e is not None else None,
+                peak=e.peak,
             )
         )
 
