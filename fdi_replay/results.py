@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
 
@@ -167,7 +167,8 @@ class Event:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the ``events.json`` entry)."""
-        d = asdict(self)
+        d = {f.name: getattr(self, f.name) for f in fields(self)}  # asdict deep-copies
+        d["fit"] = dict(self.fit)
         d["type"] = d.pop("kind")
         return d
 

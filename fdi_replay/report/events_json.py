@@ -11,7 +11,10 @@ Shape (stable; more keys may be added)::
      "settings": {...}, "quality": [{"kind": ..., "message": ..., ...}],
      "log_info": {...}, "truth": {...} | null}
 
-NaN and infinite numbers become ``null`` so the file is strict JSON.
+NaN and infinite numbers become ``null`` so the file is strict JSON. The text is
+indented down to the lists of records; each record (an event, a finding, a fault) is
+written on one line, so a long log's thousands of events stay quick to write and
+to read with ``grep``.
 """
 
 from __future__ import annotations
@@ -32,6 +35,13 @@ __all__ = ["events_document", "jsonable"]
 
 def jsonable(value: Any) -> Any:
     """``value`` as plain JSON types (numpy scalars/arrays, tuples, paths, NaN → null)."""
+    kind = type(value)  # the exact built-in types first: the ABC checks below are slow
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is dict:
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, Mapping):
         return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple | set):
@@ -98,6 +108,37 @@ def events_document(data: ReportInput) -> dict[str, Any]:
     return result
 
 
+#: one-line items: the C encoder (``indent`` would select the pure-Python one)
+_ONE_LINE = json.JSONEncoder(allow_nan=False, ensure_ascii=False, separators=(", ", ": "))
+
+
+def _expanded(value: Any) -> bool:
+    """A list of dicts or lists, or a dict with a list inside, is written over lines."""
+    if isinstance(value, list):
+        return any(isinstance(v, dict | list) for v in value)
+    return isinstance(value, dict) and any(
+        isinstance(v, list) or _expanded(v) for v in value.values()
+    )
+
+
+def _pretty(value: Any, depth: int, out: list[str]) -> None:
+    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line."""
+    if not _expanded(value):
+        out.append(_ONE_LINE.encode(value))
+        return
+    pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
+    is_dict = isinstance(value, dict)
+    out.append("{" if is_dict else "[")
+    for k, (key, v) in enumerate(value.items() if is_dict else enumerate(value)):
+        out.append(("," if k else "") + inner)
+        if is_dict:
+            out.append(_ONE_LINE.encode(key) + ": ")
+        _pretty(v, depth + 1, out)
+    out.append(pad + ("}" if is_dict else "]"))
+
+
 def dumps(data: ReportInput) -> str:
-    """The document as indented strict JSON text."""
-    return json.dumps(events_document(data), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+    """The document as indented strict JSON text (see module docstring)."""
+    out: list[str] = []
+    _pretty(events_document(data), 0, out)
+    return "".join(out) + "\n"

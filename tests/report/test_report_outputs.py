@@ -17,6 +17,7 @@ import pytest
 
 from fdi_replay.errors import UsageError
 from fdi_replay.report import export_timeseries, parse_formats, write_reports
+from fdi_replay.report.events_json import events_document
 from fdi_replay.report.synthetic import synthetic_input
 from fdi_replay.results import ResidualResult, SchemeOutcome
 
@@ -52,6 +53,24 @@ def test_events_json_shape(tmp_path: Path) -> None:
     assert doc["settings"]["K"] == 50.0
     assert doc["truth"]["faults"][0]["start_s"] == 3.0
     assert isinstance(doc["quality"], list)
+
+
+def test_events_json_puts_one_record_on_each_line(tmp_path: Path) -> None:
+    data = synthetic_input()
+    (path,) = write_reports(data, tmp_path, ["json"])
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    events = data.outcomes[0].detection.events
+    assert events
+    # each event is one line of its own, which parses alone to the event's dict
+    for e in events:
+        expected = json.loads(json.dumps(e.to_dict()))
+        hits = [ln for ln in lines if ln.strip().rstrip(",").startswith('{"joint"')]
+        assert any(json.loads(ln.strip().rstrip(",")) == expected for ln in hits)
+    # the whole text is the document itself, as the standard encoder writes it
+    assert json.loads(text) == json.loads(json.dumps(events_document(data)))
+    assert lines[0] == "{" and lines[-1] == "}" and text.endswith("}\n")
+    assert lines[1].startswith('  "log": ')
 
 
 def test_events_json_is_strict_json_and_tags_schemes(tmp_path: Path) -> None:
