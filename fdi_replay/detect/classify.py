@@ -70,6 +70,8 @@ _TOTAL_BAND = (0.8, 1.2)  # c in this band reads as total failure
 _MIN_SAMPLES = 10
 _TAIL_S = 0.5  # the quiet after an event compared, at most (before any next event)
 _BATCH_VALUES = 1 << 21  # candidate columns × samples fitted at once (16 MB per array)
+_LEVEL_Q = np.linspace(0.05, 0.95, 19)  # saturation levels: these quantiles of |u| …
+_LEVEL_LOW = np.linspace(0.2, 1, 17)  # … and these fractions of min |u|
 
 
 def _lag(t: FloatArray, f: FloatArray, K: float) -> FloatArray:
@@ -87,19 +89,47 @@ def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
 
 
 def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Least squares of ``y`` (n,) on each of the G designs ``A`` (G, n, p) at once.
+    """Least squares of ``y`` on each of the G designs ``A`` (G, n, p) at once.
 
-    Returns the coefficients (G, p) and the rms of each fit's residual (G,). Singular
-    values below ``eps·max(n, p)·s_max`` are dropped, as :func:`numpy.linalg.lstsq`
-    does with ``rcond=None``, so a rank-deficient design gets the minimum-norm solution.
+    ``y`` is one target (n,) for every design or one per design (G, n). Returns the
+    coefficients (G, p) and the rms of each fit's residual (G,). Singular values below
+    ``eps·max(n, p)·s_max`` are dropped, as :func:`numpy.linalg.lstsq` does with
+    ``rcond=None``, so a rank-deficient design (e.g. a column of zeros, which pads a
+    smaller design to p columns) gets the minimum-norm solution.
     """
     n, p = A.shape[1], A.shape[2]
+    Y = np.broadcast_to(y, (A.shape[0], n))
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     cut = np.finfo(np.float64).eps * max(n, p) * s[:, :1]
     inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > cut)
-    coef = np.einsum("gqp,gq->gp", Vt, inv * np.einsum("gnq,n->gq", U, y))
-    e = y[None, :] - np.einsum("gnp,gp->gn", A, coef)
+    uty = np.matmul(Y[:, None, :], U)[:, 0, :]  # Uᵀy per design (matmul: BLAS, not einsum)
+    coef = np.matmul(Vt.transpose(0, 2, 1), (inv * uty)[:, :, None])[:, :, 0]
+    e = Y - np.matmul(A, coef[:, :, None])[:, :, 0]
     return coef, np.sqrt(np.mean(e * e, axis=1))
+
+
+def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:
+    """``np.quantile(x, q)`` (linear method, finite ``x``): the same arithmetic, which
+    costs a quarter of numpy's checks and dispatch on the short windows of events."""
+    s = np.sort(x)
+    n = s.shape[0]
+    v = (n - 1) * q  # the virtual index of the linear method (Hyndman & Fan 7)
+    lo = np.floor(v)
+    gamma = v - lo
+    i = lo.astype(np.intp)
+    a, b = s[np.minimum(i, n - 1)], s[np.minimum(i + 1, n - 1)]
+    d = b - a
+    return np.asarray(np.where(gamma >= 0.5, b - d * (1 - gamma), a + d * gamma))
+
+
+def _median(x: FloatArray) -> float:
+    """``float(np.median(x))`` for a non-empty finite 1-D ``x``, without its overhead."""
+    n = x.shape[0]
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
 
 
 def _smooth(t: FloatArray, x: FloatArray, m: int, lowpass_tau_s: float, skip: int) -> FloatArray:
@@ -190,11 +220,7 @@ def classify(
     start = max(0, int(start))
     stop = min(int(stop), t_all.shape[0])
     event_stop = stop
-    dt = (
-        float(np.median(np.diff(t_all[start : min(stop, start + 1001)])))
-        if stop - start > 1
-        else 0.0
-    )
+    dt = _median(np.diff(t_all[start : min(stop, start + 1001)])) if stop - start > 1 else 0.0
     if trim_s is None:
         trim_s = 2.0 / K + window_samples * dt
     if stop - start > 1:
@@ -251,10 +277,20 @@ def classify(
     Lu = smooth(_lag(t, uu * H_on, K))
     energy = float(np.sqrt(np.mean(y * y)))
 
-    (b, r0_b), rms_b = _lstsq(np.column_stack([L1, free]), y)
-    (c, r0_p), rms_p = _lstsq(np.column_stack([Lu, free]), y)
-    (r0_t,), rms_t = _lstsq(free[:, None], y - Lu)
-    _, rms_g = _lstsq(np.column_stack([L1, Lu, free]), y)
+    # bias b·L[1], partial c·L[u], total L[u] (r₀ only) and general b + c·u, each with
+    # the free response: one batched fit, smaller designs padded with zero columns
+    zero = np.zeros_like(y)
+    designs = np.stack(
+        [
+            np.column_stack([L1, free, zero]),
+            np.column_stack([Lu, free, zero]),
+            np.column_stack([free, zero, zero]),
+            np.column_stack([L1, Lu, free]),
+        ]
+    )
+    coefs, rms4 = lstsq_many(designs, np.stack([y, y, y - Lu, y]))
+    (b, r0_b), (c, r0_p), r0_t = coefs[0, :2], coefs[1, :2], coefs[2, 0]
+    rms_b, rms_p, rms_t, rms_g = (float(v) for v in rms4)
     # how much u varies: correlation of L[1] and L[u] after removing the free response
     res1 = L1 - free * float(free @ L1) / float(free @ free)
     resu = Lu - free * float(free @ Lu) / float(free @ free)
@@ -317,9 +353,7 @@ def classify(
     # and below them (a limit under every |u| of the window: u_f = u − s·sign u there)
     au = np.abs(uu)
     best_sat: tuple[float, float] | None = None
-    levels = np.concatenate(
-        [np.quantile(au, np.linspace(0.05, 0.95, 19)), float(au.min()) * np.linspace(0.2, 1, 17)]
-    )
+    levels = np.concatenate([_quantiles(au, _LEVEL_Q), float(au.min()) * _LEVEL_LOW])
     levels = levels[levels > 0]
     if levels.size and method == "reference":
         for level in levels:
@@ -356,7 +390,9 @@ def classify(
             tail_end = min(int(tail_stop), event_stop + round(_TAIL_S / dt))
             if tail_end - event_stop >= max(_MIN_SAMPLES, m):
                 sat_f = uu - np.clip(uu, -best_sat[0], best_sat[0])
-                ((r0_s,), _) = _lstsq(free[:, None], y - smooth(_lag(t, sat_f * H_on, K)))
+                z = y - smooth(_lag(t, sat_f * H_on, K))
+                ff = float(free @ free)  # one regressor: r₀ in closed form
+                r0_s = float(free @ z) / ff if ff > 0 else 0.0
                 tail = _tail_rms(
                     t_all[start:tail_end], np.asarray(r[start:tail_end], dtype=np.float64),
                     np.asarray(u[start:tail_end], dtype=np.float64),

@@ -4,6 +4,7 @@ one-candidate-at-a-time reference: the same events, types and fits on sample log
 from __future__ import annotations
 
 import functools
+import importlib
 import math
 from pathlib import Path
 
@@ -14,6 +15,9 @@ from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.classify import lstsq_many
 from fdi_replay.pipeline import analyze_log
+
+#: the module (``fdi_replay.detect.classify`` the attribute is the function)
+classify_module = importlib.import_module("fdi_replay.detect.classify")
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
@@ -30,6 +34,35 @@ def test_lstsq_many_matches_numpy_lstsq_also_rank_deficient() -> None:
         np.testing.assert_allclose(coef[g], ref, rtol=1e-9, atol=1e-12)
         e = y - A[g] @ ref
         assert rms[g] == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-12)
+
+
+def test_lstsq_many_with_one_target_per_design_and_zero_padding() -> None:
+    rng = np.random.default_rng(11)
+    a, b = rng.normal(size=(2, 150))
+    Y = rng.normal(size=(2, 150))
+    zero = np.zeros(150)
+    A = np.stack([np.column_stack([a, zero, zero]), np.column_stack([a, b, zero])])
+    coef, rms = lstsq_many(A, Y)
+    # a zero column pads a smaller design: its coefficient is 0, the rest is that fit
+    one = np.linalg.lstsq(a[:, None], Y[0], rcond=None)[0]
+    two = np.linalg.lstsq(np.column_stack([a, b]), Y[1], rcond=None)[0]
+    np.testing.assert_allclose(coef[0], [one[0], 0.0, 0.0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(coef[1], [*two, 0.0], rtol=1e-12, atol=1e-14)
+    e = Y[1] - np.column_stack([a, b]) @ two
+    assert rms[1] == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-12)
+
+
+def test_quantiles_and_median_are_numpys_to_the_bit() -> None:
+    rng = np.random.default_rng(3)
+    q = np.linspace(0.05, 0.95, 19)
+    for n in [*range(1, 60), 999, 1000]:
+        for x in (
+            np.abs(rng.normal(size=n)) * 10.0 ** rng.uniform(-6, 3),
+            np.round(rng.uniform(0, 2, size=n), 1),  # ties
+            np.full(n, 0.37),
+        ):
+            assert np.array_equal(classify_module._quantiles(x, q), np.quantile(x, q)), n
+            assert classify_module._median(x) == float(np.median(x)), n
 
 
 def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tuple]:
