@@ -49,7 +49,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import lowpass, moving_average
+from fdi_replay.detect.filters import lowpass, lowpass_gains, lowpass_with, moving_average
 from fdi_replay.results import FaultKind
 
 __all__ = ["MIN_R2", "classify", "lstsq_many"]
@@ -74,12 +74,17 @@ _LEVEL_Q = np.linspace(0.05, 0.95, 19)  # saturation levels: these quantiles of 
 _LEVEL_LOW = np.linspace(0.2, 1, 17)  # … and these fractions of min |u|
 
 
-def _lag(t: FloatArray, f: FloatArray, K: float) -> FloatArray:
-    """L[f] along axis 0: (5) ẋ = K(f − x), x(t₀) = 0, exact for f held over each interval."""
-    # the low-pass starts at its first input: prepend a zero input at t₀ (Δt = 0)
-    zero = np.zeros((1, *f.shape[1:]))
-    y = lowpass(np.concatenate(([t[0]], t)), np.concatenate((zero, f)), 1.0 / K)
-    return y[1:]
+class _Lag:
+    """L[f] along axis 0 on one window's time stamps ``t``: (5) ẋ = K(f − x), x(t₀) = 0,
+    exact for f held over each interval; the gains are computed once per window."""
+
+    def __init__(self, t: FloatArray, K: float) -> None:
+        # the low-pass starts at its first input: a zero input prepended at t₀ (Δt = 0)
+        self.a = lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K)
+
+    def __call__(self, f: FloatArray) -> FloatArray:
+        zero = np.zeros((1, *f.shape[1:]))
+        return lowpass_with(self.a, np.concatenate((zero, f)))[1:]
 
 
 def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
@@ -161,10 +166,11 @@ def _tail_rms(
     def smooth(x: FloatArray) -> FloatArray:
         return _smooth(t, x, m, lowpass_tau_s, skip)
 
+    lag = _Lag(t, K)
     H = (np.arange(t.shape[0]) >= onset).astype(np.float64)
     free = smooth(np.exp(-K * (t - t[0])))
-    pred_c = coef * smooth(_lag(t, H if bias else u * H, K)) + r0_c * free
-    pred_s = smooth(_lag(t, (u - np.clip(u, -level, level)) * H, K)) + r0_s * free
+    pred_c = coef * smooth(lag(H if bias else u * H)) + r0_c * free
+    pred_s = smooth(lag((u - np.clip(u, -level, level)) * H)) + r0_s * free
     y = smooth(r)
     k = max(first - skip, 0)
     e_c, e_s = y[k:] - pred_c[k:], y[k:] - pred_s[k:]
@@ -242,6 +248,7 @@ def classify(
     def smooth(x: FloatArray) -> FloatArray:
         return _smooth(t, x, m, lowpass_tau_s, skip)
 
+    lag = _Lag(t, K)
     y = smooth(np.asarray(r[start:stop], dtype=np.float64))
     free = smooth(np.exp(-K * (t - t[0])))  # free response of the lag's initial state
     # fault onset inside the window (the event may start with a pre-fault excursion):
@@ -260,12 +267,12 @@ def classify(
     if method == "reference":
         for j, k in enumerate(ks):
             H = (rows >= k).astype(np.float64)
-            A = np.column_stack([smooth(_lag(t, H, K)), smooth(_lag(t, H * uu, K)), free])
+            A = np.column_stack([smooth(lag(H)), smooth(lag(H * uu)), free])
             rms_at[j] = _lstsq(A, y)[1]
     else:  # all onsets at once: columns H_k and H_k·u, one batched fit
         for sl in _chunks(n, ks.shape[0]):
             H = (rows[:, None] >= ks[None, sl]).astype(np.float64)  # (n, G)
-            LH, LHu = smooth(_lag(t, H, K)), smooth(_lag(t, H * uu[:, None], K))
+            LH, LHu = smooth(lag(H)), smooth(lag(H * uu[:, None]))
             A = np.stack([LH, LHu, np.broadcast_to(free[:, None], LH.shape)], axis=-1)
             rms_at[sl] = lstsq_many(np.ascontiguousarray(A.transpose(1, 0, 2)), y)[1]
     j_best = int(np.argmin(rms_at))  # the first minimum, as over the grid in order
@@ -273,8 +280,8 @@ def classify(
     gain = (rms_at[0] ** 2 - rms_at[j_best] ** 2) / max(rms_at[j_best] ** 2 / n_eff, 1e-30)
     best_k = int(ks[j_best]) if gain >= _SIGNIFICANT else 0
     H_on = (np.arange(n) >= best_k).astype(np.float64)
-    L1 = smooth(_lag(t, ones * H_on, K))
-    Lu = smooth(_lag(t, uu * H_on, K))
+    L1 = smooth(lag(ones * H_on))
+    Lu = smooth(lag(uu * H_on))
     energy = float(np.sqrt(np.mean(y * y)))
 
     # bias b·L[1], partial c·L[u], total L[u] (r₀ only) and general b + c·u, each with
@@ -358,7 +365,7 @@ def classify(
     if levels.size and method == "reference":
         for level in levels:
             s = float(level)
-            Ls = smooth(_lag(t, (uu - np.clip(uu, -s, s)) * H_on, K))
+            Ls = smooth(lag((uu - np.clip(uu, -s, s)) * H_on))
             _, rms_s = _lstsq(free[:, None], y - Ls)
             if best_sat is None or rms_s < best_sat[1]:
                 best_sat = (s, rms_s)
@@ -368,7 +375,7 @@ def classify(
         for sl in _chunks(n, levels.size):
             lv = levels[None, sl]
             E = y[:, None] - smooth(
-                _lag(t, (uu[:, None] - np.clip(uu[:, None], -lv, lv)) * H_on[:, None], K)
+                lag((uu[:, None] - np.clip(uu[:, None], -lv, lv)) * H_on[:, None])
             )
             if ff > 0:
                 E = E - np.outer(free, (free @ E) / ff)
@@ -390,7 +397,7 @@ def classify(
             tail_end = min(int(tail_stop), event_stop + round(_TAIL_S / dt))
             if tail_end - event_stop >= max(_MIN_SAMPLES, m):
                 sat_f = uu - np.clip(uu, -best_sat[0], best_sat[0])
-                z = y - smooth(_lag(t, sat_f * H_on, K))
+                z = y - smooth(lag(sat_f * H_on))
                 ff = float(free @ free)  # one regressor: r₀ in closed form
                 r0_s = float(free @ z) / ff if ff > 0 else 0.0
                 tail = _tail_rms(

@@ -8,7 +8,14 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["filter_signal", "lowpass", "moving_average", "window_samples"]
+__all__ = [
+    "filter_signal",
+    "lowpass",
+    "lowpass_gains",
+    "lowpass_with",
+    "moving_average",
+    "window_samples",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -43,10 +50,22 @@ def lowpass(t_s: FloatArray, x: FloatArray, tau_s: float) -> FloatArray:
 
     ``y_0 = x_0``; ``y_k = y_{k−1} + (1 − e^{−Δt_k/τ})(x_k − y_{k−1})``, along axis 0.
     """
-    y = np.array(x, dtype=np.float64, copy=True)
     if tau_s <= 0 or x.shape[0] < 2:
+        return np.array(x, dtype=np.float64, copy=True)
+    return lowpass_with(lowpass_gains(t_s, tau_s), x)
+
+
+def lowpass_gains(t_s: FloatArray, tau_s: float) -> FloatArray:
+    """The gains ``1 − e^{−Δt_k/τ}`` of :func:`lowpass` on the time stamps ``t_s``
+    (computed once, for filtering many signals on the same samples)."""
+    return np.asarray(1.0 - np.exp(-np.diff(t_s) / tau_s), dtype=np.float64)
+
+
+def lowpass_with(a: FloatArray, x: FloatArray) -> FloatArray:
+    """:func:`lowpass` of ``x`` along axis 0 with the gains ``a`` of :func:`lowpass_gains`."""
+    y = np.array(x, dtype=np.float64, copy=True)
+    if y.shape[0] < 2:
         return y
-    a = 1.0 - np.exp(-np.diff(t_s) / tau_s)
     if y.ndim == 2:
         y = np.ascontiguousarray(y)
         _lowpass_columns(a, y)
