@@ -47,6 +47,7 @@ import math
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from fdi_replay.detect.filters import lowpass, lowpass_gains, lowpass_with, moving_average
@@ -97,20 +98,96 @@ def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Least squares of ``y`` on each of the G designs ``A`` (G, n, p) at once.
 
     ``y`` is one target (n,) for every design or one per design (G, n). Returns the
-    coefficients (G, p) and the rms of each fit's residual (G,). Singular values below
-    ``eps·max(n, p)·s_max`` are dropped, as :func:`numpy.linalg.lstsq` does with
-    ``rcond=None``, so a rank-deficient design (e.g. a column of zeros, which pads a
-    smaller design to p columns) gets the minimum-norm solution.
+    coefficients (G, p) and the rms of each fit's residual (G,). Compiled: Householder
+    QR with column pivoting per design (a small design costs microseconds, where
+    LAPACK's SVD costs about 15 µs of set-up each). Columns whose pivot falls below
+    ``eps·max(n, p)`` times the largest column norm are dropped, as
+    :func:`numpy.linalg.lstsq` drops small singular values: a rank-deficient design
+    (a column of zeros, which pads a smaller design to p columns, or two collinear
+    columns) gets the basic solution, those columns' coefficients 0 — its fitted
+    values and rms are those of the minimum-norm solution.
     """
-    n, p = A.shape[1], A.shape[2]
-    Y = np.broadcast_to(y, (A.shape[0], n))
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    cut = np.finfo(np.float64).eps * max(n, p) * s[:, :1]
-    inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > cut)
-    uty = np.matmul(Y[:, None, :], U)[:, 0, :]  # Uᵀy per design (matmul: BLAS, not einsum)
-    coef = np.matmul(Vt.transpose(0, 2, 1), (inv * uty)[:, :, None])[:, :, 0]
-    e = Y - np.matmul(A, coef[:, :, None])[:, :, 0]
-    return coef, np.sqrt(np.mean(e * e, axis=1))
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    Y = np.ascontiguousarray(np.broadcast_to(y, A.shape[:2]), dtype=np.float64)
+    coef = np.zeros((A.shape[0], A.shape[2]))
+    rms = np.zeros(A.shape[0])
+    _lstsq_qr(A, Y, coef, rms)
+    return coef, rms
+
+
+@njit(cache=True)
+def _lstsq_qr(
+    A: FloatArray, Y: FloatArray, coef: FloatArray, rms: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """The loop of :func:`lstsq_many`: ``coef`` and ``rms`` filled per design."""
+    G, n, p = A.shape
+    tol = np.finfo(np.float64).eps * max(n, p)
+    M = np.empty((n, p))
+    b = np.empty(n)
+    perm = np.empty(p, dtype=np.int64)
+    c = np.empty(p)
+    for g in range(G):
+        M[:, :] = A[g]
+        b[:] = Y[g]
+        for j in range(p):
+            perm[j] = j
+        rank = 0
+        norm0 = 0.0
+        for k in range(p):
+            best, jb = -1.0, k  # pivot: the remaining column of largest norm
+            for j in range(k, p):
+                s = 0.0
+                for i in range(k, n):
+                    s += M[i, j] * M[i, j]
+                if s > best:
+                    best, jb = s, j
+            if jb != k:
+                for i in range(n):
+                    M[i, k], M[i, jb] = M[i, jb], M[i, k]
+                perm[k], perm[jb] = perm[jb], perm[k]
+            norm = math.sqrt(best)
+            if k == 0:
+                norm0 = norm
+            if norm == 0.0 or norm <= tol * norm0 or k >= n:
+                break
+            # Householder reflection of M[k:, k] onto ±norm·e_k, applied to the rest and b
+            alpha = -norm if M[k, k] >= 0.0 else norm
+            v0 = M[k, k] - alpha
+            vv = v0 * v0 + best - M[k, k] * M[k, k]
+            if vv > 0.0:
+                for j in range(k + 1, p):
+                    s = v0 * M[k, j]
+                    for i in range(k + 1, n):
+                        s += M[i, k] * M[i, j]
+                    f = 2.0 * s / vv
+                    M[k, j] -= f * v0
+                    for i in range(k + 1, n):
+                        M[i, j] -= f * M[i, k]
+                s = v0 * b[k]
+                for i in range(k + 1, n):
+                    s += M[i, k] * b[i]
+                f = 2.0 * s / vv
+                b[k] -= f * v0
+                for i in range(k + 1, n):
+                    b[i] -= f * M[i, k]
+            M[k, k] = alpha
+            rank += 1
+        for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
+            s = b[k]
+            for j in range(k + 1, rank):
+                s -= M[k, j] * c[j]
+            c[k] = s / M[k, k]
+        for j in range(p):
+            coef[g, j] = 0.0
+        for k in range(rank):
+            coef[g, perm[k]] = c[k]
+        ss = 0.0  # the residual y − A·coef on the original design
+        for i in range(n):
+            e = Y[g, i]
+            for j in range(p):
+                e -= A[g, i, j] * coef[g, j]
+            ss += e * e
+        rms[g] = math.sqrt(ss / n)
 
 
 def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:

@@ -24,16 +24,33 @@ SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 def test_lstsq_many_matches_numpy_lstsq_also_rank_deficient() -> None:
     rng = np.random.default_rng(7)
-    A = rng.normal(size=(5, 200, 3))
-    A[3, :, 2] = 2.0 * A[3, :, 0]  # a collinear design: minimum-norm solution
+    A = rng.normal(size=(6, 200, 3))
+    A[3, :, 2] = 2.0 * A[3, :, 0]  # collinear columns: another solution, the same fit
     A[4] = 0.0  # an all-zero design: coefficients 0, rms of y
+    A[5, :, 1] *= 1e-9  # badly scaled but full rank: still solved
     y = rng.normal(size=200)
     coef, rms = lstsq_many(A, y)
     for g in range(A.shape[0]):
         ref = np.linalg.lstsq(A[g], y, rcond=None)[0]
-        np.testing.assert_allclose(coef[g], ref, rtol=1e-9, atol=1e-12)
+        if g != 3:  # coefficients to about cond(A)·eps: 1e-7 for the badly scaled one
+            np.testing.assert_allclose(coef[g], ref, rtol=1e-9 if g != 5 else 1e-6, atol=1e-12)
+        else:  # the basic solution: the dependent column's coefficient 0
+            assert np.count_nonzero(coef[g]) == 2
+        fit_atol = 1e-12 if g != 5 else 1e-6  # both methods are stable to cond(A)·eps
+        np.testing.assert_allclose(A[g] @ coef[g], A[g] @ ref, rtol=1e-9, atol=fit_atol)
         e = y - A[g] @ ref
         assert rms[g] == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-12)
+    assert rms[4] == pytest.approx(math.sqrt(float(np.mean(y * y))), rel=1e-15)
+
+
+def test_lstsq_many_on_fewer_samples_than_columns() -> None:
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(2, 2, 3))
+    y = rng.normal(size=2)
+    coef, rms = lstsq_many(A, y)
+    for g in range(2):  # an exact fit through the two samples
+        np.testing.assert_allclose(A[g] @ coef[g], y, rtol=1e-12, atol=1e-12)
+        assert rms[g] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_lstsq_many_with_one_target_per_design_and_zero_padding() -> None:
