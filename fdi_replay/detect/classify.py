@@ -50,7 +50,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import lowpass, lowpass_gains, lowpass_with, moving_average
+from fdi_replay.detect.filters import (
+    lowpass,
+    lowpass_gains,
+    lowpass_with,
+    median_1d,
+    moving_average,
+)
 from fdi_replay.results import FaultKind
 
 __all__ = ["MIN_R2", "classify", "lstsq_many"]
@@ -204,16 +210,6 @@ def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:
     return np.asarray(np.where(gamma >= 0.5, b - d * (1 - gamma), a + d * gamma))
 
 
-def _median(x: FloatArray) -> float:
-    """``float(np.median(x))`` for a non-empty finite 1-D ``x``, without its overhead."""
-    n = x.shape[0]
-    k = n // 2
-    if n % 2:
-        return float(np.partition(x, k)[k])
-    part = np.partition(x, [k - 1, k])
-    return float((part[k - 1] + part[k]) / 2.0)
-
-
 def _smooth(t: FloatArray, x: FloatArray, m: int, lowpass_tau_s: float, skip: int) -> FloatArray:
     """The fit's smoothing (the detection filter, at least ``_SMOOTH_S``), start-up dropped."""
     return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
@@ -303,7 +299,7 @@ def classify(
     start = max(0, int(start))
     stop = min(int(stop), t_all.shape[0])
     event_stop = stop
-    dt = _median(np.diff(t_all[start : min(stop, start + 1001)])) if stop - start > 1 else 0.0
+    dt = median_1d(np.diff(t_all[start : min(stop, start + 1001)])) if stop - start > 1 else 0.0
     if trim_s is None:
         trim_s = 2.0 / K + window_samples * dt
     if stop - start > 1:

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay.detect.filters import median_1d
+
 __all__ = ["Interval", "hysteresis", "intervals"]
 
 FloatArray = NDArray[np.float64]
@@ -60,7 +62,7 @@ def _confirm_index(t_s: FloatArray, start: int, stop: int, min_duration_s: float
         return start
     dt = float(t_s[start + 1] - t_s[start]) if start + 1 < t_s.shape[0] else 0.0
     if start + 1 < stop:
-        dt = float(np.median(np.diff(t_s[start : min(stop, start + 64)])))
+        dt = median_1d(np.diff(t_s[start : min(stop, start + 64)]))
     need = t_s[start] + min_duration_s - dt - 1e-9 * max(1.0, abs(float(t_s[start])))
     k = int(np.searchsorted(t_s[start:stop], need, side="left")) + start
     return k if k < stop else -1

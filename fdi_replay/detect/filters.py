@@ -13,6 +13,7 @@ __all__ = [
     "lowpass",
     "lowpass_gains",
     "lowpass_with",
+    "median_1d",
     "moving_average",
     "window_samples",
 ]
@@ -35,14 +36,41 @@ def moving_average(x: FloatArray, m: int) -> FloatArray:
 
     Over backward differences this telescopes: the mean of
     ``(q_k − q_{k−1})/dt`` over ``m`` samples is ``(q_k − q_{k−m})/(m·dt)``.
+    Computed from the running sum S: ``S_k/(k+1)`` for k < m, else ``(S_k − S_{k−m})/m``.
     """
     if m <= 1 or x.shape[0] == 0:
         return np.array(x, dtype=np.float64, copy=True)
-    cs = np.cumsum(x, axis=0, dtype=np.float64)
-    out = np.empty_like(cs)
-    out[:m] = cs[:m] / np.arange(1, min(m, x.shape[0]) + 1).reshape((-1,) + (1,) * (x.ndim - 1))
-    out[m:] = (cs[m:] - cs[:-m]) / m
-    return out
+    x2 = np.ascontiguousarray(x, dtype=np.float64).reshape(x.shape[0], -1)
+    out = np.empty_like(x2)
+    _moving_average_columns(x2, m, out)
+    return out.reshape(x.shape)
+
+
+@njit(cache=True)
+def _moving_average_columns(
+    x: FloatArray, m: int, out: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """:func:`moving_average` of each column of a 2-D ``x`` (the running sum in ``out``)."""
+    n, c = x.shape
+    for j in range(c):
+        s = 0.0
+        for k in range(n):
+            s += x[k, j]
+            out[k, j] = s
+    for k in range(n - 1, -1, -1):  # from the end: S_{k−m} is still the running sum
+        for j in range(c):
+            out[k, j] = out[k, j] / (k + 1) if k < m else (out[k, j] - out[k - m, j]) / m
+
+
+def median_1d(x: FloatArray) -> float:
+    """``float(np.median(x))`` for a non-empty finite 1-D ``x``, without its dispatch
+    (which costs more than the partition on the short windows of events)."""
+    n = x.shape[0]
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
 
 
 def lowpass(t_s: FloatArray, x: FloatArray, tau_s: float) -> FloatArray:

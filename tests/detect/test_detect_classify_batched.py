@@ -14,6 +14,7 @@ import pytest
 from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.classify import lstsq_many
+from fdi_replay.detect.filters import median_1d
 from fdi_replay.pipeline import analyze_log
 
 #: the module (``fdi_replay.detect.classify`` the attribute is the function)
@@ -79,7 +80,7 @@ def test_quantiles_and_median_are_numpys_to_the_bit() -> None:
             np.full(n, 0.37),
         ):
             assert np.array_equal(classify_module._quantiles(x, q), np.quantile(x, q)), n
-            assert classify_module._median(x) == float(np.median(x)), n
+            assert median_1d(x) == float(np.median(x)), n
 
 
 def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tuple]:

@@ -316,6 +316,18 @@ def test_moving_average_telescopes_backward_differences() -> None:
     assert np.abs(qd[1:] - np.diff(q_true) / DT).max() > 5 * step / (m * DT)
 
 
+@pytest.mark.parametrize("shape", [(1,), (7,), (300,), (300, 1), (300, 3), (40, 31), (5, 0)])
+@pytest.mark.parametrize("m", [1, 2, 20, 500])
+def test_moving_average_is_the_mean_of_the_last_m_samples(shape: tuple[int, ...], m: int) -> None:
+    x = np.random.default_rng(sum(shape) + m).normal(size=shape) * 1e3
+    got = moving_average(x, m)
+    assert got.shape == x.shape
+    for k in range(shape[0]):  # fewer samples at the start: the mean of those there are
+        want = x[max(0, k - m + 1) : k + 1].mean(axis=0)
+        np.testing.assert_allclose(got[k], want, rtol=1e-9, atol=1e-9)
+    assert moving_average(x.astype(np.float32), m).dtype == np.float64
+
+
 @pytest.mark.parametrize(
     ("change", "match"),
     [
