@@ -47,7 +47,6 @@ import math
 from typing import Literal
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from fdi_replay.detect.filters import (
@@ -57,9 +56,10 @@ from fdi_replay.detect.filters import (
     median_1d,
     moving_average,
 )
+from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms
 from fdi_replay.results import FaultKind
 
-__all__ = ["MIN_R2", "classify", "lstsq_many"]
+__all__ = ["MIN_R2", "classify"]
 
 FloatArray = NDArray[np.float64]
 Method = Literal["batched", "reference"]
@@ -76,7 +76,6 @@ _MAX_FIT_S = 60.0  # a long event is classified on its first minute
 _TOTAL_BAND = (0.8, 1.2)  # c in this band reads as total failure
 _MIN_SAMPLES = 10
 _TAIL_S = 0.5  # the quiet after an event compared, at most (before any next event)
-_BATCH_VALUES = 1 << 21  # candidate columns × samples fitted at once (16 MB per array)
 _LEVEL_Q = np.linspace(0.05, 0.95, 19)  # saturation levels: these quantiles of |u| …
 _LEVEL_LOW = np.linspace(0.2, 1, 17)  # … and these fractions of min |u|
 
@@ -98,102 +97,6 @@ def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
     coef = np.asarray(np.linalg.lstsq(A, y, rcond=None)[0], dtype=np.float64)
     e = y - A @ coef
     return coef, float(np.sqrt(np.mean(e * e)))
-
-
-def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Least squares of ``y`` on each of the G designs ``A`` (G, n, p) at once.
-
-    ``y`` is one target (n,) for every design or one per design (G, n). Returns the
-    coefficients (G, p) and the rms of each fit's residual (G,). Compiled: Householder
-    QR with column pivoting per design (a small design costs microseconds, where
-    LAPACK's SVD costs about 15 µs of set-up each). Columns whose pivot falls below
-    ``eps·max(n, p)`` times the largest column norm are dropped, as
-    :func:`numpy.linalg.lstsq` drops small singular values: a rank-deficient design
-    (a column of zeros, which pads a smaller design to p columns, or two collinear
-    columns) gets the basic solution, those columns' coefficients 0 — its fitted
-    values and rms are those of the minimum-norm solution.
-    """
-    A = np.ascontiguousarray(A, dtype=np.float64)
-    Y = np.ascontiguousarray(np.broadcast_to(y, A.shape[:2]), dtype=np.float64)
-    coef = np.zeros((A.shape[0], A.shape[2]))
-    rms = np.zeros(A.shape[0])
-    _lstsq_qr(A, Y, coef, rms)
-    return coef, rms
-
-
-@njit(cache=True)
-def _lstsq_qr(
-    A: FloatArray, Y: FloatArray, coef: FloatArray, rms: FloatArray
-) -> None:  # pragma: no cover - compiled
-    """The loop of :func:`lstsq_many`: ``coef`` and ``rms`` filled per design."""
-    G, n, p = A.shape
-    tol = np.finfo(np.float64).eps * max(n, p)
-    M = np.empty((n, p))
-    b = np.empty(n)
-    perm = np.empty(p, dtype=np.int64)
-    c = np.empty(p)
-    for g in range(G):
-        M[:, :] = A[g]
-        b[:] = Y[g]
-        for j in range(p):
-            perm[j] = j
-        rank = 0
-        norm0 = 0.0
-        for k in range(p):
-            best, jb = -1.0, k  # pivot: the remaining column of largest norm
-            for j in range(k, p):
-                s = 0.0
-                for i in range(k, n):
-                    s += M[i, j] * M[i, j]
-                if s > best:
-                    best, jb = s, j
-            if jb != k:
-                for i in range(n):
-                    M[i, k], M[i, jb] = M[i, jb], M[i, k]
-                perm[k], perm[jb] = perm[jb], perm[k]
-            norm = math.sqrt(best)
-            if k == 0:
-                norm0 = norm
-            if norm == 0.0 or norm <= tol * norm0 or k >= n:
-                break
-            # Householder reflection of M[k:, k] onto ±norm·e_k, applied to the rest and b
-            alpha = -norm if M[k, k] >= 0.0 else norm
-            v0 = M[k, k] - alpha
-            vv = v0 * v0 + best - M[k, k] * M[k, k]
-            if vv > 0.0:
-                for j in range(k + 1, p):
-                    s = v0 * M[k, j]
-                    for i in range(k + 1, n):
-                        s += M[i, k] * M[i, j]
-                    f = 2.0 * s / vv
-                    M[k, j] -= f * v0
-                    for i in range(k + 1, n):
-                        M[i, j] -= f * M[i, k]
-                s = v0 * b[k]
-                for i in range(k + 1, n):
-                    s += M[i, k] * b[i]
-                f = 2.0 * s / vv
-                b[k] -= f * v0
-                for i in range(k + 1, n):
-                    b[i] -= f * M[i, k]
-            M[k, k] = alpha
-            rank += 1
-        for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
-            s = b[k]
-            for j in range(k + 1, rank):
-                s -= M[k, j] * c[j]
-            c[k] = s / M[k, k]
-        for j in range(p):
-            coef[g, j] = 0.0
-        for k in range(rank):
-            coef[g, perm[k]] = c[k]
-        ss = 0.0  # the residual y − A·coef on the original design
-        for i in range(n):
-            e = Y[g, i]
-            for j in range(p):
-                e -= A[g, i, j] * coef[g, j]
-            ss += e * e
-        rms[g] = math.sqrt(ss / n)
 
 
 def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:
@@ -254,12 +157,6 @@ def _tail_rms(
     )
 
 
-def _chunks(n_rows: int, n_cols: int) -> list[slice]:
-    """Column ranges of at most ``_BATCH_VALUES`` values for ``n_rows`` rows each."""
-    step = max(1, _BATCH_VALUES // max(n_rows, 1))
-    return [slice(k, min(k + step, n_cols)) for k in range(0, n_cols, step)]
-
-
 def classify(
     t_s: FloatArray,
     r: FloatArray,
@@ -283,7 +180,9 @@ def classify(
     least ``_SMOOTH_S`` (and the low-pass), skipping the filter's start-up samples.
     ``trim_s`` (default ``2/K`` plus the filter length) is left out at the end; an
     event longer than a minute is classified on its first minute. ``method``: the
-    candidates fitted together (``batched``) or one by one (``reference``).
+    onset and saturation candidates scanned in compiled loops (``batched``, see
+    :mod:`fdi_replay.detect.fits`) or fitted one by one with :func:`numpy.linalg.lstsq`
+    (``reference``).
     ``tail_stop``: end of the quiet samples after the event (before any next one),
     the evidence of how it ended (see the module's note on saturation). Returns the kind
     and a dict with ``b``, ``c``, ``r2``, ``rms`` (of the chosen model), ``rms_bias``,
@@ -335,19 +234,15 @@ def classify(
         if k_max > 0
         else np.zeros(1, dtype=np.int64)
     )
-    rows = np.arange(n)
-    rms_at = np.empty(ks.shape[0])
     if method == "reference":
+        rows = np.arange(n)
+        rms_at = np.empty(ks.shape[0])
         for j, k in enumerate(ks):
             H = (rows >= k).astype(np.float64)
             A = np.column_stack([smooth(lag(H)), smooth(lag(H * uu)), free])
             rms_at[j] = _lstsq(A, y)[1]
-    else:  # all onsets at once: columns H_k and H_k·u, one batched fit
-        for sl in _chunks(n, ks.shape[0]):
-            H = (rows[:, None] >= ks[None, sl]).astype(np.float64)  # (n, G)
-            LH, LHu = smooth(lag(H)), smooth(lag(H * uu[:, None]))
-            A = np.stack([LH, LHu, np.broadcast_to(free[:, None], LH.shape)], axis=-1)
-            rms_at[sl] = lstsq_many(np.ascontiguousarray(A.transpose(1, 0, 2)), y)[1]
+    else:  # all onsets in one compiled scan (the columns built in its loop)
+        rms_at = onset_rms(t, uu, y, free, ks, K=K, m=m, skip=skip, lowpass_tau_s=lowpass_tau_s)
     j_best = int(np.argmin(rms_at))  # the first minimum, as over the grid in order
     # a later onset only when it explains r significantly better than "from the start"
     gain = (rms_at[0] ** 2 - rms_at[j_best] ** 2) / max(rms_at[j_best] ** 2 / n_eff, 1e-30)
@@ -442,17 +337,9 @@ def classify(
             _, rms_s = _lstsq(free[:, None], y - Ls)
             if best_sat is None or rms_s < best_sat[1]:
                 best_sat = (s, rms_s)
-    elif levels.size:  # all levels at once; y − L[u − clip(u, ±s)] = r₀·free in closed form
-        rms_l = np.empty(levels.size)
-        ff = float(free @ free)
-        for sl in _chunks(n, levels.size):
-            lv = levels[None, sl]
-            E = y[:, None] - smooth(
-                lag((uu[:, None] - np.clip(uu[:, None], -lv, lv)) * H_on[:, None])
-            )
-            if ff > 0:
-                E = E - np.outer(free, (free @ E) / ff)
-            rms_l[sl] = np.sqrt(np.mean(E * E, axis=0))
+    elif levels.size:  # all levels in one compiled scan; r₀·free removed in closed form
+        rms_l = saturation_rms(t, uu, H_on, y, free, levels=levels, K=K, m=m, skip=skip,
+                               lowpass_tau_s=lowpass_tau_s)  # fmt: skip
         j = int(np.argmin(rms_l))
         best_sat = (float(levels[j]), float(rms_l[j]))
     if best_sat is not None:

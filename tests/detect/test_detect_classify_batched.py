@@ -13,8 +13,8 @@ import pytest
 
 from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
-from fdi_replay.detect.classify import lstsq_many
-from fdi_replay.detect.filters import median_1d
+from fdi_replay.detect.filters import lowpass, median_1d, moving_average
+from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms
 from fdi_replay.pipeline import analyze_log
 
 #: the module (``fdi_replay.detect.classify`` the attribute is the function)
@@ -109,3 +109,51 @@ def test_batched_classification_equals_reference(
         assert got[6].keys() == want[6].keys()
         for key, value in want[6].items():
             assert got[6][key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
+
+
+def _window(seed: int) -> tuple[np.ndarray, ...]:
+    """A jittered window with a step in r, and the fit's smoothing of classify."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(12, 300))
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, n))
+    u = rng.normal(size=n) * rng.uniform(0.01, 5.0) + rng.normal()
+    if seed % 5 == 0:
+        u[:] = 0.7  # constant command: L[1] and L[u] collinear
+    r = rng.normal(size=n) * 0.01 + 0.1 * (np.arange(n) > n // 5)
+    return t, u, r
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("tau", [0.0, 0.005])
+def test_compiled_scans_give_the_array_formulation(seed: int, tau: float) -> None:
+    t, u, r = _window(seed)
+    n, K = t.shape[0], 50.0
+    m = max(1, n // 8)
+    skip = min(m - 1 + math.ceil(3 * tau / 1e-3), n - 10)
+
+    def smooth(x: np.ndarray) -> np.ndarray:
+        return lowpass(t, moving_average(x, m), tau)[skip:]
+
+    def lag(f: np.ndarray) -> np.ndarray:  # (5) from rest at t[0], f held per interval
+        y = np.zeros((f.shape[0] + 1, *f.shape[1:]))
+        for k in range(f.shape[0]):
+            a = 1.0 - math.exp(-K * (t[k] - t[k - 1])) if k else 0.0
+            y[k + 1] = y[k] + a * (f[k] - y[k])
+        return y[1:]
+
+    y, free = smooth(r), smooth(np.exp(-K * (t - t[0])))
+    ks = np.unique(np.linspace(0, n // 3, 31).astype(np.int64))
+    H = (np.arange(n)[:, None] >= ks[None, :]).astype(np.float64)
+    cols = smooth(lag(H)), smooth(lag(H * u[:, None]))
+    for g, rms in enumerate(onset_rms(t, u, y, free, ks, K=K, m=m, skip=skip, lowpass_tau_s=tau)):
+        A = np.column_stack([cols[0][:, g], cols[1][:, g], free])
+        e = y - A @ np.linalg.lstsq(A, y, rcond=None)[0]
+        assert rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9, abs=1e-15)
+    h_on = (np.arange(n) >= ks[len(ks) // 2]).astype(np.float64)
+    levels = np.quantile(np.abs(u), [0.1, 0.5, 0.9])
+    got = saturation_rms(t, u, h_on, y, free, levels=levels, K=K, m=m, skip=skip,
+                         lowpass_tau_s=tau)  # fmt: skip
+    for s, rms in zip(levels, got, strict=True):
+        z = y - smooth(lag((u - np.clip(u, -s, s)) * h_on))
+        e = z - free * np.linalg.lstsq(free[:, None], z, rcond=None)[0][0]
+        assert rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9, abs=1e-15)

@@ -1,0 +1,308 @@
+"""Compiled least squares for the event classification (:mod:`fdi_replay.detect.classify`).
+
+An event window is short (tens to hundreds of samples) and its candidates are few
+columns each, so LAPACK's set-up (about 15 µs per small SVD) and NumPy's per-call
+overhead cost more than the arithmetic. Here each design is solved by Householder QR
+with column pivoting in a compiled loop, and the two candidate scans of a window —
+the fault onset t_on and the saturation level s — build their lagged, smoothed
+columns in the same loop instead of as (n, G) arrays.
+
+The lag L of (5) ẋ = K(f − x), x(t₀) = 0, and the fit's smoothing (a moving average
+of m samples, then optionally a first-order low-pass, the first ``skip`` samples
+dropped) are computed with the arithmetic of :mod:`fdi_replay.detect.filters`, in
+the same order, so a scan gives the values the array code gives.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from fdi_replay.detect.filters import lowpass_gains
+
+__all__ = ["lstsq_many", "onset_rms", "saturation_rms"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Least squares of ``y`` on each of the G designs ``A`` (G, n, p) at once.
+
+    ``y`` is one target (n,) for every design or one per design (G, n). Returns the
+    coefficients (G, p) and the rms of each fit's residual (G,). Householder QR with
+    column pivoting per design; columns whose pivot falls below ``eps·max(n, p)``
+    times the largest column norm are dropped, as :func:`numpy.linalg.lstsq` drops
+    small singular values: a rank-deficient design (a column of zeros, which pads a
+    smaller design to p columns, or two collinear columns) gets the basic solution,
+    those columns' coefficients 0 — its fitted values and rms are those of the
+    minimum-norm solution.
+    """
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    Y = np.ascontiguousarray(np.broadcast_to(y, A.shape[:2]), dtype=np.float64)
+    coef = np.zeros((A.shape[0], A.shape[2]))
+    rms = np.zeros(A.shape[0])
+    _lstsq_qr(A, Y, coef, rms)
+    return coef, rms
+
+
+def onset_rms(
+    t: FloatArray,
+    u: FloatArray,
+    y: FloatArray,
+    free: FloatArray,
+    ks: IntArray,
+    *,
+    K: float,
+    m: int,
+    skip: int,
+    lowpass_tau_s: float,
+) -> FloatArray:
+    """rms of the fit of ``y`` on [S·L[H_k], S·L[H_k·u], free] for each onset k in ``ks``.
+
+    H_k is the step at sample k, L the lag of (5) from rest at ``t[0]``, S the fit's
+    smoothing; ``y`` and ``free`` are already smoothed (``n − skip`` samples).
+    """
+    out = np.empty(ks.shape[0])
+    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
+    _onset_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(u, dtype=np.float64), y, free,
+                ks, m, skip, out)  # fmt: skip
+    return out
+
+
+def saturation_rms(
+    t: FloatArray,
+    u: FloatArray,
+    h_on: FloatArray,
+    y: FloatArray,
+    free: FloatArray,
+    *,
+    levels: FloatArray,
+    K: float,
+    m: int,
+    skip: int,
+    lowpass_tau_s: float,
+) -> FloatArray:
+    """rms of ``y − S·L[(u − clip(u, ±s))·h_on]`` after its best multiple of ``free``,
+    for each level s in ``levels`` (the saturation candidates of a window)."""
+    out = np.empty(levels.shape[0])
+    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
+    _saturation_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(u, dtype=np.float64),
+                     np.ascontiguousarray(h_on, dtype=np.float64), y, free, levels, m,
+                     skip, out)  # fmt: skip
+    return out
+
+
+def _gains(t: FloatArray, K: float, lowpass_tau_s: float) -> tuple[FloatArray, FloatArray, bool]:
+    """The lag's gains (a zero input prepended at t₀, Δt = 0) and the low-pass's."""
+    a_lag = lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K)
+    use_lp = lowpass_tau_s > 0 and t.shape[0] >= 2
+    a_lp = lowpass_gains(t, lowpass_tau_s) if use_lp else np.zeros(0)
+    return a_lag, a_lp, use_lp
+
+
+@njit(cache=True)
+def _smoothed_lag(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+    f: FloatArray,
+    a_lag: FloatArray,
+    a_lp: FloatArray,
+    use_lp: bool,
+    m: int,
+    skip: int,
+    work: FloatArray,
+    col: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """``col`` ← S·L[f] (``len(f) − skip`` samples); ``work`` holds the running sums."""
+    n = f.shape[0]
+    prev = 0.0
+    for i in range(n):  # the lag: filters.lowpass_with on [0, f]
+        prev = prev + a_lag[i] * (f[i] - prev)
+        work[i] = prev
+    if m > 1:  # filters.moving_average: running sums, then differences
+        s = 0.0
+        for i in range(n):
+            s += work[i]
+            work[i] = s
+        for i in range(n - 1, -1, -1):
+            work[i] = work[i] / (i + 1) if i < m else (work[i] - work[i - m]) / m
+    if use_lp:  # filters.lowpass
+        for i in range(1, n):
+            work[i] = work[i - 1] + a_lp[i - 1] * (work[i] - work[i - 1])
+    for i in range(n - skip):
+        col[i] = work[skip + i]
+
+
+@njit(cache=True)
+def _onset_scan(  # noqa: PLR0917
+    a_lag: FloatArray,
+    a_lp: FloatArray,
+    use_lp: bool,
+    u: FloatArray,
+    y: FloatArray,
+    free: FloatArray,
+    ks: IntArray,
+    m: int,
+    skip: int,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    n = u.shape[0]
+    ny = n - skip
+    A = np.empty((ny, 3))
+    f = np.empty(n)
+    work = np.empty(n)
+    col = np.empty(ny)
+    M = np.empty((ny, 3))
+    b = np.empty(ny)
+    perm = np.empty(3, dtype=np.int64)
+    c = np.empty(3)
+    coef = np.empty(3)
+    for g in range(ks.shape[0]):
+        k = ks[g]
+        for i in range(n):
+            f[i] = 1.0 if i >= k else 0.0
+        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
+        A[:, 0] = col
+        for i in range(n):
+            f[i] = (1.0 if i >= k else 0.0) * u[i]
+        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
+        A[:, 1] = col
+        A[:, 2] = free
+        out[g] = _fit_one(A, y, M, b, perm, c, coef)
+
+
+@njit(cache=True)
+def _saturation_scan(  # noqa: PLR0917
+    a_lag: FloatArray,
+    a_lp: FloatArray,
+    use_lp: bool,
+    u: FloatArray,
+    h_on: FloatArray,
+    y: FloatArray,
+    free: FloatArray,
+    levels: FloatArray,
+    m: int,
+    skip: int,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    n = u.shape[0]
+    ny = n - skip
+    f = np.empty(n)
+    work = np.empty(n)
+    col = np.empty(ny)
+    ff = 0.0
+    for i in range(ny):
+        ff += free[i] * free[i]
+    for g in range(levels.shape[0]):
+        s = levels[g]
+        for i in range(n):
+            f[i] = (u[i] - min(max(u[i], -s), s)) * h_on[i]
+        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
+        for i in range(ny):
+            col[i] = y[i] - col[i]
+        if ff > 0.0:  # the free response's share removed (r₀ in closed form)
+            fe = 0.0
+            for i in range(ny):
+                fe += free[i] * col[i]
+            r0 = fe / ff
+            for i in range(ny):
+                col[i] -= free[i] * r0
+        ss = 0.0
+        for i in range(ny):
+            ss += col[i] * col[i]
+        out[g] = math.sqrt(ss / ny)
+
+
+@njit(cache=True)
+def _lstsq_qr(
+    A: FloatArray, Y: FloatArray, coef: FloatArray, rms: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """The loop of :func:`lstsq_many`: ``coef`` and ``rms`` filled per design."""
+    G, n, p = A.shape
+    M = np.empty((n, p))
+    b = np.empty(n)
+    perm = np.empty(p, dtype=np.int64)
+    c = np.empty(p)
+    for g in range(G):
+        rms[g] = _fit_one(A[g], Y[g], M, b, perm, c, coef[g])
+
+
+@njit(cache=True)
+def _fit_one(  # noqa: PLR0917
+    A: FloatArray,
+    y: FloatArray,
+    M: FloatArray,
+    b: FloatArray,
+    perm: IntArray,
+    c: FloatArray,
+    coef: FloatArray,
+) -> float:  # pragma: no cover - compiled
+    """Least squares of ``y`` (n,) on ``A`` (n, p): ``coef`` filled, the rms returned.
+
+    ``M``, ``b``, ``perm``, ``c`` are work arrays of A's, y's, p's and p's shape.
+    """
+    n, p = A.shape
+    tol = np.finfo(np.float64).eps * max(n, p)
+    M[:, :] = A
+    b[:] = y
+    for j in range(p):
+        perm[j] = j
+    rank = 0
+    norm0 = 0.0
+    for k in range(p):
+        best, jb = -1.0, k  # pivot: the remaining column of largest norm
+        for j in range(k, p):
+            s = 0.0
+            for i in range(k, n):
+                s += M[i, j] * M[i, j]
+            if s > best:
+                best, jb = s, j
+        if jb != k:
+            for i in range(n):
+                M[i, k], M[i, jb] = M[i, jb], M[i, k]
+            perm[k], perm[jb] = perm[jb], perm[k]
+        norm = math.sqrt(best)
+        if k == 0:
+            norm0 = norm
+        if norm == 0.0 or norm <= tol * norm0 or k >= n:
+            break
+        # Householder reflection of M[k:, k] onto ±norm·e_k, applied to the rest and b
+        alpha = -norm if M[k, k] >= 0.0 else norm
+        v0 = M[k, k] - alpha
+        vv = v0 * v0 + best - M[k, k] * M[k, k]
+        if vv > 0.0:
+            for j in range(k + 1, p):
+                s = v0 * M[k, j]
+                for i in range(k + 1, n):
+                    s += M[i, k] * M[i, j]
+                f = 2.0 * s / vv
+                M[k, j] -= f * v0
+                for i in range(k + 1, n):
+                    M[i, j] -= f * M[i, k]
+            s = v0 * b[k]
+            for i in range(k + 1, n):
+                s += M[i, k] * b[i]
+            f = 2.0 * s / vv
+            b[k] -= f * v0
+            for i in range(k + 1, n):
+                b[i] -= f * M[i, k]
+        M[k, k] = alpha
+        rank += 1
+    for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
+        s = b[k]
+        for j in range(k + 1, rank):
+            s -= M[k, j] * c[j]
+        c[k] = s / M[k, k]
+    for j in range(p):
+        coef[j] = 0.0
+    for k in range(rank):
+        coef[perm[k]] = c[k]
+    ss = 0.0  # the residual y − A·coef on the original design
+    for i in range(n):
+        e = y[i]
+        for j in range(p):
+            e -= A[i, j] * coef[j]
+        ss += e * e
+    return math.sqrt(ss / n)
