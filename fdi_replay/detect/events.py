@@ -96,14 +96,20 @@ def intervals(
             else:
                 merged.append((s, e))
         runs = merged
+    # fault_on ⊆ warn_on: each run of fault_on lies inside one (merged) warning run
+    fault_runs = _runs(fault_on)
+    fault_starts = np.array([fs for fs, _ in fault_runs], dtype=np.int64)
     out: list[Interval] = []
     for s, e in runs:
         c = _confirm_index(t_s, s, e, min_duration_s)
         if c < 0:
             continue
         fc = -1
-        for fs, fe in _runs(fault_on[s:e]):
-            k = _confirm_index(t_s, s + fs, s + fe, min_duration_s)
+        for i in range(int(np.searchsorted(fault_starts, s)), len(fault_runs)):
+            fs, fe = fault_runs[i]
+            if fs >= e:
+                break
+            k = _confirm_index(t_s, fs, fe, min_duration_s)
             if k >= 0:
                 fc = k
                 break

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
+from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import moving_average
 from fdi_replay.errors import UsageError
 from fdi_replay.results import ResidualResult, TrueFault, Truth
@@ -376,3 +377,20 @@ def test_segments_restart_filters_and_blanking() -> None:
     assert len(split.events) == 1
     assert split.events[0].end_s == pytest.approx(0.999)
     assert split.blanked[1000:1050].all() and not split.blanked[1050]
+
+
+def test_intervals_confirm_the_first_fault_run_that_lasts_inside_merged_warnings() -> None:
+    t = np.arange(200) * DT
+    a = np.zeros(200)
+    a[10:30] = 0.6  # warning 20 ms, with a 3 ms excursion over the fault level …
+    a[15:18] = 1.5
+    a[33:60] = 0.6  # … 3 ms under the warning level, then warning again (merged),
+    a[40:52] = 1.5  # with a 12 ms fault: the fault is confirmed 10 ms after 40 ms
+    a[120:125] = 0.6  # a 5 ms warning alone: too short
+    a[150:175] = 1.5  # a fault from the start
+    h_w, h_f = np.full(200, 0.5), np.full(200, 1.0)
+    got = intervals(t, a, h_w, h_f, np.zeros(200, bool), release_fraction=1.0,
+                    min_duration_s=0.010, merge_gap_s=0.005)  # fmt: skip
+    assert [(i.start, i.stop) for i in got] == [(10, 60), (150, 175)]
+    assert got[0].confirm == 19 and got[0].fault_confirm == 49
+    assert got[1].confirm == 159 and got[1].fault_confirm == 159
