@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import lowpass_gains
+from fdi_replay.detect.filters import _lowpass_loop, _moving_average_columns, lowpass_gains
 
 __all__ = ["lstsq_many", "onset_rms", "saturation_rms"]
 
@@ -115,24 +115,20 @@ def _smoothed_lag(  # noqa: PLR0917 - a compiled loop takes its arrays positiona
     work: FloatArray,
     col: FloatArray,
 ) -> None:  # pragma: no cover - compiled
-    """``col`` ← S·L[f] (``len(f) − skip`` samples); ``work`` holds the running sums."""
+    """``col`` ← S·L[f] (``len(f) − skip`` samples) by the kernels of
+    :mod:`fdi_replay.detect.filters`; ``work`` (``len(f) + 1``) holds [0, f] for the lag."""
     n = f.shape[0]
-    prev = 0.0
-    for i in range(n):  # the lag: filters.lowpass_with on [0, f]
-        prev = prev + a_lag[i] * (f[i] - prev)
-        work[i] = prev
-    if m > 1:  # filters.moving_average: running sums, then differences
-        s = 0.0
-        for i in range(n):
-            s += work[i]
-            work[i] = s
-        for i in range(n - 1, -1, -1):
-            work[i] = work[i] / (i + 1) if i < m else (work[i] - work[i - m]) / m
-    if use_lp:  # filters.lowpass
-        for i in range(1, n):
-            work[i] = work[i - 1] + a_lp[i - 1] * (work[i] - work[i - 1])
-    for i in range(n - skip):
-        col[i] = work[skip + i]
+    work[0] = 0.0
+    work[1:] = f
+    _lowpass_loop(a_lag, work)  # the lag: lowpass_with(a_lag, [0, f])[1:]
+    lagged = work[1:]
+    if m > 1:
+        out = np.empty((n, 1))
+        _moving_average_columns(lagged.reshape((n, 1)), m, out)
+        lagged[:] = out[:, 0]
+    if use_lp:
+        _lowpass_loop(a_lp, lagged)
+    col[:] = lagged[skip:]
 
 
 @njit(cache=True)
@@ -152,7 +148,7 @@ def _onset_scan(  # noqa: PLR0917
     ny = n - skip
     A = np.empty((ny, 3))
     f = np.empty(n)
-    work = np.empty(n)
+    work = np.empty(n + 1)
     col = np.empty(ny)
     M = np.empty((ny, 3))
     b = np.empty(ny)
@@ -190,7 +186,7 @@ def _saturation_scan(  # noqa: PLR0917
     n = u.shape[0]
     ny = n - skip
     f = np.empty(n)
-    work = np.empty(n)
+    work = np.empty(n + 1)
     col = np.empty(ny)
     ff = 0.0
     for i in range(ny):
