@@ -56,7 +56,7 @@ from fdi_replay.detect.filters import (
     median_1d,
     moving_average,
 )
-from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms
+from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms, tail_rms
 from fdi_replay.results import FaultKind
 
 __all__ = ["MIN_R2", "classify"]
@@ -116,45 +116,6 @@ def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:
 def _smooth(t: FloatArray, x: FloatArray, m: int, lowpass_tau_s: float, skip: int) -> FloatArray:
     """The fit's smoothing (the detection filter, at least ``_SMOOTH_S``), start-up dropped."""
     return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
-
-
-def _tail_rms(
-    t: FloatArray,
-    r: FloatArray,
-    u: FloatArray,
-    *,
-    first: int,
-    onset: int,
-    K: float,
-    m: int,
-    skip: int,
-    lowpass_tau_s: float,
-    level: float,
-    bias: bool,
-    coef: float,
-    r0_c: float,
-    r0_s: float,
-) -> tuple[float, float, int]:
-    """rms, over the samples from ``first`` on (after the event), of the smoothed r
-    against the chosen model and against saturation at ``level``, both continued
-    with the coefficients fitted inside the window; and the number of samples."""
-
-    def smooth(x: FloatArray) -> FloatArray:
-        return _smooth(t, x, m, lowpass_tau_s, skip)
-
-    lag = _Lag(t, K)
-    H = (np.arange(t.shape[0]) >= onset).astype(np.float64)
-    free = smooth(np.exp(-K * (t - t[0])))
-    pred_c = coef * smooth(lag(H if bias else u * H)) + r0_c * free
-    pred_s = smooth(lag((u - np.clip(u, -level, level)) * H)) + r0_s * free
-    y = smooth(r)
-    k = max(first - skip, 0)
-    e_c, e_s = y[k:] - pred_c[k:], y[k:] - pred_s[k:]
-    return (
-        float(np.sqrt(np.mean(e_c * e_c))),
-        float(np.sqrt(np.mean(e_s * e_s))),
-        int(e_c.shape[0]),
-    )
 
 
 def classify(
@@ -360,7 +321,7 @@ def classify(
                 z = y - smooth(lag(sat_f * H_on))
                 ff = float(free @ free)  # one regressor: r₀ in closed form
                 r0_s = float(free @ z) / ff if ff > 0 else 0.0
-                tail = _tail_rms(
+                tail = tail_rms(
                     t_all[start:tail_end], np.asarray(r[start:tail_end], dtype=np.float64),
                     np.asarray(u[start:tail_end], dtype=np.float64),
                     first=event_stop - start, onset=best_k, K=K, m=m, skip=skip,

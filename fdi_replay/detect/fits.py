@@ -5,7 +5,8 @@ columns each, so LAPACK's set-up (about 15 µs per small SVD) and NumPy's per-ca
 overhead cost more than the arithmetic. Here each design is solved by Householder QR
 with column pivoting in a compiled loop, and the two candidate scans of a window —
 the fault onset t_on and the saturation level s — build their lagged, smoothed
-columns in the same loop instead of as (n, G) arrays.
+columns in the same loop instead of as (n, G) arrays; so does the comparison of the
+chosen model and saturation over the quiet after an event (:func:`tail_rms`).
 
 The lag L of (5) ẋ = K(f − x), x(t₀) = 0, and the fit's smoothing (a moving average
 of m samples, then optionally a first-order low-pass, the first ``skip`` samples
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.detect.filters import _lowpass_loop, _moving_average_columns, lowpass_gains
 
-__all__ = ["lstsq_many", "onset_rms", "saturation_rms"]
+__all__ = ["lstsq_many", "onset_rms", "saturation_rms", "tail_rms"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -96,6 +97,36 @@ def saturation_rms(
     return out
 
 
+def tail_rms(
+    t: FloatArray,
+    r: FloatArray,
+    u: FloatArray,
+    *,
+    first: int,
+    onset: int,
+    K: float,
+    m: int,
+    skip: int,
+    lowpass_tau_s: float,
+    level: float,
+    bias: bool,
+    coef: float,
+    r0_c: float,
+    r0_s: float,
+) -> tuple[float, float, int]:
+    """rms, over the samples from ``first`` on (after the event), of the smoothed r
+    against the chosen model — ``coef``·S·L[H] (bias) or ``coef``·S·L[u·H] — and
+    against saturation at ``level``, S·L[(u − clip(u, ±level))·H], both continued with
+    their window's r₀·free; H the step at ``onset``. Also the number of samples."""
+    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
+    out = np.empty(2)
+    e_free = np.exp(-K * (t - t[0]))  # the lag's free response, before smoothing
+    n_tail = _tail_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(r, dtype=np.float64),
+                        np.ascontiguousarray(u, dtype=np.float64), e_free, first, onset, m,
+                        skip, level, bias, coef, r0_c, r0_s, out)  # fmt: skip
+    return float(out[0]), float(out[1]), int(n_tail)
+
+
 def _gains(t: FloatArray, K: float, lowpass_tau_s: float) -> tuple[FloatArray, FloatArray, bool]:
     """The lag's gains (a zero input prepended at t₀, Δt = 0) and the low-pass's."""
     a_lag = lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K)
@@ -105,7 +136,23 @@ def _gains(t: FloatArray, K: float, lowpass_tau_s: float) -> tuple[FloatArray, F
 
 
 @njit(cache=True)
-def _smoothed_lag(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+def _smoothed(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+    x: FloatArray, a_lp: FloatArray, use_lp: bool, m: int, skip: int, col: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """``col`` ← S·x (``len(x) − skip`` samples), ``x`` overwritten, by the kernels of
+    :mod:`fdi_replay.detect.filters` (the moving average, then the low-pass)."""
+    n = x.shape[0]
+    if m > 1:
+        out = np.empty((n, 1))
+        _moving_average_columns(x.reshape((n, 1)), m, out)
+        x[:] = out[:, 0]
+    if use_lp:
+        _lowpass_loop(a_lp, x)
+    col[:] = x[skip:]
+
+
+@njit(cache=True)
+def _smoothed_lag(  # noqa: PLR0917
     f: FloatArray,
     a_lag: FloatArray,
     a_lp: FloatArray,
@@ -115,20 +162,12 @@ def _smoothed_lag(  # noqa: PLR0917 - a compiled loop takes its arrays positiona
     work: FloatArray,
     col: FloatArray,
 ) -> None:  # pragma: no cover - compiled
-    """``col`` ← S·L[f] (``len(f) − skip`` samples) by the kernels of
-    :mod:`fdi_replay.detect.filters`; ``work`` (``len(f) + 1``) holds [0, f] for the lag."""
-    n = f.shape[0]
+    """``col`` ← S·L[f] (``len(f) − skip`` samples); ``work`` (``len(f) + 1``) holds
+    [0, f] for the lag."""
     work[0] = 0.0
     work[1:] = f
     _lowpass_loop(a_lag, work)  # the lag: lowpass_with(a_lag, [0, f])[1:]
-    lagged = work[1:]
-    if m > 1:
-        out = np.empty((n, 1))
-        _moving_average_columns(lagged.reshape((n, 1)), m, out)
-        lagged[:] = out[:, 0]
-    if use_lp:
-        _lowpass_loop(a_lp, lagged)
-    col[:] = lagged[skip:]
+    _smoothed(work[1:], a_lp, use_lp, m, skip, col)
 
 
 @njit(cache=True)
@@ -209,6 +248,59 @@ def _saturation_scan(  # noqa: PLR0917
         for i in range(ny):
             ss += col[i] * col[i]
         out[g] = math.sqrt(ss / ny)
+
+
+@njit(cache=True)
+def _tail_scan(  # noqa: PLR0917
+    a_lag: FloatArray,
+    a_lp: FloatArray,
+    use_lp: bool,
+    r: FloatArray,
+    u: FloatArray,
+    e_free: FloatArray,
+    first: int,
+    onset: int,
+    m: int,
+    skip: int,
+    level: float,
+    bias: bool,
+    coef: float,
+    r0_c: float,
+    r0_s: float,
+    out: FloatArray,
+) -> int:  # pragma: no cover - compiled
+    n = u.shape[0]
+    ny = n - skip
+    f = np.empty(n)
+    work = np.empty(n + 1)
+    free = np.empty(ny)
+    y = np.empty(ny)
+    pred_c = np.empty(ny)
+    pred_s = np.empty(ny)
+    f[:] = e_free
+    _smoothed(f, a_lp, use_lp, m, skip, free)
+    f[:] = r
+    _smoothed(f, a_lp, use_lp, m, skip, y)
+    for i in range(n):
+        h = 1.0 if i >= onset else 0.0
+        f[i] = h if bias else u[i] * h
+    _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, pred_c)
+    for i in range(n):
+        h = 1.0 if i >= onset else 0.0
+        f[i] = (u[i] - min(max(u[i], -level), level)) * h
+    _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, pred_s)
+    k = max(first - skip, 0)
+    ss_c = 0.0
+    ss_s = 0.0
+    for i in range(k, ny):
+        e_c = y[i] - (coef * pred_c[i] + r0_c * free[i])
+        e_s = y[i] - (pred_s[i] + r0_s * free[i])
+        ss_c += e_c * e_c
+        ss_s += e_s * e_s
+    count = ny - k
+    out[0] = math.sqrt(ss_c / count) if count > 0 else math.nan
+    out[1] = math.sqrt(ss_s / count) if count > 0 else math.nan
+    return int(count)
 
 
 @njit(cache=True)

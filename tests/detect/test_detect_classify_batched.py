@@ -14,7 +14,7 @@ import pytest
 from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
-from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms
+from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms, tail_rms
 from fdi_replay.pipeline import analyze_log
 
 #: the module (``fdi_replay.detect.classify`` the attribute is the function)
@@ -157,3 +157,17 @@ def test_compiled_scans_give_the_array_formulation(seed: int, tau: float) -> Non
         z = y - smooth(lag((u - np.clip(u, -s, s)) * h_on))
         e = z - free * np.linalg.lstsq(free[:, None], z, rcond=None)[0][0]
         assert rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9, abs=1e-15)
+    # the quiet after an event: both models continued with their window's coefficients
+    onset, first, level = int(ks[len(ks) // 2]), n - 8, float(levels[1])
+    for bias in (True, False):
+        rms_c, rms_s, count = tail_rms(t, r, u, first=first, onset=onset, K=K, m=m,
+                                       skip=skip, lowpass_tau_s=tau, level=level, bias=bias,
+                                       coef=0.3, r0_c=0.02, r0_s=-0.01)  # fmt: skip
+        h = (np.arange(n) >= onset).astype(np.float64)
+        k = max(first - skip, 0)
+        pred_c = 0.3 * smooth(lag(h if bias else u * h)) + 0.02 * free
+        pred_s = smooth(lag((u - np.clip(u, -level, level)) * h)) - 0.01 * free
+        assert count == y.shape[0] - k
+        for got_rms, pred in ((rms_c, pred_c), (rms_s, pred_s)):
+            e = (y - pred)[k:]
+            assert got_rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9)
