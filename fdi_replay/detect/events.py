@@ -7,12 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import median_1d
-
-__all__ = ["Interval", "hysteresis", "intervals"]
+__all__ = ["Interval", "confirm_indices", "hysteresis", "intervals"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -52,20 +51,44 @@ def _runs(mask: BoolArray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
-def _confirm_index(t_s: FloatArray, start: int, stop: int, min_duration_s: float) -> int:
-    """First index in [start, stop) where the run has lasted ``min_duration_s``, or -1.
+#: the median sampling interval at a run's start is taken over its first 64 samples
+_DT_SAMPLES = 64
+
+
+def confirm_indices(
+    t_s: FloatArray, starts: IntArray, stops: IntArray, min_duration_s: float
+) -> IntArray:
+    """Per run ``[start, stop)``: the first index where it has lasted ``min_duration_s``,
+    or -1. All runs at once; ``t_s`` non-decreasing.
 
     A run of m samples lasts ``t[last] − t[first] + dt`` (each sample stands for one
-    sampling interval), so one sample counts as one period.
+    sampling interval, dt the median over its first samples), so one sample counts as
+    one period.
     """
-    if min_duration_s <= 0:
-        return start
-    dt = float(t_s[start + 1] - t_s[start]) if start + 1 < t_s.shape[0] else 0.0
-    if start + 1 < stop:
-        dt = median_1d(np.diff(t_s[start : min(stop, start + 64)]))
-    need = t_s[start] + min_duration_s - dt - 1e-9 * max(1.0, abs(float(t_s[start])))
-    k = int(np.searchsorted(t_s[start:stop], need, side="left")) + start
-    return k if k < stop else -1
+    starts = np.asarray(starts, dtype=np.int64)
+    stops = np.asarray(stops, dtype=np.int64)
+    if min_duration_s <= 0 or starts.size == 0:
+        return starts.copy()
+    n = t_s.shape[0]
+    # dt: the median of the run's first (up to 63) intervals; a one-sample run takes
+    # the interval after it (0 at the end of the log)
+    count = np.minimum(stops, starts + _DT_SAMPLES) - starts - 1  # intervals, 0…63
+    j = np.arange(_DT_SAMPLES - 1)
+    valid = j[None, :] < count[:, None]
+    at = np.minimum(starts[:, None] + j[None, :], n - 2)
+    d = np.where(valid, t_s[at + 1] - t_s[at], np.inf)
+    d.sort(axis=1)
+    rows = np.arange(starts.size)
+    half = np.maximum(count // 2, 1)
+    odd = d[rows, np.maximum(count // 2, 0)]
+    even = (d[rows, half - 1] + d[rows, np.minimum(half, _DT_SAMPLES - 2)]) / 2.0
+    one = np.where(starts + 1 < n, t_s[np.minimum(starts + 1, n - 1)] - t_s[starts], 0.0)
+    dt = np.where(count == 0, one, np.where(count % 2 == 1, odd, even))
+    t0 = t_s[starts]
+    need = t0 + min_duration_s - dt - 1e-9 * np.maximum(1.0, np.abs(t0))
+    k = np.clip(np.searchsorted(t_s, need, side="left"), starts, stops)
+    out: IntArray = np.where(k < stops, k, -1).astype(np.int64)
+    return out
 
 
 def intervals(
@@ -97,21 +120,19 @@ def intervals(
                 merged.append((s, e))
         runs = merged
     # fault_on ⊆ warn_on: each run of fault_on lies inside one (merged) warning run
-    fault_runs = _runs(fault_on)
-    fault_starts = np.array([fs for fs, _ in fault_runs], dtype=np.int64)
+    fault_runs = np.array(_runs(fault_on), dtype=np.int64).reshape(-1, 2)
+    fault_ok = confirm_indices(t_s, fault_runs[:, 0], fault_runs[:, 1], min_duration_s)
+    lasting = np.flatnonzero(fault_ok >= 0)  # the fault runs that are confirmed
+    spans = np.array(runs, dtype=np.int64).reshape(-1, 2)
+    confirm = confirm_indices(t_s, spans[:, 0], spans[:, 1], min_duration_s)
+    # the first confirmed fault run starting inside each warning run, if any
+    first = np.searchsorted(fault_runs[lasting, 0], spans[:, 0])
     out: list[Interval] = []
-    for s, e in runs:
-        c = _confirm_index(t_s, s, e, min_duration_s)
+    for (s, e), c, i in zip(runs, confirm.tolist(), first.tolist(), strict=True):
         if c < 0:
             continue
         fc = -1
-        for i in range(int(np.searchsorted(fault_starts, s)), len(fault_runs)):
-            fs, fe = fault_runs[i]
-            if fs >= e:
-                break
-            k = _confirm_index(t_s, fs, fe, min_duration_s)
-            if k >= 0:
-                fc = k
-                break
+        if i < lasting.size and fault_runs[lasting[i], 0] < e:
+            fc = int(fault_ok[lasting[i]])
         out.append(Interval(start=s, stop=e, confirm=c, fault_confirm=fc))
     return out

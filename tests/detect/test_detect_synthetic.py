@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
-from fdi_replay.detect.events import intervals
+from fdi_replay.detect.events import confirm_indices, intervals
 from fdi_replay.detect.filters import moving_average
 from fdi_replay.errors import UsageError
 from fdi_replay.results import ResidualResult, TrueFault, Truth
@@ -394,3 +394,30 @@ def test_intervals_confirm_the_first_fault_run_that_lasts_inside_merged_warnings
     assert [(i.start, i.stop) for i in got] == [(10, 60), (150, 175)]
     assert got[0].confirm == 19 and got[0].fault_confirm == 49
     assert got[1].confirm == 159 and got[1].fault_confirm == 159
+
+
+def _confirm_one(t: np.ndarray, start: int, stop: int, min_duration_s: float) -> int:
+    """One run's confirmation, written out as the docstring of confirm_indices says."""
+    if min_duration_s <= 0:
+        return start
+    dt = float(t[start + 1] - t[start]) if start + 1 < t.shape[0] else 0.0
+    if start + 1 < stop:
+        dt = float(np.median(np.diff(t[start : min(stop, start + 64)])))
+    need = t[start] + min_duration_s - dt - 1e-9 * max(1.0, abs(float(t[start])))
+    k = int(np.searchsorted(t[start:stop], need, side="left")) + start
+    return k if k < stop else -1
+
+
+@pytest.mark.parametrize("min_duration_s", [0.0, 0.0005, 0.003, 0.02, 0.5])
+def test_confirm_indices_of_all_runs_are_those_of_each_run(min_duration_s: float) -> None:
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 3000)) + 1e4  # jittered, far from 0
+    cuts = np.sort(rng.choice(np.arange(1, 3000), 400, replace=False))
+    bounds = np.concatenate(([0], cuts, [3000]))
+    starts, stops = bounds[:-1], bounds[1:]  # runs of 1 to ~100 samples, the last at the end
+    starts = np.concatenate((starts, [2999, 0]))  # a one-sample run at the very end, a
+    stops = np.concatenate((stops, [3000, 3000]))  # run over the whole log
+    got = confirm_indices(t, starts, stops, min_duration_s)
+    pairs = zip(starts.tolist(), stops.tolist(), strict=True)
+    want = [_confirm_one(t, a, b, min_duration_s) for a, b in pairs]
+    assert got.tolist() == want
