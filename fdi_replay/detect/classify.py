@@ -49,14 +49,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import (
-    lowpass,
-    lowpass_gains,
-    lowpass_with,
-    median_1d,
-    moving_average,
-)
-from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms, tail_rms
+from fdi_replay.detect.filters import median_1d
+from fdi_replay.detect.fits import WindowFilter, lstsq_many, onset_rms, saturation_rms, tail_rms
 from fdi_replay.results import FaultKind
 
 __all__ = ["MIN_R2", "classify"]
@@ -80,19 +74,6 @@ _LEVEL_Q = np.linspace(0.05, 0.95, 19)  # saturation levels: these quantiles of 
 _LEVEL_LOW = np.linspace(0.2, 1, 17)  # … and these fractions of min |u|
 
 
-class _Lag:
-    """L[f] along axis 0 on one window's time stamps ``t``: (5) ẋ = K(f − x), x(t₀) = 0,
-    exact for f held over each interval; the gains are computed once per window."""
-
-    def __init__(self, t: FloatArray, K: float) -> None:
-        # the low-pass starts at its first input: a zero input prepended at t₀ (Δt = 0)
-        self.a = lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K)
-
-    def __call__(self, f: FloatArray) -> FloatArray:
-        zero = np.zeros((1, *f.shape[1:]))
-        return lowpass_with(self.a, np.concatenate((zero, f)))[1:]
-
-
 def _lstsq(A: FloatArray, y: FloatArray) -> tuple[FloatArray, float]:
     coef = np.asarray(np.linalg.lstsq(A, y, rcond=None)[0], dtype=np.float64)
     e = y - A @ coef
@@ -111,11 +92,6 @@ def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:
     a, b = s[np.minimum(i, n - 1)], s[np.minimum(i + 1, n - 1)]
     d = b - a
     return np.asarray(np.where(gamma >= 0.5, b - d * (1 - gamma), a + d * gamma))
-
-
-def _smooth(t: FloatArray, x: FloatArray, m: int, lowpass_tau_s: float, skip: int) -> FloatArray:
-    """The fit's smoothing (the detection filter, at least ``_SMOOTH_S``), start-up dropped."""
-    return lowpass(t, moving_average(x, m), lowpass_tau_s)[skip:]
 
 
 def classify(
@@ -178,12 +154,11 @@ def classify(
     t = t_all[start:stop]
     uu = np.asarray(u[start:stop], dtype=np.float64)
 
-    def smooth(x: FloatArray) -> FloatArray:
-        return _smooth(t, x, m, lowpass_tau_s, skip)
-
-    lag = _Lag(t, K)
+    wf = WindowFilter.of(t, K, m, skip, lowpass_tau_s)
+    lag, smooth = wf.lag, wf.smooth
     y = smooth(np.asarray(r[start:stop], dtype=np.float64))
     free = smooth(np.exp(-K * (t - t[0])))  # free response of the lag's initial state
+    ff = float(free @ free)
     # fault onset inside the window (the event may start with a pre-fault excursion):
     # u_f = (b + c·u)·H(t − t_on), t_on on a grid over the first part of the window,
     # chosen by the general fit; t_on = t₀ when the fault began before the window
@@ -203,7 +178,7 @@ def classify(
             A = np.column_stack([smooth(lag(H)), smooth(lag(H * uu)), free])
             rms_at[j] = _lstsq(A, y)[1]
     else:  # all onsets in one compiled scan (the columns built in its loop)
-        rms_at = onset_rms(t, uu, y, free, ks, K=K, m=m, skip=skip, lowpass_tau_s=lowpass_tau_s)
+        rms_at = onset_rms(wf, uu, y, free, ks)
     j_best = int(np.argmin(rms_at))  # the first minimum, as over the grid in order
     # a later onset only when it explains r significantly better than "from the start"
     gain = (rms_at[0] ** 2 - rms_at[j_best] ** 2) / max(rms_at[j_best] ** 2 / n_eff, 1e-30)
@@ -228,8 +203,8 @@ def classify(
     (b, r0_b), (c, r0_p), r0_t = coefs[0, :2], coefs[1, :2], coefs[2, 0]
     rms_b, rms_p, rms_t, rms_g = (float(v) for v in rms4)
     # how much u varies: correlation of L[1] and L[u] after removing the free response
-    res1 = L1 - free * float(free @ L1) / float(free @ free)
-    resu = Lu - free * float(free @ Lu) / float(free @ free)
+    res1 = L1 - free * float(free @ L1) / ff
+    resu = Lu - free * float(free @ Lu) / ff
     denom = float(np.linalg.norm(res1) * np.linalg.norm(resu))
     corr = abs(float(res1 @ resu) / denom) if denom > 0 else 1.0
     u_rms = float(np.sqrt(np.mean(uu * uu)))
@@ -299,8 +274,7 @@ def classify(
             if best_sat is None or rms_s < best_sat[1]:
                 best_sat = (s, rms_s)
     elif levels.size:  # all levels in one compiled scan; r₀·free removed in closed form
-        rms_l = saturation_rms(t, uu, H_on, y, free, levels=levels, K=K, m=m, skip=skip,
-                               lowpass_tau_s=lowpass_tau_s)  # fmt: skip
+        rms_l = saturation_rms(wf, uu, H_on, y, free, levels)
         j = int(np.argmin(rms_l))
         best_sat = (float(levels[j]), float(rms_l[j]))
     if best_sat is not None:
@@ -319,13 +293,13 @@ def classify(
             if tail_end - event_stop >= max(_MIN_SAMPLES, m):
                 sat_f = uu - np.clip(uu, -best_sat[0], best_sat[0])
                 z = y - smooth(lag(sat_f * H_on))
-                ff = float(free @ free)  # one regressor: r₀ in closed form
-                r0_s = float(free @ z) / ff if ff > 0 else 0.0
+                r0_s = float(free @ z) / ff if ff > 0 else 0.0  # one regressor: closed form
+                t_tail = t_all[start:tail_end]
                 tail = tail_rms(
-                    t_all[start:tail_end], np.asarray(r[start:tail_end], dtype=np.float64),
+                    WindowFilter.of(t_tail, K, m, skip, lowpass_tau_s), t_tail,
+                    np.asarray(r[start:tail_end], dtype=np.float64),
                     np.asarray(u[start:tail_end], dtype=np.float64),
-                    first=event_stop - start, onset=best_k, K=K, m=m, skip=skip,
-                    lowpass_tau_s=lowpass_tau_s, level=best_sat[0],
+                    first=event_stop - start, onset=best_k, level=best_sat[0],
                     bias=kind == "bias", coef=1.0 if unit else float(b if kind == "bias" else c),
                     r0_c=float(r0_c), r0_s=float(r0_s),
                 )  # fmt: skip

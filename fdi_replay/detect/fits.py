@@ -10,21 +10,29 @@ chosen model and saturation over the quiet after an event (:func:`tail_rms`).
 
 The lag L of (5) ẋ = K(f − x), x(t₀) = 0, and the fit's smoothing (a moving average
 of m samples, then optionally a first-order low-pass, the first ``skip`` samples
-dropped) are computed with the arithmetic of :mod:`fdi_replay.detect.filters`, in
-the same order, so a scan gives the values the array code gives.
+dropped) are one :class:`WindowFilter` per window: its array methods serve the
+classification's NumPy code, and the scans run the same kernels of
+:mod:`fdi_replay.detect.filters` on its gains, so both give the same values.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from fdi_replay.detect.filters import _lowpass_loop, _moving_average_columns, lowpass_gains
+from fdi_replay.detect.filters import (
+    _lowpass_loop,
+    _moving_average_columns,
+    lowpass_gains,
+    lowpass_with,
+    moving_average,
+)
 
-__all__ = ["lstsq_many", "onset_rms", "saturation_rms", "tail_rms"]
+__all__ = ["WindowFilter", "lstsq_many", "onset_rms", "saturation_rms", "tail_rms"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -50,64 +58,86 @@ def lstsq_many(A: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     return coef, rms
 
 
+@dataclass(frozen=True)
+class WindowFilter:
+    """The lag L of (5) and the fit's smoothing S on one event window's time stamps.
+
+    L[f]: ẋ = K(f − x), x(t₀) = 0, exact for f held over each interval (a zero input
+    prepended at t₀, Δt = 0). S: a moving average of ``m`` samples, then the low-pass
+    of time constant ``lowpass_tau_s`` when it is > 0, the first ``skip`` samples
+    dropped. The gains are computed once per window, for every candidate signal.
+    """
+
+    K: float
+    m: int
+    skip: int
+    a_lag: FloatArray  # gains of L (n)
+    a_lp: FloatArray  # gains of the low-pass (n − 1), empty when it is off
+    use_lp: bool
+
+    @classmethod
+    def of(cls, t: FloatArray, K: float, m: int, skip: int, lowpass_tau_s: float) -> WindowFilter:
+        """The filter on the time stamps ``t``."""
+        use_lp = lowpass_tau_s > 0 and t.shape[0] >= 2
+        return cls(
+            K=K,
+            m=m,
+            skip=skip,
+            a_lag=lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K),
+            a_lp=lowpass_gains(t, lowpass_tau_s) if use_lp else np.zeros(0),
+            use_lp=use_lp,
+        )
+
+    def lag(self, f: FloatArray) -> FloatArray:
+        """L[f] along axis 0 (all samples)."""
+        zero = np.zeros((1, *f.shape[1:]))
+        return lowpass_with(self.a_lag, np.concatenate((zero, f)))[1:]
+
+    def smooth(self, x: FloatArray) -> FloatArray:
+        """S[x] along axis 0 (``len(x) − skip`` samples)."""
+        y = moving_average(x, self.m)
+        return (lowpass_with(self.a_lp, y) if self.use_lp else y)[self.skip :]
+
+
 def onset_rms(
-    t: FloatArray,
-    u: FloatArray,
-    y: FloatArray,
-    free: FloatArray,
-    ks: IntArray,
-    *,
-    K: float,
-    m: int,
-    skip: int,
-    lowpass_tau_s: float,
+    wf: WindowFilter, u: FloatArray, y: FloatArray, free: FloatArray, ks: IntArray
 ) -> FloatArray:
     """rms of the fit of ``y`` on [S·L[H_k], S·L[H_k·u], free] for each onset k in ``ks``.
 
-    H_k is the step at sample k, L the lag of (5) from rest at ``t[0]``, S the fit's
-    smoothing; ``y`` and ``free`` are already smoothed (``n − skip`` samples).
+    H_k is the step at sample k, L and S those of ``wf``; ``y`` and ``free`` are
+    already smoothed (``n − skip`` samples).
     """
     out = np.empty(ks.shape[0])
-    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
-    _onset_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(u, dtype=np.float64), y, free,
-                ks, m, skip, out)  # fmt: skip
+    _onset_scan(wf.a_lag, wf.a_lp, wf.use_lp, np.ascontiguousarray(u, dtype=np.float64), y,
+                free, ks, wf.m, wf.skip, out)  # fmt: skip
     return out
 
 
-def saturation_rms(
-    t: FloatArray,
+def saturation_rms(  # noqa: PLR0917 - the window's signals, then the candidates
+    wf: WindowFilter,
     u: FloatArray,
     h_on: FloatArray,
     y: FloatArray,
     free: FloatArray,
-    *,
     levels: FloatArray,
-    K: float,
-    m: int,
-    skip: int,
-    lowpass_tau_s: float,
 ) -> FloatArray:
     """rms of ``y − S·L[(u − clip(u, ±s))·h_on]`` after its best multiple of ``free``,
     for each level s in ``levels`` (the saturation candidates of a window)."""
     out = np.empty(levels.shape[0])
-    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
-    _saturation_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(u, dtype=np.float64),
-                     np.ascontiguousarray(h_on, dtype=np.float64), y, free, levels, m,
-                     skip, out)  # fmt: skip
+    _saturation_scan(wf.a_lag, wf.a_lp, wf.use_lp, np.ascontiguousarray(u, dtype=np.float64),
+                     np.ascontiguousarray(h_on, dtype=np.float64), y, free, levels, wf.m,
+                     wf.skip, out)  # fmt: skip
     return out
 
 
 def tail_rms(
+    wf: WindowFilter,
     t: FloatArray,
     r: FloatArray,
     u: FloatArray,
     *,
     first: int,
     onset: int,
-    K: float,
-    m: int,
-    skip: int,
-    lowpass_tau_s: float,
     level: float,
     bias: bool,
     coef: float,
@@ -117,22 +147,14 @@ def tail_rms(
     """rms, over the samples from ``first`` on (after the event), of the smoothed r
     against the chosen model — ``coef``·S·L[H] (bias) or ``coef``·S·L[u·H] — and
     against saturation at ``level``, S·L[(u − clip(u, ±level))·H], both continued with
-    their window's r₀·free; H the step at ``onset``. Also the number of samples."""
-    a_lag, a_lp, use_lp = _gains(t, K, lowpass_tau_s)
+    their window's r₀·free; H the step at ``onset``; L and S those of ``wf``, which
+    is on the time stamps ``t`` (the window and its tail). Also the number of samples."""
     out = np.empty(2)
-    e_free = np.exp(-K * (t - t[0]))  # the lag's free response, before smoothing
-    n_tail = _tail_scan(a_lag, a_lp, use_lp, np.ascontiguousarray(r, dtype=np.float64),
-                        np.ascontiguousarray(u, dtype=np.float64), e_free, first, onset, m,
-                        skip, level, bias, coef, r0_c, r0_s, out)  # fmt: skip
+    e_free = np.exp(-wf.K * (t - t[0]))  # the lag's free response, before smoothing
+    n_tail = _tail_scan(wf.a_lag, wf.a_lp, wf.use_lp, np.ascontiguousarray(r, dtype=np.float64),
+                        np.ascontiguousarray(u, dtype=np.float64), e_free, first, onset, wf.m,
+                        wf.skip, level, bias, coef, r0_c, r0_s, out)  # fmt: skip
     return float(out[0]), float(out[1]), int(n_tail)
-
-
-def _gains(t: FloatArray, K: float, lowpass_tau_s: float) -> tuple[FloatArray, FloatArray, bool]:
-    """The lag's gains (a zero input prepended at t₀, Δt = 0) and the low-pass's."""
-    a_lag = lowpass_gains(np.concatenate(([t[0]], t)), 1.0 / K)
-    use_lp = lowpass_tau_s > 0 and t.shape[0] >= 2
-    a_lp = lowpass_gains(t, lowpass_tau_s) if use_lp else np.zeros(0)
-    return a_lag, a_lp, use_lp
 
 
 @njit(cache=True)

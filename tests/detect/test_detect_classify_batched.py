@@ -14,7 +14,13 @@ import pytest
 from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
-from fdi_replay.detect.fits import lstsq_many, onset_rms, saturation_rms, tail_rms
+from fdi_replay.detect.fits import (
+    WindowFilter,
+    lstsq_many,
+    onset_rms,
+    saturation_rms,
+    tail_rms,
+)
 from fdi_replay.pipeline import analyze_log
 
 #: the module (``fdi_replay.detect.classify`` the attribute is the function)
@@ -145,14 +151,17 @@ def test_compiled_scans_give_the_array_formulation(seed: int, tau: float) -> Non
     ks = np.unique(np.linspace(0, n // 3, 31).astype(np.int64))
     H = (np.arange(n)[:, None] >= ks[None, :]).astype(np.float64)
     cols = smooth(lag(H)), smooth(lag(H * u[:, None]))
-    for g, rms in enumerate(onset_rms(t, u, y, free, ks, K=K, m=m, skip=skip, lowpass_tau_s=tau)):
+    wf = WindowFilter.of(t, K, m, skip, tau)
+    # the window filter's array methods are the lag and smoothing written out here
+    np.testing.assert_allclose(wf.lag(u), lag(u), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(wf.smooth(u), smooth(u), rtol=1e-12, atol=1e-15)
+    for g, rms in enumerate(onset_rms(wf, u, y, free, ks)):
         A = np.column_stack([cols[0][:, g], cols[1][:, g], free])
         e = y - A @ np.linalg.lstsq(A, y, rcond=None)[0]
         assert rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9, abs=1e-15)
     h_on = (np.arange(n) >= ks[len(ks) // 2]).astype(np.float64)
     levels = np.quantile(np.abs(u), [0.1, 0.5, 0.9])
-    got = saturation_rms(t, u, h_on, y, free, levels=levels, K=K, m=m, skip=skip,
-                         lowpass_tau_s=tau)  # fmt: skip
+    got = saturation_rms(wf, u, h_on, y, free, levels)
     for s, rms in zip(levels, got, strict=True):
         z = y - smooth(lag((u - np.clip(u, -s, s)) * h_on))
         e = z - free * np.linalg.lstsq(free[:, None], z, rcond=None)[0][0]
@@ -160,9 +169,8 @@ def test_compiled_scans_give_the_array_formulation(seed: int, tau: float) -> Non
     # the quiet after an event: both models continued with their window's coefficients
     onset, first, level = int(ks[len(ks) // 2]), n - 8, float(levels[1])
     for bias in (True, False):
-        rms_c, rms_s, count = tail_rms(t, r, u, first=first, onset=onset, K=K, m=m,
-                                       skip=skip, lowpass_tau_s=tau, level=level, bias=bias,
-                                       coef=0.3, r0_c=0.02, r0_s=-0.01)  # fmt: skip
+        rms_c, rms_s, count = tail_rms(wf, t, r, u, first=first, onset=onset, level=level,
+                                       bias=bias, coef=0.3, r0_c=0.02, r0_s=-0.01)  # fmt: skip
         h = (np.arange(n) >= onset).astype(np.float64)
         k = max(first - skip, 0)
         pred_c = 0.3 * smooth(lag(h if bias else u * h)) + 0.02 * free
