@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,7 +20,22 @@ from fdi_replay.robots.urdf.chain import (
 from fdi_replay.robots.urdf.reduce import Reduced, random_states, reduce_columns, row_basis
 
 #: samples per block where dynamics over a whole log go through the standard regressor
+#: or the kinematics of every sample (which for a long log would not fit in memory)
 _BLOCK = 1 << 13
+
+
+def _in_blocks(fn: Callable[..., FloatArray], *args: FloatArray) -> FloatArray:
+    """``fn(*args)`` computed on blocks of at most ``_BLOCK`` samples (rows), written
+    into one output array (no list of blocks to concatenate)."""
+    N = args[0].shape[0]
+    if N <= _BLOCK:
+        return fn(*args)
+    first = fn(*(x[:_BLOCK] for x in args))
+    out = np.empty((N, *first.shape[1:]))
+    out[:_BLOCK] = first
+    for a in range(_BLOCK, N, _BLOCK):
+        out[a : a + _BLOCK] = fn(*(x[a : a + _BLOCK] for x in args))
+    return out
 
 
 @dataclass(frozen=True)
@@ -219,11 +235,10 @@ class UrdfRobot:
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """M(q), (N, n, n): M_ij = Σ_k K(S_i, S_j)·φ_k over links k below both."""
-        q = self._as2(q)
-        if q.shape[0] > _BLOCK:  # the kinematics of every sample at once would not fit
-            return np.concatenate(
-                [self.mass_matrix(q[a : a + _BLOCK]) for a in range(0, q.shape[0], _BLOCK)]
-            )
+        return _in_blocks(self._mass_matrix, self._as2(q))
+
+    def _mass_matrix(self, q: FloatArray) -> FloatArray:
+        """:meth:`mass_matrix` of one block of samples."""
         N, n = q.shape
         R, p, S, _ = self.chain.kinematics(q, np.zeros_like(q))
         M = np.zeros((N, n, n))
@@ -242,13 +257,12 @@ class UrdfRobot:
         """``standard_regressors(chain, *args)[1] @ φ``, (N, n), in blocks of samples: the
         standard regressor of an hour-long 7-joint log alone would take about 45 GB."""
         phi = self.chain.phi.ravel()
-        N, n = args[0].shape
-        out = np.empty((N, n))
-        for a in range(0, N, _BLOCK):
-            b = min(a + _BLOCK, N)
-            _, y = standard_regressors(self.chain, *(x[a:b] for x in args))
-            out[a:b] = y @ phi
-        return out
+
+        def block(*xs: FloatArray) -> FloatArray:
+            out: FloatArray = standard_regressors(self.chain, *xs)[1] @ phi
+            return out
+
+        return _in_blocks(block, *args)
 
     def gravity(self, q: FloatArray) -> FloatArray:
         """g(q), (N, n)."""
