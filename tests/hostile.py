@@ -2,17 +2,18 @@
 
 Each builder writes a crafted file from the format's specification (MCAP records,
 ROS 1 bag records, rosbag2 folders) so the tests do not depend on a writer that
-refuses to produce nonsense. :func:`run_limited` runs ``python -m fdi_replay``
-in a subprocess with its address space capped (``RLIMIT_AS``) and a timeout.
+refuses to produce nonsense. :func:`run_limited` runs the CLI in a child process
+(forked warm by :mod:`clirun`) with its address space capped (``RLIMIT_AS``) and a
+timeout.
 """
 
 from __future__ import annotations
 
-import resource
 import struct
 import subprocess
-import sys
 from pathlib import Path
+
+from clirun import run_cli
 
 MEMORY_LIMIT = 2 << 30  # bytes of address space the CLI may use in these tests
 TIMEOUT_S = 90.0  # a generous bound on a shared machine; each case ends in seconds
@@ -20,23 +21,11 @@ TIMEOUT_S = 90.0  # a generous bound on a shared machine; each case ends in seco
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
-def _limit() -> None:  # pragma: no cover - runs in the child
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
-
-
 def run_limited(
     argv: list[str], *, env: dict[str, str] | None = None, timeout: float = TIMEOUT_S
 ) -> subprocess.CompletedProcess[str]:
-    """``fdi-replay ARGV`` in a subprocess under :data:`MEMORY_LIMIT` and ``timeout``."""
-    return subprocess.run(
-        [sys.executable, "-m", "fdi_replay", *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-        preexec_fn=_limit,
-        env=env,
-    )
+    """``fdi-replay ARGV`` in a child process under :data:`MEMORY_LIMIT` and ``timeout``."""
+    return run_cli(argv, env=env, timeout=timeout, memory_limit=MEMORY_LIMIT)
 
 
 def assert_clean(proc: subprocess.CompletedProcess[str], *needles: str) -> str:

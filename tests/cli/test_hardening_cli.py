@@ -17,13 +17,13 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import run_cli
 from logfixtures import JS, F64Array, write_mcap
 
 from fdi_replay.cli import main
@@ -416,13 +416,8 @@ def _first_of_each_family() -> list[str]:
 
 
 def run_subprocess(argv: list[str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "fdi_replay", *argv],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    """The CLI in a child process of its own (forked warm: :mod:`clirun`)."""
+    return run_cli(argv, timeout=120)
 
 
 @pytest.mark.parametrize("name", _first_of_each_family())

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 from fdi_replay.config import Settings
 from fdi_replay.detect import DetectSettings, detect
@@ -29,10 +30,7 @@ def pid45(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A PID holding q1 at 45° (0.21 N·m against gravity), bias −0.04 N·m in [3, 4] s."""
     log = tmp_path_factory.mktemp("pid45") / "pid45.mcap"
     scenario = Path(__file__).parents[1] / "data" / "pid45_bias.toml"
-    proc = subprocess.run(
-        [sys.executable, "-m", "fdi_replay", "simulate", str(scenario), "-o", str(log), "-q"],
-        capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
+    proc = run_cli(["simulate", str(scenario), "-o", str(log), "-q"], timeout=300)
     assert proc.returncode == 0, proc.stderr
     return log
 

@@ -473,7 +473,9 @@ def test_batch_folder_with_a_symlink_loop(tmp_path: Path) -> None:
     folder.mkdir()
     (folder / "loop.mcap").symlink_to("loop.mcap")
     shutil.copy(MCAP, folder / "ok.mcap")
-    proc = run_limited(["batch", str(folder), "--out", str(tmp_path / "out")], timeout=300)
+    proc = run_limited(
+        ["batch", str(folder), "--out", str(tmp_path / "out"), "--workers", "1"], timeout=300
+    )
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "1 analysed" in proc.stdout + proc.stderr
     assert "loop.mcap" in proc.stdout + proc.stderr

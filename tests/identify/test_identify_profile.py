@@ -8,12 +8,11 @@ produces it; the logged command is that torque shifted by the actuator's dead ti
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import run_cli
 
 from fdi_replay.identify.profile import (
     LogData,
@@ -169,10 +168,7 @@ def test_threshold_model_clears_the_healthy_residual_with_its_margin() -> None:
 def test_identify_cli_writes_a_profile_that_the_analysis_uses(tmp_path: Path) -> None:
     out = tmp_path / "sim.toml"
     logs = [str(REPO / "sample_logs" / "experiment1_nofault.mcap")]
-    proc = subprocess.run(
-        [sys.executable, "-m", "fdi_replay", "identify", *logs, "-o", str(out), "--K", "10"],
-        capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
+    proc = run_cli(["identify", *logs, "-o", str(out), "--K", "10"], timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     model = load_robot(out)

@@ -122,7 +122,9 @@ def test_info_analysis_and_batch_leave_every_real_log_unchanged(tmp_path: Path) 
     pytest.importorskip("distributed")
     csvs = sorted(str(p) for p in (REALDATA / "dfki_pendubot").glob("*.csv"))
     inputs = [str(REALDATA / "ros1"), str(REALDATA / "ros2"), *csvs]
-    rc = main(["batch", *inputs, "-q", "--out", str(tmp_path / "batch"), "--workers", "1"])
+    # events.json only: the reports are drawn from what was read, and reading is the point here
+    batch = ["batch", *inputs, "-q", "--out", str(tmp_path / "batch"), "--workers", "1"]
+    rc = main([*batch, "--format", "json"])
     assert rc in (0, 1)  # logs without joints fail; the batch finishes
     assert (tmp_path / "batch" / "summary.json").is_file()
     assert _snapshot(REALDATA) == before

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import html
 import re
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import pytest
+from clirun import run_cli
 
 from fdi_replay.report.snippet import settings_snippet
 
@@ -75,20 +74,20 @@ def _snippet_of(page: Path) -> str:
 @pytest.mark.slow
 def test_snippet_reruns_from_another_folder_on_another_log(tmp_path: Path) -> None:
     first = tmp_path / "first"
-    run = [sys.executable, "-m", "fdi_replay"]
-    subprocess.run(
-        [*run, "sample_logs/experiment1.mcap", "--scheme", "nominal", "--K", "40",
+    done = run_cli(
+        ["sample_logs/experiment1.mcap", "--scheme", "nominal", "--K", "40",
          "--report", "--out", str(first), "--quiet"],
-        cwd=ROOT, check=True, timeout=600,
+        cwd=ROOT, timeout=600,
     )  # fmt: skip
+    assert done.returncode == 0, done.stderr
     snippet = _snippet_of(first / "experiment1.html")
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     (elsewhere / "SETTINGS.toml").write_text(snippet, encoding="utf-8")
-    proc = subprocess.run(
-        [*run, str(SAMPLES / "experiment2.mcap"), "--config", "SETTINGS.toml",
+    proc = run_cli(
+        [str(SAMPLES / "experiment2.mcap"), "--config", "SETTINGS.toml",
          "--format", "json", "--out", "again", "--quiet"],
-        cwd=elsewhere, check=False, capture_output=True, text=True, timeout=600,
+        cwd=elsewhere, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     import json

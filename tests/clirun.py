@@ -1,0 +1,116 @@
+"""``fdi-replay ARGV`` in a child process forked from a warm server, not a fresh interpreter.
+
+A fresh ``python -m fdi_replay`` spends about two seconds importing numba, loading its
+cached kernels and matplotlib's fonts before it reads a byte; tests that only need a
+separate process (its own exit code, its stdout and stderr, a memory limit, no state
+shared with the test) get one in milliseconds from :mod:`multiprocessing`'s fork
+server, whose preloaded module (:mod:`clirun_warm`) imported the CLI and ran it once.
+The child runs the console entry point (:func:`fdi_replay.cli.main` and ``sys.exit``)
+with its own working folder, environment and file descriptors 1 and 2 sent to files.
+
+Tests of what happens *before* the CLI is warm (start-up imports, signals at
+start-up, a terminal) keep a real ``subprocess`` of a new interpreter.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from multiprocessing import forkserver
+from pathlib import Path
+
+__all__ = ["run_cli"]
+
+_CONTEXT: list[multiprocessing.context.ForkServerContext] = []
+
+
+def _context() -> multiprocessing.context.ForkServerContext:
+    """The fork server, started once per test process with :mod:`clirun_warm` preloaded.
+
+    The server is a new interpreter that does not see the ``sys.path`` pytest set up,
+    so it is started with this folder on ``PYTHONPATH`` (the children get the test's
+    own environment back in :func:`_child`)."""
+    if not _CONTEXT:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["clirun_warm"])  # imported once by the server
+        here = str(Path(__file__).resolve().parent)
+        before = os.environ.get("PYTHONPATH")
+        os.environ["PYTHONPATH"] = here if not before else f"{here}{os.pathsep}{before}"
+        try:
+            forkserver.ensure_running()
+        finally:
+            if before is None:
+                del os.environ["PYTHONPATH"]
+            else:
+                os.environ["PYTHONPATH"] = before
+        _CONTEXT.append(ctx)
+    return _CONTEXT[0]
+
+
+def _child(
+    argv: list[str], *, cwd: str, env: dict[str, str], out: str, err: str, limit: int | None
+) -> None:  # pragma: no cover - runs in the child
+    for fd, path in ((1, out), (2, err)):
+        target = os.open(path, os.O_WRONLY | os.O_TRUNC)
+        os.dup2(target, fd)
+        os.close(target)
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(null, 0)
+    os.close(null)
+    if limit is not None:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    os.chdir(cwd)
+    os.environ.clear()
+    os.environ.update(env)
+    sys.argv = ["fdi-replay", *argv]
+    from fdi_replay.cli import main
+
+    code = main(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code)
+
+
+def run_cli(
+    argv: Sequence[str],
+    *,
+    cwd: str | Path | None = None,
+    env: Mapping[str, str] | None = None,
+    timeout: float = 300.0,
+    memory_limit: int | None = None,
+) -> subprocess.CompletedProcess[str]:
+    """``fdi-replay ARGV`` in a forked child; what :func:`subprocess.run` would return.
+
+    ``memory_limit``: bytes of address space (``RLIMIT_AS``) the child may use. On
+    ``timeout`` the child is killed and :class:`subprocess.TimeoutExpired` raised.
+    """
+    args = [str(a) for a in argv]
+    with tempfile.TemporaryDirectory(prefix="clirun-") as tmp:
+        out, err = os.path.join(tmp, "stdout"), os.path.join(tmp, "stderr")
+        for path in (out, err):
+            Path(path).touch()
+        proc = _context().Process(
+            target=_child,
+            args=(args,),
+            kwargs={
+                "cwd": str(cwd if cwd is not None else os.getcwd()),
+                "env": dict(os.environ if env is None else env),
+                "out": out,
+                "err": err,
+                "limit": memory_limit,
+            },
+        )
+        proc.start()
+        proc.join(timeout)
+        if proc.exitcode is None:
+            proc.kill()
+            proc.join()
+            raise subprocess.TimeoutExpired(["fdi-replay", *args], timeout)
+        stdout = Path(out).read_text(encoding="utf-8", errors="replace")
+        stderr = Path(err).read_text(encoding="utf-8", errors="replace")
+    return subprocess.CompletedProcess(["fdi-replay", *args], proc.exitcode, stdout, stderr)
