@@ -28,8 +28,9 @@ from fdi_replay.fleet.worker import RECORD
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
-#: worker processes and Dask clusters: tens of seconds
-pytestmark = pytest.mark.slow
+#: worker processes and Dask clusters: tens of seconds; one pytest worker runs them all, so
+#: the module's cluster and first batch are made once (``--dist loadgroup``)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fleet-cluster")]
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -27,10 +28,28 @@ if find_chromium() is None:
     pytest.skip("no headless Chromium (apt-get install chromium)", allow_module_level=True)
 
 
+#: one pytest worker runs them all: one browser, each page written once (``--dist loadgroup``)
+pytestmark = pytest.mark.xdist_group("browser")
+
+
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
     with Browser() as b:
         yield b
+
+
+@pytest.fixture(scope="module")
+def page_of(tmp_path_factory: pytest.TempPathFactory) -> Callable[[Callable[[], Any]], Path]:
+    """The HTML report of ``make()``, written once per module (the pages are only read)."""
+    pages: dict[str, Path] = {}
+
+    def page(make: Callable[[], Any]) -> Path:
+        name = make.__name__
+        if name not in pages:
+            (pages[name],) = write_reports(make(), tmp_path_factory.mktemp(name), ["html"])
+        return pages[name]
+
+    return page
 
 
 def _open(b: Browser, page: Path, width: int = 1280, height: int = 900) -> None:
@@ -51,9 +70,9 @@ def _n_charts(page: Path) -> int:
 
 @pytest.mark.parametrize("make", [synthetic_input, many_joint_input], ids=["2 joints", "7 joints"])
 def test_page_loads_clean_and_every_figure_is_visible(
-    browser: Browser, tmp_path: Path, make: object
+    browser: Browser, page_of: Callable[[Callable[[], Any]], Path], make: Callable[[], Any]
 ) -> None:
-    (page,) = write_reports(make(), tmp_path, ["html"])  # type: ignore[operator]
+    page = page_of(make)
     _open(browser, page)
     assert browser.errors() == []
     n = _n_charts(page)
@@ -81,8 +100,10 @@ def test_page_loads_clean_and_every_figure_is_visible(
     assert browser.evaluate("[...document.images].every(i => i.complete && i.naturalWidth > 0)")
 
 
-def test_zoom_pan_and_hover_are_linked(browser: Browser, tmp_path: Path) -> None:
-    (page,) = write_reports(synthetic_input(), tmp_path, ["html"])  # 0 … 6 s
+def test_zoom_pan_and_hover_are_linked(
+    browser: Browser, page_of: Callable[[Callable[[], Any]], Path]
+) -> None:
+    page = page_of(synthetic_input)  # 0 … 6 s
     _open(browser, page)
     full = _ranges(browser)
     assert all(r == pytest.approx([0.0, 6.0]) for r in full)
@@ -133,9 +154,10 @@ def test_zoom_pan_and_hover_are_linked(browser: Browser, tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("make", [synthetic_input, many_joint_input], ids=["2 joints", "7 joints"])
-def test_nothing_overflows_at_1280_px(browser: Browser, tmp_path: Path, make: object) -> None:
-    data = make()  # type: ignore[operator]
-    (page,) = write_reports(data, tmp_path, ["html"])
+def test_nothing_overflows_at_1280_px(
+    browser: Browser, page_of: Callable[[Callable[[], Any]], Path], make: Callable[[], Any]
+) -> None:
+    page = page_of(make)
     _open(browser, page, width=1280)
     browser.evaluate("document.querySelectorAll('details').forEach(d => d.open = true)")
     assert browser.evaluate("document.documentElement.scrollWidth") <= 1280
