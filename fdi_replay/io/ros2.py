@@ -11,7 +11,7 @@ from pathlib import Path
 from fdi_replay.budgets import BudgetError, Tally
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.mcap_format import McapReader
-from fdi_replay.io.source import BaseReader, Batch, TopicInfo, make_batch
+from fdi_replay.io.source import BaseReader, Batch, Message, TopicInfo, make_batch
 
 __all__ = ["Ros2Reader", "SqliteReader"]
 
@@ -314,6 +314,21 @@ class Ros2Reader(BaseReader):
                 f"({err.strerror or err}); set TMPDIR to a disk with room"
             ) from None
         return out
+
+    def first_message(self, topic: str) -> Message | None:
+        """The first message of ``topic``: the first storage file's own quick look.
+
+        An MCAP part finds it in its first chunk without the compiled scan, so ``info``
+        on a bag folder does not load numba; zstd-compressed messages take the batches."""
+        if self._mode == "message":
+            return super().first_message(topic)
+        self.check_topics([topic])
+        for part in self._parts:
+            if topic in part.topics:
+                found = part.first_message(topic)
+                if found is not None:
+                    return found
+        return None
 
     def batches(self, topics: set[str]) -> Iterator[Batch]:
         """Message batches of ``topics``, storage file by storage file."""

@@ -59,8 +59,12 @@ def test_an_analysis_without_a_table_export_does_not_import_pandas(tmp_path: Pat
     assert "matplotlib" in got["heavy"]  # type: ignore[operator]  # the figures were drawn
 
 
-def test_info_imports_none_of_the_heavy_packages() -> None:
-    got = _imports(["info", str(SAMPLES / "experiment1.mcap")])
+@pytest.mark.parametrize(
+    "log", ["experiment1.mcap", "experiment2_ros1.bag", "experiment1_ros2mcap", "experiment1_ros2"]
+)
+def test_info_imports_none_of_the_heavy_packages(log: str) -> None:
+    """MCAP, ROS 1 and ROS 2 (MCAP and sqlite3 storage): joint names without the scan."""
+    got = _imports(["info", str(SAMPLES / log)])
     assert got["code"] == 0
     assert got["heavy"] == []
 
