@@ -337,7 +337,9 @@ def _row(what: str, seconds: float, base: float, rss: float | None = None) -> st
     return f"| {what} | {seconds:.2f} | {ratio:.1f}× | {mem} |"
 
 
-def bench(case: Case, cache: Path, minutes: float | None, out: Path) -> list[str]:
+def bench(
+    case: Case, cache: Path, minutes: float | None, out: Path, first_run_only: bool = False
+) -> list[str]:
     """Make (or reuse) the case's log, measure everything, return its table rows."""
     mins = case.minutes if minutes is None else minutes
     log = cache / f"{case.name}-{mins:g}min.mcap"
@@ -351,7 +353,7 @@ def bench(case: Case, cache: Path, minutes: float | None, out: Path) -> list[str
         f"| **{case.name}** ({mins:g} min, {n_msgs:,} messages, {size:.0f} MB) | | | |",
         _row("decode only: mcap reader + rosbags deserialize_cdr", base, base),
     ]
-    for label, extra, schemes, formats in case.runs:
+    for label, extra, schemes, formats in case.runs[:1] if first_run_only else case.runs:
         st = run_stages(log, case.robot, schemes, formats, out / "stages")
         for stage in ("read", "differentiate", "observers", "detect", "report", "setup"):
             rows.append(_row(f"  {label}: {stage}", st.seconds.get(stage, 0.0), base))
@@ -372,6 +374,10 @@ def main() -> int:
         help="folder for the generated logs (kept for later runs)",
     )  # fmt: skip
     ap.add_argument("--minutes", type=float, help="log length instead of each case's own")
+    ap.add_argument(
+        "--first-run-only", action="store_true",
+        help="time only the first command of each case (a quick check of the script)",
+    )  # fmt: skip
     args = ap.parse_args()
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in CASES]
@@ -399,7 +405,7 @@ def main() -> int:
             warm_result = analyze_log(warm, Settings(robot=case.robot, quiet=True,
                                       scheme=("nominal", "adaptive", "adapt-detect")))  # fmt: skip
             write_reports(warm_result.report_input(), out / "warm", ("html", "json"))
-            rows += bench(case, args.cache, args.minutes, out)
+            rows += bench(case, args.cache, args.minutes, out, args.first_run_only)
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs")
     print("\n".join(rows))
     return 0

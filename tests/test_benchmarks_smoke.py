@@ -20,7 +20,7 @@ CASES = {
     "bench_observers.py": (["--seconds", "3", "--reference-samples", "300"], None),
     "bench_io.py": (["--minutes", "0.05"], None),
     "bench_urdf.py": (["--seconds", "2"], "pinocchio"),
-    "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1"], None),
+    "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1", "--first-run-only"], None),
 }
 
 #: simulate, decode and analyse (and spawn the command): tens of seconds
