@@ -158,6 +158,12 @@ def tail_rms(
 
 
 @njit(cache=True)
+def _beyond(x: float, s: float) -> float:  # pragma: no cover - compiled
+    """``x − clip(x, ±s)``: the part of a command beyond the saturation level ``s``."""
+    return x - min(max(x, -s), s)
+
+
+@njit(cache=True)
 def _smoothed(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     x: FloatArray, a_lp: FloatArray, use_lp: bool, m: int, skip: int, col: FloatArray
 ) -> None:  # pragma: no cover - compiled
@@ -255,7 +261,7 @@ def _saturation_scan(  # noqa: PLR0917
     for g in range(levels.shape[0]):
         s = levels[g]
         for i in range(n):
-            f[i] = (u[i] - min(max(u[i], -s), s)) * h_on[i]
+            f[i] = _beyond(u[i], s) * h_on[i]
         _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
         for i in range(ny):
             col[i] = y[i] - col[i]
@@ -309,7 +315,7 @@ def _tail_scan(  # noqa: PLR0917
     _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, pred_c)
     for i in range(n):
         h = 1.0 if i >= onset else 0.0
-        f[i] = (u[i] - min(max(u[i], -level), level)) * h
+        f[i] = _beyond(u[i], level) * h
     _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, pred_s)
     k = max(first - skip, 0)
     ss_c = 0.0
