@@ -14,6 +14,7 @@ start-up, a terminal) keep a real ``subprocess`` of a new interpreter.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 import resource
@@ -26,30 +27,27 @@ from pathlib import Path
 
 __all__ = ["run_cli"]
 
-_CONTEXT: list[multiprocessing.context.ForkServerContext] = []
 
-
+@functools.cache
 def _context() -> multiprocessing.context.ForkServerContext:
     """The fork server, started once per test process with :mod:`clirun_warm` preloaded.
 
     The server is a new interpreter that does not see the ``sys.path`` pytest set up,
     so it is started with this folder on ``PYTHONPATH`` (the children get the test's
     own environment back in :func:`_child`)."""
-    if not _CONTEXT:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["clirun_warm"])  # imported once by the server
-        here = str(Path(__file__).resolve().parent)
-        before = os.environ.get("PYTHONPATH")
-        os.environ["PYTHONPATH"] = here if not before else f"{here}{os.pathsep}{before}"
-        try:
-            forkserver.ensure_running()
-        finally:
-            if before is None:
-                del os.environ["PYTHONPATH"]
-            else:
-                os.environ["PYTHONPATH"] = before
-        _CONTEXT.append(ctx)
-    return _CONTEXT[0]
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["clirun_warm"])  # imported once by the server
+    here = str(Path(__file__).resolve().parent)
+    before = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = here if not before else f"{here}{os.pathsep}{before}"
+    try:
+        forkserver.ensure_running()
+    finally:
+        if before is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = before
+    return ctx
 
 
 def _child(
