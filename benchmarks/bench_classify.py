@@ -1,22 +1,27 @@
-"""Benchmark: event classification, batched candidates against the one-by-one reference.
+"""Benchmark: event classification, compiled and per-event NumPy against the reference.
 
-Analyses the Pendubot sample logs with all three schemes once (untimed) and records
-every event window the detector classifies; then classifies all of them again with
-``method="reference"`` (one ``lstsq`` per onset and saturation candidate) and with
-``method="batched"`` (all candidates of an event as the columns of one array), in
-the same process, and prints the time per event of each and their ratio.
-Usage: ``python benchmarks/bench_classify.py [--repeat 3]``.
+Analyses the Pendubot sample logs (and any ``--log`` given) with all three schemes once
+(untimed) and records every joint's events the detector classifies; then classifies
+all of them again, in the same process: with ``method="reference"`` (one ``lstsq`` per
+onset and saturation candidate, one event at a time), with ``method="batched"`` (the
+candidates of an event scanned in compiled loops, the rest in NumPy, one event at a
+time) and as the pipeline does, all events of a joint in one compiled call
+(:func:`fdi_replay.detect.classify_many.classify_many`). Prints the time per event of
+each and the ratios. Usage: ``python benchmarks/bench_classify.py [--repeat 3] [--log
+LONG.mcap]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 from typing import Any
 
 from fdi_replay.config import Settings
 from fdi_replay.detect import assemble, classify
+from fdi_replay.detect.classify import Method
 from fdi_replay.pipeline import analyze_log
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
@@ -25,34 +30,56 @@ LOGS = [
     "total_joint1", "intermittent", "small_bias",
 ]  # fmt: skip
 
+Batch = tuple[assemble.JointFit, list[assemble.Found]]
 
-def record_windows() -> list[tuple[Any, ...]]:
-    """Every (args, kwargs) the detector classifies on the sample logs."""
-    calls: list[tuple[Any, ...]] = []
-    original = assemble.classify
 
-    def spy(*args: Any, **kwargs: Any) -> Any:
-        calls.append((args, kwargs))
-        return original(*args, **kwargs)
+def record_events(logs: list[Path]) -> list[Batch]:
+    """Every joint's events the detector classifies on ``logs``, with their context."""
+    batches: list[Batch] = []
+    original = assemble.JointFit.classify_all
 
-    assemble.classify = spy  # type: ignore[assignment]
+    def spy(self: assemble.JointFit, found: Any) -> Any:
+        batches.append((self, list(found)))
+        return original(self, found)
+
+    assemble.JointFit.classify_all = spy  # type: ignore[method-assign]
+    workers = os.environ.get("FDI_REPLAY_WORKERS")
+    os.environ["FDI_REPLAY_WORKERS"] = "1"  # classified here, where the spy sees them
     try:
-        for name in LOGS:
-            analyze_log(
-                SAMPLES / f"{name}.mcap", Settings(scheme=("nominal", "adaptive", "adapt-detect"))
-            )
+        for log in logs:
+            analyze_log(log, Settings(scheme=("nominal", "adaptive", "adapt-detect")))
     finally:
-        assemble.classify = original
-    return calls
+        assemble.JointFit.classify_all = original  # type: ignore[method-assign]
+        if workers is None:
+            del os.environ["FDI_REPLAY_WORKERS"]
+        else:
+            os.environ["FDI_REPLAY_WORKERS"] = workers
+    return batches
 
 
-def time_method(calls: list[tuple[Any, ...]], method: str, repeat: int) -> float:
-    """Best of ``repeat`` runs over all windows, seconds."""
+def per_event(batches: list[Batch], method: Method) -> None:
+    """Each event with :func:`classify` (``method``), one call per event."""
+    for ctx, found in batches:
+        for f in found:
+            classify(
+                ctx.t_s, ctx.r, ctx.u, f.start, f.stop, actuated=ctx.actuated, K=ctx.K,
+                window_samples=f.m, lowpass_tau_s=ctx.settings.lowpass_tau_s,
+                tail_stop=f.tail if f.tail > f.stop else None, method=method,
+            )  # fmt: skip
+
+
+def compiled(batches: list[Batch]) -> None:
+    """Each joint's events in one compiled call, as the pipeline classifies them."""
+    for ctx, found in batches:
+        ctx.classify_all(found)
+
+
+def best_of(fn: Any, repeat: int) -> float:
+    """Best of ``repeat`` runs of ``fn()``, seconds."""
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
-        for args, kwargs in calls:
-            classify(*args, **{**kwargs, "method": method})
+        fn()
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -60,16 +87,22 @@ def time_method(calls: list[tuple[Any, ...]], method: str, repeat: int) -> float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--log", type=Path, action="append", default=[],
+                        help="another log to take events from (e.g. a 10-minute one)")  # fmt: skip
     args = parser.parse_args()
-    calls = record_windows()
-    time_method(calls[:5], "batched", 1)  # compile and warm up
-    ref = time_method(calls, "reference", args.repeat)
-    bat = time_method(calls, "batched", args.repeat)
-    n = max(len(calls), 1)
-    print(f"{len(calls)} event windows from {len(LOGS)} sample logs, all three schemes")
-    print(f"reference (one lstsq per candidate): {1e3 * ref / n:8.2f} ms/event")
-    print(f"batched (candidates as columns):     {1e3 * bat / n:8.2f} ms/event")
-    print(f"ratio reference / batched:           {ref / bat:8.2f}x")
+    batches = record_events([SAMPLES / f"{name}.mcap" for name in LOGS] + args.log)
+    per_event(batches[:1], "batched")  # compiled kernels loaded before timing
+    compiled(batches[:1])
+    ref = best_of(lambda: per_event(batches, "reference"), args.repeat)
+    bat = best_of(lambda: per_event(batches, "batched"), args.repeat)
+    com = best_of(lambda: compiled(batches), args.repeat)
+    n = max(sum(len(found) for _, found in batches), 1)
+    print(f"{n} events from {len(LOGS) + len(args.log)} logs, all three schemes")
+    print(f"reference (one lstsq per candidate, per event): {1e3 * ref / n:8.3f} ms/event")
+    print(f"batched (compiled candidate scans, per event):  {1e3 * bat / n:8.3f} ms/event")
+    print(f"compiled (all of a joint's events in one call): {1e3 * com / n:8.3f} ms/event")
+    print(f"ratio reference / batched:                      {ref / bat:8.2f}x")
+    print(f"ratio batched / compiled:                       {bat / com:8.2f}x")
 
 
 if __name__ == "__main__":

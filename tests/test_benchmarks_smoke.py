@@ -21,10 +21,11 @@ CASES = {
     "bench_io.py": (["--minutes", "0.05"], None),
     "bench_urdf.py": (["--seconds", "2"], "pinocchio"),
     "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1", "--first-run-only"], None),
+    "bench_classify.py": (["--repeat", "1"], None),
 }
 
 #: simulate, decode and analyse (and spawn the command): tens of seconds
-SLOW = {"bench_end_to_end.py", "bench_urdf.py"}
+SLOW = {"bench_end_to_end.py", "bench_urdf.py", "bench_classify.py"}
 
 
 @pytest.mark.parametrize(

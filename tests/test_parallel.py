@@ -63,6 +63,7 @@ def test_events_classified_side_by_side_are_the_serial_ones(
         return fork_map(fn, n, **{**kw, "workers": 2})
 
     monkeypatch.setattr(detect_core, "_PARALLEL_EVENTS", 1)
+    monkeypatch.setattr(detect_core, "_CHUNK_EVENTS", 3)  # several chunks per joint
     monkeypatch.setattr(detect_core, "fork_map", forked)
     side = analyze_log(SAMPLES / log, settings)
     for a, b in zip(serial.outcomes, side.outcomes, strict=True):

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.detect.classify import MIN_R2, classify
+from fdi_replay.detect.classify import MIN_R2
+from fdi_replay.detect.classify_many import classify_many
 from fdi_replay.detect.settings import DetectSettings
 from fdi_replay.results import FaultKind, JointMismatch
 
@@ -46,17 +47,18 @@ class JointFit:
     def classify(self, f: Found) -> tuple[FaultKind, dict[str, float]]:
         """Type and fit of ``f`` on the raw residual from its start, with the detection
         filter repeated inside the fit."""
-        return classify(
+        return self.classify_all([f])[0]
+
+    def classify_all(self, found: Sequence[Found]) -> list[tuple[FaultKind, dict[str, float]]]:
+        """:meth:`classify` of each of ``found``, all in one compiled call."""
+        return classify_many(
             self.t_s,
             self.r,
             self.u,
-            f.start,
-            f.stop,
+            [(f.start, f.stop, f.m, f.tail if f.tail > f.stop else -1) for f in found],
             actuated=self.actuated,
             K=self.K,
-            window_samples=f.m,
             lowpass_tau_s=self.settings.lowpass_tau_s,
-            tail_stop=f.tail if f.tail > f.stop else None,
         )
 
 

@@ -24,8 +24,10 @@ from fdi_replay.errors import SignalError, UsageError
 from fdi_replay.parallel import fork_map
 from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult, gains_per_joint
 
-#: events from which classifying them in forked workers pays for the fork
-_PARALLEL_EVENTS = 64
+#: events from which classifying them in forked workers pays for the fork, and the
+#: events per compiled call (a worker's share)
+_PARALLEL_EVENTS = 1024
+_CHUNK_EVENTS = 256
 
 __all__ = ["STARTUP_S", "Detection", "detect", "envelope", "observer_gains"]
 
@@ -341,21 +343,31 @@ def detect(
         per_joint.append(
             (found, first_idx, JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings))
         )
-    tasks = [(i, f) for i, (found, _, _) in enumerate(per_joint) for f in found]
+    # each joint's events in compiled chunks; side by side where that pays for the fork,
+    # the costliest chunks (most samples) first so no worker is left with a long one
+    chunks = [
+        (i, lo, min(lo + _CHUNK_EVENTS, len(found)))
+        for i, (found, _, _) in enumerate(per_joint)
+        for lo in range(0, len(found), _CHUNK_EVENTS)
+    ]
 
-    def fit_one(k: int) -> tuple[FaultKind, dict[str, float]]:
-        i, f = tasks[k]
-        return per_joint[i][2].classify(f)
+    def fit_chunk(k: int) -> list[tuple[FaultKind, dict[str, float]]]:
+        i, lo, hi = chunks[k]
+        found, _, ctx = per_joint[i]
+        return ctx.classify_all(found[lo:hi])
 
-    # forking pays off from a few dozen events on; long events first balance the workers
-    order = sorted(range(len(tasks)), key=lambda k: tasks[k][1].start - tasks[k][1].stop)
-    fitted = fork_map(
-        fit_one,
-        len(tasks),
-        workers=None if len(tasks) >= _PARALLEL_EVENTS else 1,
-        order=order,
-        chunksize=max(1, len(tasks) // 64),
+    def samples(k: int) -> int:
+        i, lo, hi = chunks[k]
+        return sum(f.stop - f.start for f in per_joint[i][0][lo:hi])
+
+    n_events = sum(len(found) for found, _, _ in per_joint)
+    parts = fork_map(
+        fit_chunk,
+        len(chunks),
+        workers=None if n_events >= _PARALLEL_EVENTS else 1,
+        order=sorted(range(len(chunks)), key=lambda k: -samples(k)),
     )
+    fitted = [fit for part in parts for fit in part]
     done = 0
     for i, joint in enumerate(joints):
         found, first_idx, ctx = per_joint[i]

@@ -1,17 +1,20 @@
-"""The batched classification (all candidates of an event fitted at once) against the
-one-candidate-at-a-time reference: the same events, types and fits on sample logs."""
+"""The event classification's three implementations give the same events, types and
+fits on the sample logs: the pipeline's compiled pass over all of a joint's events
+(:mod:`fdi_replay.detect.classify_many`), the per-event NumPy fit with batched
+candidates, and the one-candidate-at-a-time ``lstsq`` reference."""
 
 from __future__ import annotations
 
 import functools
 import importlib
+import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fdi_replay.config import Settings
+from fdi_replay.config import settings_from_mapping
 from fdi_replay.detect import assemble, classify
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
 from fdi_replay.detect.fits import (
@@ -21,6 +24,7 @@ from fdi_replay.detect.fits import (
     saturation_rms,
     tail_rms,
 )
+from fdi_replay.expectations import load_expectation
 from fdi_replay.pipeline import analyze_log
 
 #: the module (``fdi_replay.detect.classify`` the attribute is the function)
@@ -89,10 +93,38 @@ def test_quantiles_and_median_are_numpys_to_the_bit() -> None:
             assert median_1d(x) == float(np.median(x)), n
 
 
-def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tuple]:
-    with monkeypatch.context() as m:
-        m.setattr(assemble, "classify", functools.partial(classify, method=method))
-        result = analyze_log(log, Settings(scheme=("nominal", "adaptive", "adapt-detect")))
+def _per_event(method: str):  # type: ignore[no-untyped-def]
+    """``JointFit.classify_all`` as one NumPy :func:`classify` call per event."""
+
+    def classify_all(self: assemble.JointFit, found: list[assemble.Found]) -> list[tuple]:
+        out = []
+        for f in found:
+            tail = f.tail if f.tail > f.stop else None
+            fit = classify(
+                self.t_s, self.r, self.u, f.start, f.stop, actuated=self.actuated, K=self.K,
+                window_samples=f.m, lowpass_tau_s=self.settings.lowpass_tau_s,
+                tail_stop=tail, method=method,
+            )  # fmt: skip
+            out.append(fit)
+        return out
+
+    return classify_all
+
+
+@functools.cache
+def _events(expected: Path, method: str) -> list[tuple]:
+    """Every event of all three schemes on the log of ``expected`` (with its settings):
+    ``compiled`` as the pipeline classifies, else per event with ``method``."""
+    exp = load_expectation(expected)
+    settings = settings_from_mapping(
+        {**exp.settings, "scheme": ["nominal", "adaptive", "adapt-detect"], "quiet": True},
+        source=str(expected),
+        base=expected.parent,
+    )
+    with pytest.MonkeyPatch.context() as m:
+        if method != "compiled":
+            m.setattr(assemble.JointFit, "classify_all", _per_event(method))
+        result = analyze_log(exp.log, settings)
     return [
         (e.scheme, e.joint, e.start_s, e.end_s, e.level, e.kind, dict(e.fit))
         for o in result.outcomes
@@ -100,21 +132,40 @@ def _events(log: Path, monkeypatch: pytest.MonkeyPatch, method: str) -> list[tup
     ]
 
 
+def _assert_same(got: list[tuple], want: list[tuple], rel: float) -> None:
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert a[:6] == b[:6]
+        assert list(a[6]) == list(b[6])  # the same keys, in the same order (the JSON's)
+        for key, value in b[6].items():
+            assert a[6][key] == pytest.approx(value, rel=rel, abs=1e-12), key
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name", ["saturation_joint1", "experiment1", "intermittent", "partial_joint1"]
 )
-def test_batched_classification_equals_reference(
-    name: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    batched = _events(SAMPLES / f"{name}.mcap", monkeypatch, "batched")
-    reference = _events(SAMPLES / f"{name}.mcap", monkeypatch, "reference")
-    assert len(batched) == len(reference) > 0
-    for got, want in zip(batched, reference, strict=True):
-        assert got[:6] == want[:6]
-        assert got[6].keys() == want[6].keys()
-        for key, value in want[6].items():
-            assert got[6][key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
+def test_batched_classification_equals_reference(name: str) -> None:
+    batched = _events(SAMPLES / f"{name}.expected.json", "batched")
+    reference = _events(SAMPLES / f"{name}.expected.json", "reference")
+    assert len(reference) > 0
+    _assert_same(batched, reference, rel=1e-7)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "expected", sorted(SAMPLES.glob("*.expected.json")), ids=lambda p: p.name.split(".")[0]
+)
+def test_compiled_classification_equals_per_event_numpy(expected: Path) -> None:
+    """The pipeline's compiled classification of all of a joint's events at once gives
+    the same events, kinds and fits as the per-event NumPy fit, on every sample log."""
+    exp = load_expectation(expected)
+    missing = [m for m in exp.requires if importlib.util.find_spec(m) is None]
+    if missing:  # the Panda's model needs the urdf extra, which CI installs
+        pytest.skip(f"needs {', '.join(missing)}")
+    compiled = _events(expected, "compiled")
+    per_event = _events(expected, "batched")
+    _assert_same(compiled, per_event, rel=1e-8)
 
 
 def _window(seed: int) -> tuple[np.ndarray, ...]:
