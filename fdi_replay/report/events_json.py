@@ -74,23 +74,26 @@ def _metrics(outcome: SchemeOutcome) -> dict[str, Any]:
 
 def events_document(data: ReportInput) -> dict[str, Any]:
     """The JSON document for ``data`` (see module docstring)."""
-    by_scheme: dict[str, dict[str, Any]] = {
-        o.scheme: {"events": _event_dicts(o), "metrics": _metrics(o)} for o in data.outcomes
-    }
+    # each event made plain once: the same dict is listed in "events" and in its scheme's
+    # "by_scheme" entry (and written once, see dumps)
+    raw = {o.scheme: _event_dicts(o) for o in data.outcomes}
+    plain = {scheme: [jsonable(d) for d in ds] for scheme, ds in raw.items()}
+    order = sorted(
+        ((d, p) for scheme in raw for d, p in zip(raw[scheme], plain[scheme], strict=True)),
+        key=lambda pair: (pair[0]["start_s"], pair[0]["joint"]),
+    )
     single = len(data.outcomes) == 1
-    events = [d for v in by_scheme.values() for d in v["events"]]
-    events.sort(key=lambda d: (d["start_s"], d["joint"]))
     meta = {k: v for k, v in data.signals.meta.items() if k != "raw"}
     doc: dict[str, Any] = {
         "log": data.log_path.name,
         "scheme": data.outcomes[0].scheme if single else "all",
         "schemes": [o.scheme for o in data.outcomes],
         "joints": list(data.joint_names),
-        "events": events,
+        "events": None,  # the plain events go in after jsonable
         "metrics": _metrics(data.outcomes[0])
         if single
         else {o.scheme: _metrics(o) for o in data.outcomes},
-        "by_scheme": by_scheme,
+        "by_scheme": {o.scheme: {"events": None, "metrics": _metrics(o)} for o in data.outcomes},
         "settings": dict(data.settings),
         "quality": [asdict(f) for f in data.signals.quality],
         "log_info": meta,
@@ -103,6 +106,9 @@ def events_document(data: ReportInput) -> dict[str, Any]:
         },
     }
     result: dict[str, Any] = jsonable(doc)
+    result["events"] = [p for _, p in order]
+    for scheme, entry in result["by_scheme"].items():
+        entry["events"] = plain[scheme]
     return result
 
 
@@ -111,32 +117,45 @@ _ONE_LINE = json.JSONEncoder(allow_nan=False, ensure_ascii=False, separators=(",
 
 
 def _expanded(value: Any) -> bool:
-    """A list of dicts or lists, or a dict with a list inside, is written over lines."""
-    if isinstance(value, list):
-        return any(isinstance(v, dict | list) for v in value)
-    return isinstance(value, dict) and any(
-        isinstance(v, list) or _expanded(v) for v in value.values()
-    )
+    """A list of dicts or lists, or a dict with a list inside, is written over lines.
+
+    (Exact type checks: the document is :func:`jsonable`, only plain lists and dicts.)"""
+    kind = type(value)
+    if kind is list:
+        return any(type(v) is dict or type(v) is list for v in value)
+    if kind is dict:
+        for v in value.values():
+            if type(v) is list or (type(v) is dict and _expanded(v)):
+                return True
+    return False
 
 
-def _pretty(value: Any, depth: int, out: list[str]) -> None:
-    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line."""
+def _pretty(value: Any, depth: int, out: list[str], memo: dict[int, str]) -> None:
+    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
+    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id)."""
     if not _expanded(value):
-        out.append(_ONE_LINE.encode(value))
+        if type(value) is dict:
+            text = memo.get(id(value))
+            if text is None:
+                text = memo[id(value)] = _ONE_LINE.encode(value)
+            out.append(text)
+        else:
+            out.append(_ONE_LINE.encode(value))
         return
     pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
-    is_dict = isinstance(value, dict)
+    is_dict = type(value) is dict
     out.append("{" if is_dict else "[")
     for k, (key, v) in enumerate(value.items() if is_dict else enumerate(value)):
         out.append(("," if k else "") + inner)
         if is_dict:
             out.append(_ONE_LINE.encode(key) + ": ")
-        _pretty(v, depth + 1, out)
+        _pretty(v, depth + 1, out, memo)
     out.append(pad + ("}" if is_dict else "]"))
 
 
 def dumps(data: ReportInput) -> str:
     """The document as indented strict JSON text (see module docstring)."""
     out: list[str] = []
-    _pretty(events_document(data), 0, out)
+    doc = events_document(data)  # alive while the memo's ids are
+    _pretty(doc, 0, out, {})
     return "".join(out) + "\n"

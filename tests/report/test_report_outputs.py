@@ -96,6 +96,22 @@ def test_events_json_is_strict_json_and_tags_schemes(tmp_path: Path) -> None:
     assert len(doc["by_scheme"]["nominal"]["events"]) == 2
 
 
+def test_an_event_is_the_same_line_in_events_and_by_scheme(tmp_path: Path) -> None:
+    """Each event is written twice (the time-ordered list and its scheme's entry) from
+    one plain dict: the same text both times, a NaN in its fit null in both."""
+    data = synthetic_input()
+    event = data.outcomes[0].detection.events[0]
+    event.fit["rms_tail"] = float("nan")
+    (path,) = write_reports(data, tmp_path, ["json"])
+    text = path.read_text(encoding="utf-8")
+    doc = json.loads(text)
+    scheme = data.outcomes[0].scheme
+    assert doc["events"][0]["fit"]["rms_tail"] is None
+    assert doc["by_scheme"][scheme]["events"][0] == doc["events"][0]
+    line = json.dumps(doc["events"][0], ensure_ascii=False, separators=(", ", ": "))
+    assert text.count(line) == 2
+
+
 def test_csv_and_parquet_columns(tmp_path: Path) -> None:
     data = synthetic_input(duration_s=1.0)
     for name in ("ts.csv", "ts.parquet"):
