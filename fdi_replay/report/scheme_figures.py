@@ -93,7 +93,8 @@ def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
 
 
 def _focus(ax: Axes, raw: FloatArray, shown: FloatArray, h: FloatArray | None, j: int) -> None:
-    """Scale the axes to the thresholded residual and its thresholds, noting clipped raw r."""
+    """Scale the axes to the thresholded residual and its thresholds ``h[:, j]`` (the
+    samples shown), noting clipped raw r."""
     finite = shown[np.isfinite(shown)]
     top = float(np.max(np.abs(finite))) if finite.size else 0.0
     if h is not None:
@@ -160,10 +161,8 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
         # pixel column of the panel (a close-up of up to 8 samples a column is whole)
         px = 4 * max(int(ax.get_position().width * PIXELS), 8)
         whole = [(0, tt.shape[0])]
-        ax.plot(
-            *trace(tt, res.r[sl, j], whole, px), color=SIGNAL_COLOR, lw=0.5, alpha=0.25,
-            label="raw r",
-        )  # fmt: skip
+        # raw r as the residuals figure draws it: its min/max per column, a faint band
+        draw_band(ax, tt, res.r[sl, j], whole, color=SIGNAL_COLOR, label="raw r (min/max)")
         if det.r_filtered is not None:
             ax.plot(
                 *trace(tt, det.r_filtered[sl, j], whole, px), color=SIGNAL_COLOR, lw=1.4,
@@ -178,8 +177,9 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
             e.start_s, e.end_s, ymin=0, ymax=0.08, color=FAULT_COLOR, alpha=0.9, lw=0,
             label="detected: fault",
         )  # fmt: skip
-        if det.r_filtered is not None:
-            _focus(ax, res.r[sl, j], det.r_filtered[sl, j], det.threshold_fault, j)
+        if det.r_filtered is not None:  # scaled to what the panel shows: its window's
+            h_sl = None if det.threshold_fault is None else det.threshold_fault[sl]
+            _focus(ax, res.r[sl, j], det.r_filtered[sl, j], h_sl, j)
         if tt.size:
             ax.set_xlim(float(tt[0]), float(tt[-1]))
         ax.set_title(

@@ -11,7 +11,7 @@ from hypothesis.extra.numpy import arrays
 from fdi_replay.report.decimate import minmax_decimate, minmax_indices
 from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
 from fdi_replay.report.render import render_figures
-from fdi_replay.report.scheme_figures import fig_parameters, fig_residuals
+from fdi_replay.report.scheme_figures import fig_event_zooms, fig_parameters, fig_residuals
 from fdi_replay.report.synthetic import synthetic_input
 
 
@@ -201,6 +201,34 @@ def test_raw_band_is_faint_and_the_filtered_residual_prominent() -> None:
     assert band and line
     assert band[0].get_alpha() is not None and band[0].get_alpha() <= 0.15
     assert line[0].get_linewidth() >= 1.3
+
+
+def test_close_ups_scale_to_their_window_and_draw_raw_r_as_a_band() -> None:
+    """A close-up's y range is set by what it shows: the filtered residual and the fault
+    threshold in its window, not a threshold elsewhere in the log (wide at the start
+    while adaptive estimates settle); raw r is the faint min/max band there too."""
+    data = synthetic_input()
+    o = data.outcomes[0]
+    det = o.detection
+    det.r_filtered = o.result.r * 0.9
+    assert det.threshold_fault is not None
+    det.threshold_fault = det.threshold_fault.copy()
+    det.threshold_fault[:500] = 5.0  # the first half second, far from the 3–4 s fault
+    fig = fig_event_zooms(data, o)
+    assert fig is not None
+    ax = fig.axes[0]
+    event = o.fault_events[0]
+    t = o.result.t_s
+    shown = (t >= event.start_s - 1.0) & (t <= event.end_s + 1.0)
+    j = list(o.result.joint_names).index(event.joint)
+    top = max(
+        float(np.max(np.abs(det.r_filtered[shown, j]))),
+        float(np.max(det.threshold_fault[shown, j])),
+    )
+    assert ax.get_ylim()[1] <= 1.25 * top + 1e-12
+    assert ax.get_ylim()[1] < 1.0  # not scaled to the 5 N·m at the start
+    band = [c for c in ax.collections if c.get_label() == "raw r (min/max)"]
+    assert band and band[0].get_alpha() is not None and band[0].get_alpha() <= 0.15
 
 
 def test_figures_drawn_side_by_side_are_the_ones_drawn_in_turn() -> None:
