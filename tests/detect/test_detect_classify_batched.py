@@ -16,6 +16,7 @@ import pytest
 
 from fdi_replay.config import settings_from_mapping
 from fdi_replay.detect import assemble, classify
+from fdi_replay.detect.classify_many import classify_many
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
 from fdi_replay.detect.fits import (
     WindowFilter,
@@ -230,3 +231,44 @@ def test_compiled_scans_give_the_array_formulation(seed: int, tau: float) -> Non
         for got_rms, pred in ((rms_c, pred_c), (rms_s, pred_s)):
             e = (y - pred)[k:]
             assert got_rms == pytest.approx(math.sqrt(float(np.mean(e * e))), rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_compiled_classification_of_random_windows_is_the_numpy_one(seed: int) -> None:
+    """Jittered stamps, smoothing with and without the low-pass, actuated and passive,
+    with and without a quiet tail, windows of 5 to 3 000 samples, in one call."""
+    rng = np.random.default_rng(100 + seed)
+    n = 4000
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, n))
+    u = rng.normal(size=n) * rng.uniform(0.01, 3.0) + rng.normal()
+    if seed % 4 == 0:
+        u[:] = 0.4  # constant command: bias and c·u collinear
+    kind = seed % 3  # a bias, a c·u loss or a saturation in r, lagged as (5)
+    f = np.where(
+        np.arange(n) >= 1000,
+        [0.05, 0.5 * u, u - np.clip(u, -0.6, 0.6)][kind],
+        0.0,
+    )
+    K = float(rng.choice([20.0, 50.0, 150.0]))
+    r = np.zeros(n)
+    for k in range(1, n):
+        r[k] = r[k - 1] + (1.0 - math.exp(-K * (t[k] - t[k - 1]))) * (f[k - 1] - r[k - 1])
+    r += rng.normal(size=n) * 0.003
+    tau = 0.0 if seed % 2 else 0.005
+    spans = []
+    for _ in range(6):
+        start = int(rng.integers(0, 2500))
+        stop = start + int(rng.choice([5, 12, 80, 400, 1500]))
+        tail = int(min(n, stop + rng.integers(0, 800))) if rng.random() < 0.7 else -1
+        spans.append((start, stop, int(rng.integers(1, 40)), tail if tail > stop else -1))
+    actuated = seed % 5 != 1
+    got = classify_many(t, r, u, spans, actuated=actuated, K=K, lowpass_tau_s=tau)
+    for (start, stop, m, tail), (kind_c, fit_c) in zip(spans, got, strict=True):
+        kind_n, fit_n = classify(
+            t, r, u, start, stop, actuated=actuated, K=K, window_samples=m,
+            lowpass_tau_s=tau, tail_stop=tail if tail >= 0 else None,
+        )  # fmt: skip
+        assert kind_c == kind_n
+        assert list(fit_c) == list(fit_n)
+        for key, value in fit_n.items():
+            assert fit_c[key] == pytest.approx(value, rel=1e-8, abs=1e-12), key
