@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
-from fdi_replay.detect.filters import filter_signal, window_samples
+from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
@@ -140,9 +140,10 @@ def _win(s: DetectSettings) -> float:
     return s.window_s if s.window_s is not None else ADAPTIVE_WINDOW_S
 
 
-def _filter_info(t_s: FloatArray, s: DetectSettings) -> dict[str, Any]:
-    m = window_samples(t_s, _win(s))
-    dt = float(np.median(np.diff(t_s))) if t_s.shape[0] > 1 else 0.0
+def _filter_info(t_s: FloatArray, s: DetectSettings, dt: float | None = None) -> dict[str, Any]:
+    """The detection filter as recorded; ``dt``: the median interval of ``t_s`` if known."""
+    dt = median_dt(t_s) if dt is None else dt
+    m = samples_for(_win(s), dt)
     return {
         "window_samples": m,
         "window_s": m * dt if _win(s) > 0 else 0.0,
@@ -184,18 +185,24 @@ def threshold_features(
     u: FloatArray,
     window_s: float,
     segments: Sequence[tuple[int, int]],
+    *,
+    dts: Sequence[float] | None = None,
 ) -> list[dict[str, FloatArray]]:
     """Per joint the signals a threshold model scales with, smoothed like r̄:
     ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
     command's mean absolute deviation from its moving average: chatter, which an
     actuator lag turns into torque error) and ``qdd_h`` (|q̈|·h, h the sample period:
     a velocity differenced over h is off by about q̈·h/2, which p̂ = M q̇ carries into r
-    — what a slow log adds)."""
-    qdf = filter_signal(t_s, qd, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
-    uf = filter_signal(t_s, u, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
-    duf = filter_signal(
-        t_s, np.abs(u - uf), window_s=window_s, lowpass_tau_s=0.0, segments=segments
-    )
+    — what a slow log adds). ``dts``: each segment's median sampling interval, if known."""
+
+    def smooth(x: FloatArray) -> FloatArray:
+        return filter_signal(
+            t_s, x, window_s=window_s, lowpass_tau_s=0.0, segments=segments, dts=dts
+        )
+
+    qdf = smooth(qd)
+    uf = smooth(u)
+    duf = smooth(np.abs(u - uf))
     qdd = np.zeros_like(qdf)
     h = np.zeros(t_s.shape[0])
     for a, b in segments:
@@ -203,7 +210,7 @@ def threshold_features(
             qdd[a:b] = np.gradient(qdf[a:b], t_s[a:b], axis=0)
             h[a + 1 : b] = np.diff(t_s[a:b])
             h[a] = h[a + 1]
-    h = filter_signal(t_s, h, window_s=window_s, lowpass_tau_s=0.0, segments=segments)
+    h = smooth(h)
     return [
         {
             "qd": qdf[:, i],
@@ -252,12 +259,17 @@ def detect(
     act = _actuated(result, actuated)
     gains = observer_gains(result)
 
+    # each segment's median sampling interval, once for every filter and window below
+    dts = [median_dt(t_s[s0:s1]) for s0, s1 in segs]
+    whole_dt = dts[0] if segs == [(0, N)] else median_dt(t_s)
     rf = filter_signal(
-        t_s, r, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs
-    )
+        t_s, r, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs,
+        dts=dts,
+    )  # fmt: skip
     uf = filter_signal(
-        t_s, u, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs
-    )
+        t_s, u, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs,
+        dts=dts,
+    )  # fmt: skip
     # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
     applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
     blanked = blank_mask(t_s, segs, settings.blank_s)
@@ -266,7 +278,7 @@ def detect(
         if qd is None:
             raise UsageError("detection: a threshold model (profile) needs the velocities q̇")
         features = threshold_features(
-            t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs
+            t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs, dts=dts
         )
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
@@ -289,7 +301,7 @@ def detect(
         features=features,
         init_fraction=_init_fraction(result),
         scheme=result.scheme,
-        window_samples=window_samples(t_s, _win(settings)),
+        window_samples=samples_for(_win(settings), whole_dt),
         tracked=tracked,
     )
     h_w = settings.warning_fraction * h_f
@@ -312,14 +324,13 @@ def detect(
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
         # need before an offset present from the start shows
         first_idx: dict[int, int] = {}
-        for s0, s1 in segs:
+        for (s0, s1), dt in zip(segs, dts, strict=True):
             if s1 - s0 < 1:
                 continue
             ts = t_s[s0:s1]
-            m = window_samples(ts, _win(settings))
+            m = samples_for(_win(settings), dt)
             live = np.flatnonzero(~blanked[s0:s1])
             if live.size:
-                dt = float(np.median(np.diff(ts))) if ts.shape[0] > 1 else 0.0
                 settle = max(0.0, 3.0 / gains[i] - settings.blank_s)
                 extra = math.ceil(settle / dt) if dt > 0 else 0
                 first_idx[s0] = s0 + int(live[0]) + m + extra
@@ -427,7 +438,7 @@ def detect(
 
     eff = settings.to_dict()
     eff["thresholds"] = info
-    eff["filter"] = _filter_info(t_s, settings)
+    eff["filter"] = _filter_info(t_s, settings, whole_dt)
     eff["K"] = dict(zip(joints, gains, strict=True))
     eff["actuated"] = dict(zip(joints, act, strict=True))
     return Detection(

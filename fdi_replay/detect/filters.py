@@ -14,21 +14,32 @@ __all__ = [
     "lowpass_gains",
     "lowpass_with",
     "median_1d",
+    "median_dt",
     "moving_average",
+    "samples_for",
     "window_samples",
 ]
 
 FloatArray = NDArray[np.float64]
 
 
+def median_dt(t_s: FloatArray) -> float:
+    """The median sampling interval of ``t_s`` [s] (0 with fewer than two samples)."""
+    return float(np.median(np.diff(t_s))) if t_s.shape[0] > 1 else 0.0
+
+
+def samples_for(window_s: float, dt: float) -> int:
+    """Moving-average length for ``window_s`` at the sampling interval ``dt``."""
+    if window_s <= 0 or not dt > 0:
+        return 1
+    return max(1, round(window_s / dt))
+
+
 def window_samples(t_s: FloatArray, window_s: float) -> int:
     """Moving-average length in samples: ``max(1, round(window_s / median dt))``."""
     if window_s <= 0 or t_s.shape[0] < 2:
         return 1
-    dt = float(np.median(np.diff(t_s)))
-    if not dt > 0:
-        return 1
-    return max(1, round(window_s / dt))
+    return samples_for(window_s, median_dt(t_s))
 
 
 def moving_average(x: FloatArray, m: int) -> FloatArray:
@@ -124,14 +135,18 @@ def filter_signal(
     window_s: float,
     lowpass_tau_s: float,
     segments: Sequence[tuple[int, int]],
+    dts: Sequence[float] | None = None,
 ) -> FloatArray:
-    """Moving average then low-pass, restarted at each segment (samples outside stay)."""
+    """Moving average then low-pass, restarted at each segment (samples outside stay).
+
+    ``dts``: each segment's :func:`median_dt`, when the caller has it (a detection
+    filters several signals on the same segments)."""
     out = np.array(x, dtype=np.float64, copy=True)
-    for start, stop in segments:
+    for k, (start, stop) in enumerate(segments):
         if stop <= start:
             continue
         ts = t_s[start:stop]
-        m = window_samples(ts, window_s)
+        m = window_samples(ts, window_s) if dts is None else samples_for(window_s, dts[k])
         seg = moving_average(out[start:stop], m)
         out[start:stop] = lowpass(ts, seg, lowpass_tau_s)
     return out
