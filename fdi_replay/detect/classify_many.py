@@ -42,6 +42,16 @@ from fdi_replay.detect.fits import (
     _smoothed_lag,
     _tail_scan,
 )
+from fdi_replay.detect.numeric import (
+    argmin,
+    decay,
+    dot,
+    gains,
+    mean,
+    median,
+    quantiles,
+    search_right,
+)
 from fdi_replay.results import FaultKind
 
 __all__ = ["Span", "classify_many"]
@@ -144,150 +154,6 @@ def _classify_events(  # noqa: PLR0917 - a compiled loop takes its arrays positi
 
 
 @njit(cache=True)
-def _gains(t: FloatArray, lead: bool, tau: float) -> FloatArray:  # pragma: no cover
-    """``lowpass_gains`` 1 − e^{−Δt/τ} of ``t`` (with ``t[0]`` repeated in front when
-    ``lead``: the lag of :class:`~fdi_replay.detect.fits.WindowFilter`)."""
-    n = t.shape[0]
-    if lead:
-        a = np.empty(n)
-        if n:
-            a[0] = 1.0 - math.exp(-0.0 / tau)
-        for i in range(1, n):
-            a[i] = 1.0 - math.exp(-(t[i] - t[i - 1]) / tau)
-        return a
-    a = np.empty(max(n - 1, 0))
-    for i in range(1, n):
-        a[i - 1] = 1.0 - math.exp(-(t[i] - t[i - 1]) / tau)
-    return a
-
-
-@njit(cache=True)
-def _decay(t: FloatArray, K: float) -> FloatArray:  # pragma: no cover - compiled
-    """e^{−K(t − t₀)}: the lag's free response from its state at ``t[0]``."""
-    out = np.empty(t.shape[0])
-    for i in range(t.shape[0]):
-        out[i] = math.exp(-K * (t[i] - t[0]))
-    return out
-
-
-@njit(cache=True)
-def _right(a: FloatArray, lo: int, hi: int, x: float) -> int:  # pragma: no cover
-    """``lo + np.searchsorted(a[lo:hi], x, side="right")`` for a sorted ``a``."""
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if a[mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@njit(cache=True)
-def _argmin(x: FloatArray) -> int:  # pragma: no cover - compiled
-    """``np.argmin``: the first minimum (the first NaN, if any)."""
-    best = 0
-    for i in range(x.shape[0]):
-        if math.isnan(x[i]):
-            return i
-        if x[i] < x[best]:
-            best = i
-    return best
-
-
-@njit(cache=True)
-def _dot(x: FloatArray, y: FloatArray) -> float:  # pragma: no cover - compiled
-    s = 0.0
-    for i in range(x.shape[0]):
-        s += x[i] * y[i]
-    return s
-
-
-@njit(cache=True)
-def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
-    """NumPy's pairwise sum of at most 128 values: 8 running sums, then the rest."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    acc = a[lo : lo + 8].copy()
-    i = 8
-    while i < n - (n % 8):
-        for j in range(8):
-            acc[j] += a[lo + i + j]
-        i += 8
-    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return float(res)
-
-
-@njit(cache=True)
-def _pairwise(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
-    """Sum of ``a[lo:lo + n]`` in NumPy's pairwise order (blocks of at most 128 values,
-    halves above), so a mean here is bit-identical to :func:`numpy.mean`. The halving
-    runs on an explicit stack: numba's cache cannot reload a recursive function."""
-    los = np.empty(64, dtype=np.int64)
-    ns = np.empty(64, dtype=np.int64)
-    stage = np.zeros(64, dtype=np.int64)
-    left = np.empty(64)
-    los[0], ns[0], top, ret = lo, n, 1, 0.0
-    while top > 0:
-        f = top - 1
-        if ns[f] <= 128:
-            ret = _block(a, los[f], ns[f])
-            top -= 1
-            continue
-        n2 = ns[f] // 2
-        n2 -= n2 % 8
-        if stage[f] == 0:  # the first half
-            stage[f] = 1
-            los[top], ns[top], stage[top] = los[f], n2, 0
-            top += 1
-        elif stage[f] == 1:  # its sum kept, then the second half
-            stage[f] = 2
-            left[f] = ret
-            los[top], ns[top], stage[top] = los[f] + n2, ns[f] - n2, 0
-            top += 1
-        else:
-            ret = left[f] + ret
-            top -= 1
-    return float(ret)
-
-
-@njit(cache=True)
-def _mean(x: FloatArray) -> float:  # pragma: no cover - compiled
-    return float(_pairwise(x, 0, x.shape[0]) / x.shape[0])
-
-
-@njit(cache=True)
-def _median(x: FloatArray) -> float:  # pragma: no cover - compiled
-    s = np.sort(x)
-    n = s.shape[0]
-    k = n // 2
-    return float(s[k]) if n % 2 else float((s[k - 1] + s[k]) / 2.0)
-
-
-@njit(cache=True)
-def _quantiles(x: FloatArray, q: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """:func:`fdi_replay.detect.classify._quantiles` (linear method, finite ``x``)."""
-    s = np.sort(x)
-    n = s.shape[0]
-    out = np.empty(q.shape[0])
-    for j in range(q.shape[0]):
-        v = (n - 1) * q[j]
-        lo = math.floor(v)
-        gamma = v - lo
-        i = int(lo)
-        a = s[min(i, n - 1)]
-        b = s[min(i + 1, n - 1)]
-        d = b - a
-        out[j] = b - d * (1 - gamma) if gamma >= 0.5 else a + d * gamma
-    return out
-
-
-@njit(cache=True)
 def _classify_one(  # noqa: PLR0917 - classify, step for step
     t_all: FloatArray,
     r: FloatArray,
@@ -314,15 +180,15 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
         d = np.empty(hi - start - 1)
         for i in range(d.shape[0]):
             d[i] = t_all[start + i + 1] - t_all[start + i]
-        dt = _median(d)
+        dt = median(d)
     trim_s = 2.0 / K + window_samples * dt
     if stop - start > 1:
         end_t = t_all[stop - 1] - trim_s
-        fit_stop = _right(t_all, start, stop, end_t)
+        fit_stop = search_right(t_all, start, stop, end_t)
         if fit_stop - start >= max(_MIN_SAMPLES, (stop - start) // 2):
             stop = fit_stop
     if dt > 0 and t_all[stop - 1] - t_all[start] > _MAX_FIT_S:  # long events: first minute
-        stop = _right(t_all, 0, t_all.shape[0], t_all[start] + _MAX_FIT_S)
+        stop = search_right(t_all, 0, t_all.shape[0], t_all[start] + _MAX_FIT_S)
     n = stop - start
     if n < _MIN_SAMPLES or not dt > 0:
         v[12] = n
@@ -333,14 +199,14 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
     ny = n - skip
     t = t_all[start:stop]
     uu = u[start:stop].copy()
-    a_lag = _gains(t, True, 1.0 / K)
+    a_lag = gains(t, True, 1.0 / K)
     use_lp = tau_lp > 0 and n >= 2
-    a_lp = _gains(t, False, tau_lp) if use_lp else np.zeros(0)
+    a_lp = gains(t, False, tau_lp) if use_lp else np.zeros(0)
     y = np.empty(ny)
     _smoothed(r[start:stop].copy(), a_lp, use_lp, m, skip, y)
     free = np.empty(ny)
-    _smoothed(_decay(t, K), a_lp, use_lp, m, skip, free)
-    ff = _dot(free, free)
+    _smoothed(decay(t, K), a_lp, use_lp, m, skip, free)
+    ff = dot(free, free)
     # fault onset inside the window: the steps on a grid over its first part
     k_max = min(n // 3, round(_ONSET_S / dt))
     n_eff = max(1.0, (n - skip) / m)
@@ -360,7 +226,7 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
         ks = np.zeros(1, dtype=np.int64)
     rms_at = np.empty(ks.shape[0])
     _onset_scan(a_lag, a_lp, use_lp, uu, y, free, ks, m, skip, rms_at)
-    j_best = _argmin(rms_at)
+    j_best = argmin(rms_at)
     gain = (rms_at[0] ** 2 - rms_at[j_best] ** 2) / max(rms_at[j_best] ** 2 / n_eff, 1e-30)
     best_k = int(ks[j_best]) if gain >= _SIGNIFICANT else 0
     h_on = np.zeros(n)
@@ -376,7 +242,7 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
     tmp = np.empty(ny)
     for i in range(ny):
         tmp[i] = y[i] * y[i]
-    energy = math.sqrt(_mean(tmp))
+    energy = math.sqrt(mean(tmp))
 
     # bias, partial, total (r₀ only) and the general b + c·u, each with the free response
     A = np.zeros((ny, 3))
@@ -399,20 +265,20 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
     A[:, 0], A[:, 1], A[:, 2] = L1, Lu, free
     rms_g = _fit_one(A, y, M, bw, perm, cw, coef)
     # how much u varies: correlation of L[1] and L[u] after removing the free response
-    p1, pu = _dot(free, L1) / ff, _dot(free, Lu) / ff
+    p1, pu = dot(free, L1) / ff, dot(free, Lu) / ff
     res1, resu = np.empty(ny), np.empty(ny)
     for i in range(ny):
         res1[i] = L1[i] - free[i] * p1
         resu[i] = Lu[i] - free[i] * pu
-    denom = math.sqrt(_dot(res1, res1)) * math.sqrt(_dot(resu, resu))
-    corr = abs(_dot(res1, resu) / denom) if denom > 0 else 1.0
+    denom = math.sqrt(dot(res1, res1)) * math.sqrt(dot(resu, resu))
+    corr = abs(dot(res1, resu) / denom) if denom > 0 else 1.0
     for i in range(n):
         f[i] = uu[i] * uu[i]
-    u_rms = math.sqrt(_mean(f))
-    u_mean = _mean(uu)
+    u_rms = math.sqrt(mean(f))
+    u_mean = mean(uu)
     for i in range(n):
         f[i] = (uu[i] - u_mean) * (uu[i] - u_mean)
-    u_var = math.sqrt(_mean(f)) / u_rms if u_rms > 0 else 0.0
+    u_var = math.sqrt(mean(f)) / u_rms if u_rms > 0 else 0.0
     noise = max(rms_g**2, 1e-12 * max(energy**2, 1e-30)) / n_eff
 
     if _TOTAL_BAND[0] <= c <= _TOTAL_BAND[1]:
@@ -443,7 +309,7 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
     if levels.shape[0]:
         rms_l = np.empty(levels.shape[0])
         _saturation_scan(a_lag, a_lp, use_lp, uu, h_on, y, free, levels, m, skip, rms_l)
-        j = _argmin(rms_l)
+        j = argmin(rms_l)
         s_best, rms_s_best = levels[j], rms_l[j]
         flag[1] = 1
         v[14] = rms_s_best
@@ -487,7 +353,7 @@ def _levels(uu: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     au = np.empty(n)
     for i in range(n):
         au[i] = abs(uu[i])
-    qs = _quantiles(au, _LEVEL_Q)
+    qs = quantiles(au, _LEVEL_Q)
     low = au.min()
     levels = np.empty(qs.shape[0] + _LEVEL_LOW.shape[0])
     k = 0
@@ -537,13 +403,13 @@ def _tail_fit(  # noqa: PLR0917
     _smoothed_lag(sat_f, a_lag, a_lp, use_lp, m, skip, np.empty(n + 1), z)
     for i in range(ny):
         z[i] = y[i] - z[i]
-    r0_s = _dot(free, z) / ff if ff > 0 else 0.0  # one regressor: closed form
+    r0_s = dot(free, z) / ff if ff > 0 else 0.0  # one regressor: closed form
     t_tail = t_all[start:tail_end]
     use_lp_t = tau_lp > 0 and t_tail.shape[0] >= 2
     n_tail = _tail_scan(
-        _gains(t_tail, True, 1.0 / K),
-        _gains(t_tail, False, tau_lp) if use_lp_t else np.zeros(0),
-        use_lp_t, r[start:tail_end].copy(), u[start:tail_end].copy(), _decay(t_tail, K),
+        gains(t_tail, True, 1.0 / K),
+        gains(t_tail, False, tau_lp) if use_lp_t else np.zeros(0),
+        use_lp_t, r[start:tail_end].copy(), u[start:tail_end].copy(), decay(t_tail, K),
         event_stop - start, onset, m, skip, level, bias, coef, r0_c, r0_s, out,
     )  # fmt: skip
     return int(n_tail)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from fdi_replay.config import settings_from_mapping
-from fdi_replay.detect import assemble, classify
+from fdi_replay.detect import assemble, classify, numeric
 from fdi_replay.detect.classify_many import classify_many
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
 from fdi_replay.detect.fits import (
@@ -92,6 +92,28 @@ def test_quantiles_and_median_are_numpys_to_the_bit() -> None:
         ):
             assert np.array_equal(classify_module._quantiles(x, q), np.quantile(x, q)), n
             assert median_1d(x) == float(np.median(x)), n
+
+
+def test_compiled_numeric_helpers_are_numpys_to_the_bit() -> None:
+    rng = np.random.default_rng(4)
+    q = np.linspace(0.05, 0.95, 19)
+    for n in [*range(1, 140), 255, 256, 257, 1000, 4097]:
+        for x in (
+            rng.normal(size=n) * 10.0 ** rng.uniform(-6, 3),
+            np.round(rng.uniform(0, 2, size=n), 1),  # ties
+            np.full(n, 0.37),  # a constant: its mean exactly, its std 0
+        ):
+            assert numeric.mean(x) == float(np.mean(x)), n
+            assert numeric.median(x) == float(np.median(x)), n
+            assert np.array_equal(numeric.quantiles(np.abs(x), q), np.quantile(np.abs(x), q))
+            assert numeric.argmin(x) == int(np.argmin(x)), n
+            s = np.sort(x)
+            for v in (s[0] - 1.0, s[n // 2], s[-1], s[-1] + 1.0):
+                lo, hi = n // 3, n
+                want = lo + int(np.searchsorted(s[lo:hi], v, side="right"))
+                assert numeric.search_right(s, lo, hi, float(v)) == want
+    x = np.array([3.0, np.nan, 1.0])
+    assert numeric.argmin(x) == int(np.argmin(x)) == 1  # NumPy's first NaN
 
 
 def _per_event(method: str):  # type: ignore[no-untyped-def]

@@ -1,0 +1,175 @@
+"""Small compiled numeric helpers of the event classification, each the same
+arithmetic as the NumPy call it stands for inside a compiled loop.
+
+:func:`pairwise_sum` adds in NumPy's pairwise order, so :func:`mean` is bit-identical to
+:func:`numpy.mean`; :func:`median` and :func:`quantiles` (the linear method) pick the
+same order statistics as NumPy; :func:`search_right` is ``searchsorted(side="right")``
+and :func:`argmin` NumPy's first minimum. :func:`gains` are the first-order lag's gains
+of :func:`fdi_replay.detect.filters.lowpass_gains`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = [
+    "argmin",
+    "decay",
+    "dot",
+    "gains",
+    "mean",
+    "median",
+    "pairwise_sum",
+    "quantiles",
+    "search_right",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@njit(cache=True)
+def gains(t: FloatArray, lead: bool, tau: float) -> FloatArray:  # pragma: no cover
+    """``lowpass_gains`` 1 − e^{−Δt/τ} of ``t`` (with ``t[0]`` repeated in front when
+    ``lead``: the lag of :class:`~fdi_replay.detect.fits.WindowFilter`)."""
+    n = t.shape[0]
+    if lead:
+        a = np.empty(n)
+        if n:
+            a[0] = 1.0 - math.exp(-0.0 / tau)
+        for i in range(1, n):
+            a[i] = 1.0 - math.exp(-(t[i] - t[i - 1]) / tau)
+        return a
+    a = np.empty(max(n - 1, 0))
+    for i in range(1, n):
+        a[i - 1] = 1.0 - math.exp(-(t[i] - t[i - 1]) / tau)
+    return a
+
+
+@njit(cache=True)
+def decay(t: FloatArray, K: float) -> FloatArray:  # pragma: no cover - compiled
+    """e^{−K(t − t₀)}: the lag's free response from its state at ``t[0]``."""
+    out = np.empty(t.shape[0])
+    for i in range(t.shape[0]):
+        out[i] = math.exp(-K * (t[i] - t[0]))
+    return out
+
+
+@njit(cache=True)
+def search_right(a: FloatArray, lo: int, hi: int, x: float) -> int:  # pragma: no cover
+    """``lo + np.searchsorted(a[lo:hi], x, side="right")`` for a sorted ``a``."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def argmin(x: FloatArray) -> int:  # pragma: no cover - compiled
+    """``np.argmin``: the first minimum (the first NaN, if any)."""
+    best = 0
+    for i in range(x.shape[0]):
+        if math.isnan(x[i]):
+            return i
+        if x[i] < x[best]:
+            best = i
+    return best
+
+
+@njit(cache=True)
+def dot(x: FloatArray, y: FloatArray) -> float:  # pragma: no cover - compiled
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * y[i]
+    return s
+
+
+@njit(cache=True)
+def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """NumPy's pairwise sum of at most 128 values: 8 running sums, then the rest."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    acc = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            acc[j] += a[lo + i + j]
+        i += 8
+    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return float(res)
+
+
+@njit(cache=True)
+def pairwise_sum(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """Sum of ``a[lo:lo + n]`` in NumPy's pairwise order (blocks of at most 128 values,
+    halves above), so a mean here is bit-identical to :func:`numpy.mean`. The halving
+    runs on an explicit stack: numba's cache cannot reload a recursive function."""
+    los = np.empty(64, dtype=np.int64)
+    ns = np.empty(64, dtype=np.int64)
+    stage = np.zeros(64, dtype=np.int64)
+    left = np.empty(64)
+    los[0], ns[0], top, ret = lo, n, 1, 0.0
+    while top > 0:
+        f = top - 1
+        if ns[f] <= 128:
+            ret = _block(a, los[f], ns[f])
+            top -= 1
+            continue
+        n2 = ns[f] // 2
+        n2 -= n2 % 8
+        if stage[f] == 0:  # the first half
+            stage[f] = 1
+            los[top], ns[top], stage[top] = los[f], n2, 0
+            top += 1
+        elif stage[f] == 1:  # its sum kept, then the second half
+            stage[f] = 2
+            left[f] = ret
+            los[top], ns[top], stage[top] = los[f] + n2, ns[f] - n2, 0
+            top += 1
+        else:
+            ret = left[f] + ret
+            top -= 1
+    return float(ret)
+
+
+@njit(cache=True)
+def mean(x: FloatArray) -> float:  # pragma: no cover - compiled
+    return float(pairwise_sum(x, 0, x.shape[0]) / x.shape[0])
+
+
+@njit(cache=True)
+def median(x: FloatArray) -> float:  # pragma: no cover - compiled
+    s = np.sort(x)
+    n = s.shape[0]
+    k = n // 2
+    return float(s[k]) if n % 2 else float((s[k - 1] + s[k]) / 2.0)
+
+
+@njit(cache=True)
+def quantiles(x: FloatArray, q: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """``np.quantile(x, q)`` (linear method, finite ``x``), as classify's ``_quantiles``."""
+    s = np.sort(x)
+    n = s.shape[0]
+    out = np.empty(q.shape[0])
+    for j in range(q.shape[0]):
+        v = (n - 1) * q[j]
+        lo = math.floor(v)
+        gamma = v - lo
+        i = int(lo)
+        a = s[min(i, n - 1)]
+        b = s[min(i + 1, n - 1)]
+        d = b - a
+        out[j] = b - d * (1 - gamma) if gamma >= 0.5 else a + d * gamma
+    return out
