@@ -61,7 +61,8 @@ def moving_average(x: FloatArray, m: int) -> FloatArray:
 def _moving_average_columns(
     x: FloatArray, m: int, out: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """:func:`moving_average` of each column of a 2-D ``x`` (the running sum in ``out``)."""
+    """:func:`moving_average` of each column of a 2-D ``x`` (the running sum in ``out``;
+    ``out`` may be ``x`` itself)."""
     n, c = x.shape
     for j in range(c):
         s = 0.0
@@ -141,12 +142,20 @@ def filter_signal(
 
     ``dts``: each segment's :func:`median_dt`, when the caller has it (a detection
     filters several signals on the same segments)."""
-    out = np.array(x, dtype=np.float64, copy=True)
+    out = np.array(x, dtype=np.float64, copy=True)  # filtered in place, segment by segment
     for k, (start, stop) in enumerate(segments):
         if stop <= start:
             continue
         ts = t_s[start:stop]
         m = window_samples(ts, window_s) if dts is None else samples_for(window_s, dts[k])
-        seg = moving_average(out[start:stop], m)
-        out[start:stop] = lowpass(ts, seg, lowpass_tau_s)
+        seg = out[start:stop]  # rows of a C-ordered array: a contiguous view
+        if m > 1:  # each sample is read before its running sum overwrites it
+            cols = seg.reshape(seg.shape[0], -1)
+            _moving_average_columns(cols, m, cols)
+        if lowpass_tau_s > 0 and seg.shape[0] >= 2:
+            a = lowpass_gains(ts, lowpass_tau_s)
+            if seg.ndim == 2:
+                _lowpass_columns(a, seg)
+            else:
+                _lowpass_loop(a, seg)
     return out

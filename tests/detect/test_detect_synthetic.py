@@ -9,7 +9,7 @@ import pytest
 
 from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
 from fdi_replay.detect.events import confirm_indices, intervals
-from fdi_replay.detect.filters import moving_average
+from fdi_replay.detect.filters import filter_signal, lowpass, median_dt, moving_average
 from fdi_replay.errors import UsageError
 from fdi_replay.results import ResidualResult, TrueFault, Truth
 
@@ -421,3 +421,24 @@ def test_confirm_indices_of_all_runs_are_those_of_each_run(min_duration_s: float
     pairs = zip(starts.tolist(), stops.tolist(), strict=True)
     want = [_confirm_one(t, a, b, min_duration_s) for a, b in pairs]
     assert got.tolist() == want
+
+
+@pytest.mark.parametrize("shape", [(900,), (900, 3)])
+@pytest.mark.parametrize("tau", [0.0, 0.004])
+def test_filter_signal_restarts_its_two_filters_at_each_segment(
+    shape: tuple[int, ...], tau: float
+) -> None:
+    """The in-place segment filter is the moving average then the low-pass, each segment
+    alone (samples outside every segment unchanged), with or without given intervals."""
+    rng = np.random.default_rng(9)
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, shape[0]))
+    x = rng.normal(size=shape)
+    segs = [(0, 300), (310, 311), (320, 700), (750, 900)]
+    want = x.copy()
+    for a, b in segs:
+        m = max(1, round(0.02 / float(np.median(np.diff(t[a:b]))))) if b - a > 1 else 1
+        want[a:b] = lowpass(t[a:b], moving_average(x[a:b], m), tau)
+    for dts in (None, [median_dt(t[a:b]) for a, b in segs]):
+        got = filter_signal(t, x, window_s=0.02, lowpass_tau_s=tau, segments=segs, dts=dts)
+        assert np.array_equal(got, want)
+        assert np.array_equal(got[300:310], x[300:310])  # between segments: untouched
