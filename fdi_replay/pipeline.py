@@ -298,6 +298,7 @@ def analyze_log(
         from fdi_replay.robots.profile import apply_actuator
 
         u_used = apply_actuator(t_s, signals.u, profile.actuator, signals.segments)
+    shared: dict[tuple[Any, ...], Any] = {}  # what detection computes once per log
     with meter(total, progress_label) as bar:
         for scheme in settings.scheme:
             scheme_name: Scheme = scheme  # type: ignore[assignment]
@@ -320,6 +321,7 @@ def analyze_log(
                 segments=signals.segments,
                 actuated=tuple(model.actuated),
                 qd=qd,
+                shared=shared,
             )
             detections[scheme] = det
             view = DetectionView.from_detection(det, (n, len(joints)), scheme)

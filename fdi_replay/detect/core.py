@@ -232,6 +232,7 @@ def detect(
     segments: Sequence[tuple[int, int]] | None = None,
     actuated: Sequence[bool] | Mapping[str, bool] | None = None,
     qd: FloatArray | None = None,
+    shared: dict[tuple[Any, ...], Any] | None = None,
 ) -> Detection:
     """Threshold, isolate (per joint) and classify events in ``result``.
 
@@ -240,6 +241,9 @@ def detect(
     blanking applies at each). ``actuated``: per joint (sequence in joint order or
     mapping by name); default ``result.settings["actuated"]`` or all actuated.
     ``qd``: (N, n) velocities, needed by a threshold model (``settings.profile``).
+    ``shared``: a dict the caller keeps across the schemes of one log (the same ``u``,
+    ``qd`` and stamps): what depends on the log alone, the threshold model's smoothed
+    signals, is computed for the first scheme and reused.
 
     A joint whose residual is beyond its warning threshold from its first analysed
     sample on (no onset) is reported in ``Detection.mismatch`` (the model does not fit
@@ -277,9 +281,15 @@ def detect(
     if settings.profile is not None:
         if qd is None:
             raise UsageError("detection: a threshold model (profile) needs the velocities q̇")
-        features = threshold_features(
-            t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs, dts=dts
-        )
+        key = ("features", _win(settings), tuple(segs))
+        if shared is not None and key in shared:
+            features = shared[key]
+        else:
+            features = threshold_features(
+                t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs, dts=dts
+            )
+            if shared is not None:
+                shared[key] = features
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
     # the noise scales of the residual around its slow level when that is followed

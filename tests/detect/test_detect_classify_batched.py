@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fdi_replay.config import settings_from_mapping
+from fdi_replay.config import Settings, settings_from_mapping
 from fdi_replay.detect import assemble, classify, numeric
 from fdi_replay.detect.classify_many import classify_many
 from fdi_replay.detect.filters import lowpass, median_1d, moving_average
@@ -294,3 +294,34 @@ def test_compiled_classification_of_random_windows_is_the_numpy_one(seed: int) -
         assert list(fit_c) == list(fit_n)
         for key, value in fit_n.items():
             assert fit_c[key] == pytest.approx(value, rel=1e-8, abs=1e-12), key
+
+
+def test_schemes_of_one_log_share_the_threshold_models_signals(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The threshold model's smoothed q̇, q̈, u of a log are computed once for the schemes
+    that use the same window (adaptive and adapt-and-detect), and each scheme's events are
+    the ones it finds when analysed alone."""
+    from fdi_replay.detect import core
+
+    log = SAMPLES / "experiment1.mcap"
+    alone = {
+        s: [
+            e.to_dict()
+            for e in analyze_log(log, Settings(scheme=(s,))).outcomes[0].detection.events
+        ]
+        for s in ("adaptive", "adapt-detect")
+    }
+    calls: list[int] = []
+    original = core.threshold_features
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(core, "threshold_features", counted)
+    both = analyze_log(log, Settings(scheme=("adaptive", "adapt-detect")))
+    assert len(calls) == 1
+    for o in both.outcomes:
+        assert [e.to_dict() for e in o.detection.events] == alone[o.scheme]
+        assert alone[o.scheme]  # there are events to compare
