@@ -8,8 +8,9 @@ same kernels (:mod:`fdi_replay.detect.fits`), for every event of a joint inside 
 compiled loop, and builds each event's fit dict with the same keys in the same order.
 Means are summed in NumPy's pairwise order; dot products are plain loops where NumPy
 calls BLAS, so fit values agree with :func:`~fdi_replay.detect.classify.classify` to
-rounding (about 1e-12 relative) and the kinds are the same
-(``tests/detect/test_classify_many.py`` compares both on the sample logs).
+rounding (to about 1e-9 relative on a 10-minute log, 1e-7 for a near-cancelling
+excess over an hour) and the kinds are the same
+(``tests/detect/test_detect_classify_batched.py`` compares both on the sample logs).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from fdi_replay.detect.classify import (
     MIN_R2,
 )
 from fdi_replay.detect.fits import (
+    _beyond,
     _fit_one,
     _onset_scan,
     _saturation_scan,
@@ -72,6 +74,12 @@ _FIELDS = (
     "saturation", "tail_s", "rms_tail", "rms_tail_saturation", "rms", "r2",
 )  # fmt: skip
 _F = {name: k for k, name in enumerate(_FIELDS)}
+# the same slots by name, for the kernel (in _FIELDS' order)
+(
+    _V_B, _V_C, _V_RMS_B, _V_RMS_P, _V_RMS_T, _V_RMS_G, _V_F_B, _V_F_CU, _V_U_VAR, _V_CORR,
+    _V_ONSET, _V_AMBIG, _V_N, _V_MIXED, _V_RMS_SAT, _V_SAT, _V_TAIL_S, _V_RMS_TAIL,
+    _V_RMS_TAIL_SAT, _V_RMS, _V_R2,
+) = range(len(_FIELDS))  # fmt: skip
 _BASE = _FIELDS[:13]  # b … n: every fit of a window of at least _MIN_SAMPLES
 _TAIL = ("tail_s", "rms_tail", "rms_tail_saturation")
 # flags of a row: the window was too short (only n), saturation was scanned, where the
@@ -191,14 +199,14 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
         stop = search_right(t_all, 0, t_all.shape[0], t_all[start] + _MAX_FIT_S)
     n = stop - start
     if n < _MIN_SAMPLES or not dt > 0:
-        v[12] = n
-        flag[0] = 1
+        v[_V_N] = n
+        flag[_SHORT] = 1
         return _UNKNOWN
     m = max(window_samples, min(round(_SMOOTH_S / dt), n // 4), 1)
     skip = min(m - 1 + math.ceil(3.0 * tau_lp / dt), n - _MIN_SAMPLES)
     ny = n - skip
     t = t_all[start:stop]
-    uu = u[start:stop].copy()
+    uu = u[start:stop]  # read only (r's window is copied: the smoothing overwrites it)
     a_lag = gains(t, True, 1.0 / K)
     use_lp = tau_lp > 0 and n >= 2
     a_lp = gains(t, False, tau_lp) if use_lp else np.zeros(0)
@@ -289,20 +297,21 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
         cu_kind, rms_cu = _UNKNOWN, rms_p
     f_b = max(0.0, rms_b**2 - rms_g**2) / noise
     f_cu = max(0.0, rms_cu**2 - rms_g**2) / noise
-    v[0], v[1], v[2], v[3], v[4], v[5] = b, c, rms_b, rms_p, rms_t, rms_g
-    v[6], v[7], v[8], v[9], v[10], v[11], v[12] = f_b, f_cu, u_var, corr, t[best_k], 0.0, n
+    v[_V_B], v[_V_C], v[_V_RMS_B], v[_V_RMS_P], v[_V_RMS_T] = b, c, rms_b, rms_p, rms_t
+    v[_V_RMS_G], v[_V_F_B], v[_V_F_CU], v[_V_U_VAR], v[_V_CORR] = rms_g, f_b, f_cu, u_var, corr
+    v[_V_ONSET], v[_V_AMBIG], v[_V_N] = t[best_k], 0.0, n
 
     if not actuated:  # passive joint: u is never delivered, u_f = u
-        v[19] = rms_t
-        v[20] = 1.0 - (rms_t / energy) ** 2 if energy > 0 else 0.0
-        return _TOTAL if v[20] >= MIN_R2 else _UNKNOWN
+        v[_V_RMS] = rms_t
+        v[_V_R2] = 1.0 - (rms_t / energy) ** 2 if energy > 0 else 0.0
+        return _TOTAL if v[_V_R2] >= MIN_R2 else _UNKNOWN
 
     if cu_kind == _UNKNOWN or (f_b < _SIGNIFICANT and f_cu < _SIGNIFICANT) or f_b <= f_cu:
         kind, rms = _BIAS, rms_b
-        v[11] = 1.0 if (cu_kind != _UNKNOWN and f_cu < _SIGNIFICANT) else 0.0
+        v[_V_AMBIG] = 1.0 if (cu_kind != _UNKNOWN and f_cu < _SIGNIFICANT) else 0.0
     else:
         kind, rms = cu_kind, rms_cu
-    v[13] = 1.0 if min(f_b, f_cu) > _SIGNIFICANT else 0.0
+    v[_V_MIXED] = 1.0 if min(f_b, f_cu) > _SIGNIFICANT else 0.0
 
     # saturation: the levels of |u| in the window and below them
     levels = _levels(uu)
@@ -311,12 +320,12 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
         _saturation_scan(a_lag, a_lp, use_lp, uu, h_on, y, free, levels, m, skip, rms_l)
         j = argmin(rms_l)
         s_best, rms_s_best = levels[j], rms_l[j]
-        flag[1] = 1
-        v[14] = rms_s_best
+        flag[_SCANNED] = 1
+        v[_V_RMS_SAT] = rms_s_best
         gain = (rms**2 - rms_s_best**2) / max(min(rms_g, rms_s_best) ** 2 / n_eff, 1e-30)
         if gain > _SIGNIFICANT:
-            v[15] = s_best
-            flag[2] = 1
+            v[_V_SAT] = s_best
+            flag[_SAT_AT] = 1
             kind, rms = _SATURATION, rms_s_best
         elif tail_stop >= 0 and -gain < _SIGNIFICANT:
             unit = kind == _TOTAL and rms_t <= rms_p
@@ -330,17 +339,17 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
                     1.0 if unit else (b if kind == _BIAS else c), r0_c, out,
                 )  # fmt: skip
                 rms_tc, rms_ts = out[0], out[1]
-                flag[3] = 1
-                v[16], v[17], v[18] = n_tail * dt, rms_tc, rms_ts
+                flag[_TAILED] = 1
+                v[_V_TAIL_S], v[_V_RMS_TAIL], v[_V_RMS_TAIL_SAT] = n_tail * dt, rms_tc, rms_ts
                 tail_gain = (rms_tc**2 - rms_ts**2) / max(rms_g**2 / max(1.0, n_tail / m), 1e-30)
                 explains = rms_tc > 0 and 1.0 - (rms_ts / rms_tc) ** 2 >= MIN_R2
                 if tail_gain > _SIGNIFICANT and explains:
-                    v[15] = s_best
-                    flag[2] = 2
+                    v[_V_SAT] = s_best
+                    flag[_SAT_AT] = 2
                     kind, rms = _SATURATION, rms_s_best
-    v[19] = rms
-    v[20] = 1.0 - (rms / energy) ** 2 if energy > 0 else 0.0
-    if v[20] < MIN_R2:
+    v[_V_RMS] = rms
+    v[_V_R2] = 1.0 - (rms / energy) ** 2 if energy > 0 else 0.0
+    if v[_V_R2] < MIN_R2:
         kind = _UNKNOWN
     return kind
 
@@ -397,8 +406,7 @@ def _tail_fit(  # noqa: PLR0917
     n, ny = uu.shape[0], y.shape[0]
     sat_f = np.empty(n)
     for i in range(n):
-        x = uu[i]
-        sat_f[i] = (x - min(max(x, -level), level)) * h_on[i]
+        sat_f[i] = _beyond(uu[i], level) * h_on[i]
     z = np.empty(ny)
     _smoothed_lag(sat_f, a_lag, a_lp, use_lp, m, skip, np.empty(n + 1), z)
     for i in range(ny):
@@ -409,7 +417,7 @@ def _tail_fit(  # noqa: PLR0917
     n_tail = _tail_scan(
         gains(t_tail, True, 1.0 / K),
         gains(t_tail, False, tau_lp) if use_lp_t else np.zeros(0),
-        use_lp_t, r[start:tail_end].copy(), u[start:tail_end].copy(), decay(t_tail, K),
+        use_lp_t, r[start:tail_end], u[start:tail_end], decay(t_tail, K),
         event_stop - start, onset, m, skip, level, bias, coef, r0_c, r0_s, out,
     )  # fmt: skip
     return int(n_tail)
