@@ -140,9 +140,8 @@ def _win(s: DetectSettings) -> float:
     return s.window_s if s.window_s is not None else ADAPTIVE_WINDOW_S
 
 
-def _filter_info(t_s: FloatArray, s: DetectSettings, dt: float | None = None) -> dict[str, Any]:
-    """The detection filter as recorded; ``dt``: the median interval of ``t_s`` if known."""
-    dt = median_dt(t_s) if dt is None else dt
+def _filter_info(s: DetectSettings, dt: float) -> dict[str, Any]:
+    """The detection filter as recorded, at the log's median sampling interval ``dt``."""
     m = samples_for(_win(s), dt)
     return {
         "window_samples": m,
@@ -448,7 +447,7 @@ def detect(
 
     eff = settings.to_dict()
     eff["thresholds"] = info
-    eff["filter"] = _filter_info(t_s, settings, whole_dt)
+    eff["filter"] = _filter_info(settings, whole_dt)
     eff["K"] = dict(zip(joints, gains, strict=True))
     eff["actuated"] = dict(zip(joints, act, strict=True))
     return Detection(
