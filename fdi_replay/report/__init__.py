@@ -66,20 +66,17 @@ def write_reports(
         raise UsageError(f"--out {out}: exists and is not a folder")
     written: list[Path] = []
     stem = data.stem
-    figures = None
-    if "html" in fmts or "png" in fmts:
-        from fdi_replay.report.render import render_figures
-
-        figures = render_figures(data)
-    if "html" in fmts and figures is not None:
+    if "html" in fmts:
         from fdi_replay.report.html import render_html
 
-        page = render_html(data, figures, settings_toml=settings_toml, command=command)
+        page = render_html(data, settings_toml=settings_toml, command=command)
         target = safe_child(out, f"{stem}.html")
         atomic_write_text(target, page)
         written.append(target)
-    if "png" in fmts and figures is not None:
-        for name, (_caption, png) in figures.items():
+    if "png" in fmts:
+        from fdi_replay.report.render import render_figures
+
+        for name, (_caption, png) in render_figures(data).items():
             target = safe_child(out, f"{stem}.{name}.png")
             atomic_write_bytes(target, png)
             written.append(target)

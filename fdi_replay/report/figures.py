@@ -32,6 +32,14 @@ from numpy.typing import NDArray
 
 from fdi_replay.report.decimate import column_stats, minmax_indices
 from fdi_replay.report.model import ReportInput
+from fdi_replay.report.style import (
+    FAULT_COLOR,
+    SIGNAL_COLOR,
+    TRUE_COLOR,
+    WARN_COLOR,
+    segments_of,
+    time_range,
+)
 from fdi_replay.results import SchemeOutcome
 
 if TYPE_CHECKING:
@@ -64,18 +72,6 @@ GAP_IN = 0.42
 #: font size of the panel titles (all set at the left)
 TITLE_SIZE = 9
 
-#: Okabe–Ito colours (black instead of yellow, which is faint on white)
-COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
-STYLES = ("-", "--", ":", "-.")
-SIGNAL_COLOR = "#0072B2"
-TRUE_COLOR = "#7f7f7f"
-FAULT_COLOR = "#D55E00"
-WARN_COLOR = "#E69F00"
-# kept for callers of the old names
-DETECT_COLOR = FAULT_COLOR
-FAULT_H_COLOR = FAULT_COLOR
-WARN_H_COLOR = WARN_COLOR
-
 FIGURE_TITLES: dict[str, str] = {
     "positions": "Joint positions",
     "torques": "Commanded torques",
@@ -88,22 +84,6 @@ def plain(text: object) -> str:
     s = str(text).replace("\\", "\\\\").replace("$", r"\$")
     s = "".join(c if c.isprintable() else "?" for c in s)
     return s if len(s) <= 80 else s[:77] + "..."
-
-
-def time_range(data: ReportInput) -> tuple[float, float]:
-    """The log's time range [s]: the x-range of every time-series figure."""
-    t_ns = data.signals.t_ns
-    if not t_ns.shape[0]:
-        return (0.0, 1.0)
-    # the ends of Signals.t_s, without building the whole array
-    lo, hi = 0.0, float(np.float64(t_ns[-1] - t_ns[0]) * 1e-9)
-    return (lo, hi if hi > lo else lo + 1.0)
-
-
-def segments_of(data: ReportInput) -> list[tuple[int, int]]:
-    n = data.signals.n_samples
-    segs = [(max(0, a), min(n, b)) for a, b in data.signals.segments if b > a]
-    return segs or [(0, n)]
 
 
 def trace(
@@ -389,12 +369,6 @@ def fig_timeline(data: ReportInput) -> Figure:
             handlelength=1.2,
         )
     return fig
-
-
-def series_style(k: int) -> tuple[str, str]:
-    """Colour and line style of the ``k``-th series of a panel: no two alike
-    up to ``len(COLORS) * len(STYLES)`` series."""
-    return COLORS[k % len(COLORS)], STYLES[(k // len(COLORS)) % len(STYLES)]
 
 
 def _pin_titles(fig: Figure) -> None:

@@ -1,8 +1,11 @@
 """The self-contained HTML report: one file, figures and scripts inlined, no network.
 
 Order: the answer first (report-wide warnings, one verdict per joint, the
-timeline), then the events, the figures (interactive, then PNG), the glossary, and
-collapsed at the end the log's details and the settings snippet.
+timeline), then the events, the figures (interactive charts, then the close-ups of
+the events), the glossary, and collapsed at the end the log's details and the
+settings snippet. The timeline and the close-ups are inline SVG
+(:mod:`fdi_replay.report.svg_figures`): they show without scripts and print; an
+HTML report draws nothing with matplotlib (``--format png`` does).
 
 Every string that can come from a log (file name, topics, joint names,
 metadata, messages) goes through :func:`esc`, and the charts' data through
@@ -13,7 +16,6 @@ charts' glue) by their SHA-256, so an injected ``<script>`` would not run.
 
 from __future__ import annotations
 
-import base64
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from typing import Any
@@ -192,7 +194,7 @@ def _verdict_rows(data: ReportInput) -> tuple[list[str], str]:
     return rows, "; ".join(parts)
 
 
-def _answer(data: ReportInput, figures: Mapping[str, tuple[str, bytes]]) -> str:
+def _answer(data: ReportInput) -> str:
     rows, brief = _verdict_rows(data)
     scheme = data.primary.scheme if data.outcomes else "—"
     head = (
@@ -206,13 +208,10 @@ def _answer(data: ReportInput, figures: Mapping[str, tuple[str, bytes]]) -> str:
         "</span></p>",
         f"<table class='verdicts'><thead>{head}</thead><tbody>{''.join(rows)}</tbody></table>",
     ]
-    if "timeline" in figures:
-        caption, png = figures["timeline"]
-        b64 = base64.b64encode(png).decode("ascii")
-        parts.append(
-            f"<figure id='fig-timeline' class='timeline'><img alt='{esc(caption)}' "
-            f"src='data:image/png;base64,{b64}'></figure>"
-        )
+    if data.joint_names:
+        from fdi_replay.report.svg_figures import svg_timeline
+
+        parts.append(f"<figure id='fig-timeline' class='timeline'>{svg_timeline(data)}</figure>")
     parts.append("</section>")
     return "".join(parts)
 
@@ -224,15 +223,9 @@ def _glossary() -> str:
     return f"<section id='glossary'><h2>Glossary</h2><dl>{items}</dl></section>"
 
 
-def _png(name: str, caption: str, png: bytes) -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return (
-        f"<figure id='fig-{esc(name)}'><img alt='{esc(caption)}' "
-        f"src='data:image/png;base64,{b64}'><figcaption>{esc(caption)}</figcaption></figure>"
-    )
+def _figures(data: ReportInput, interactive: bool) -> str:
+    from fdi_replay.report.svg_figures import svg_closeups
 
-
-def _figures(figures: Mapping[str, tuple[str, bytes]], interactive: bool) -> str:
     parts = ["<section id='figures'><h2>Figures</h2>"]
     if interactive:
         parts.append(
@@ -240,29 +233,25 @@ def _figures(figures: Mapping[str, tuple[str, bytes]], interactive: bool) -> str
             "the mouse wheel; pan: shift + wheel or shift + drag; reset: double-click. "
             "Hover for values. Visible: <span id='fdi-range'>—</span> "
             "<button id='fdi-reset' type='button' hidden>Reset zoom</button></p>"
-            "<noscript><p class='warn'>Scripts are off: the PNG figures below show the "
-            "same data.</p></noscript>"
+            "<noscript><p class='warn'>Scripts are off, so the interactive charts do not "
+            "show; the timeline and the close-ups do. <code>--format png</code> writes every "
+            "figure as PNG.</p></noscript>"
             "<div id='fdi-charts'></div>"
         )
-    closeups = [(n, c, p) for n, (c, p) in figures.items() if n.startswith("closeups-")]
-    static = [
-        (n, c, p)
-        for n, (c, p) in figures.items()
-        if n != "timeline" and not n.startswith("closeups-")
-    ]
-    if closeups:
+    closeups = [(o.scheme, svg_closeups(data, o)) for o in data.outcomes]
+    if any(svg for _, svg in closeups):
         parts.append("<h3>Close-ups of the events</h3>")
-        parts.extend(_png(n, c, p) for n, c, p in closeups)
-    if static:
-        if interactive:
-            parts.append(
-                "<details id='png-figures'><summary>The same figures as PNG (for e-mail, "
-                "print and CI; also written by <code>--format png</code>)</summary>"
-            )
-        parts.extend(_png(n, c, p) for n, c, p in static)
-        if interactive:
-            parts.append("</details>")
-    parts.append("</section>")
+        for scheme, svg in closeups:
+            if svg:
+                parts.append(
+                    f"<figure id='fig-closeups-{esc(scheme)}'>{svg}<figcaption>Close-ups of "
+                    f"the first fault events, {esc(scheme)} scheme (bar at the bottom: "
+                    "detected interval; grey: true fault)</figcaption></figure>"
+                )
+    parts.append(
+        "<p class='muted'>The same figures as PNG, for e-mail, print and CI: "
+        "<code>--format png</code>.</p></section>"
+    )
     return "".join(parts)
 
 
@@ -312,14 +301,13 @@ def _settings_section(data: ReportInput, settings_toml: str, command: str) -> st
 
 def render_html(
     data: ReportInput,
-    figures: Mapping[str, tuple[str, bytes]],
     *,
     settings_toml: str = "",
     command: str = "",
     interactive: bool = True,
 ) -> str:
-    """The full report page for ``data`` with PNG ``figures`` and, when
-    ``interactive``, the zoomable charts inlined."""
+    """The full report page for ``data``; when ``interactive``, the zoomable charts
+    inlined."""
     from fdi_replay.report import interactive as ia
 
     title = f"fdi-replay report — {data.stem}"
@@ -345,9 +333,9 @@ def render_html(
         "<nav><a href='#verdict'>Verdict</a> · <a href='#events'>Events</a> · "
         "<a href='#figures'>Figures</a> · <a href='#glossary'>Glossary</a> · "
         "<a href='#log'>Log details</a> · <a href='#settings'>Settings</a></nav>",
-        _answer(data, figures),
+        _answer(data),
         _events_section(data),
-        _figures(figures, interactive),
+        _figures(data, interactive),
         _glossary(),
         "<section id='log'><details><summary><h2>Log details</h2> (file, time stamps, "
         "topics, reader counters, data quality)</summary>",

@@ -26,14 +26,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi_replay.report.decimate import minmax_indices
-from fdi_replay.report.figures import (
+from fdi_replay.report.model import ReportInput
+from fdi_replay.report.style import (
     FAULT_COLOR,
     SIGNAL_COLOR,
     WARN_COLOR,
+    focus_limit,
     series_style,
     time_range,
 )
-from fdi_replay.report.model import ReportInput
 from fdi_replay.results import SchemeOutcome
 
 __all__ = [
@@ -174,17 +175,6 @@ def _detail(t: FloatArray, outcome: SchemeOutcome, joint: str) -> NDArray[np.int
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
 
 
-def _focus_range(shown: FloatArray, h: FloatArray | None) -> tuple[float, float] | None:
-    """±1.25 × the largest |thresholded r| or threshold (the raw band may run off it)."""
-    finite = np.abs(shown[np.isfinite(shown)])
-    top = float(finite.max()) if finite.size else 0.0
-    if h is not None:
-        hf = h[np.isfinite(h)]
-        if hf.size:
-            top = max(top, float(np.max(hf)))
-    return (-1.25 * top, 1.25 * top) if top > 0 else None
-
-
 def _truth_spans(data: ReportInput, joint: str) -> list[list[Any]]:
     if data.truth is None:
         return []
@@ -223,7 +213,8 @@ def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf, r]
             hf = det.threshold_fault[:, j] if det.threshold_fault is not None else None
-            y_range = _focus_range(rf, hf)
+            lim, _ = focus_limit(rf, hf)
+            y_range = None if lim is None else (-lim, lim)
         else:
             series.append(("r", r, {"color": SIGNAL_COLOR, "width": 1.4}))
         for h, label, color, dash in (

@@ -19,25 +19,31 @@ from matplotlib.figure import Figure
 
 from fdi_replay.report.figures import (
     DPI,
-    FAULT_COLOR,
     LEFT_IN,
     PIXELS,
-    SIGNAL_COLOR,
     TITLE_SIZE,
-    WARN_COLOR,
     WIDTH_IN,
     FloatArray,
     draw_band,
     finish_axes,
     plain,
-    segments_of,
-    series_style,
     shade_detected,
     shade_truth,
     stacked_axes,
     trace,
 )
 from fdi_replay.report.model import ReportInput
+from fdi_replay.report.style import (
+    FAULT_COLOR,
+    MAX_ZOOMS,
+    SIGNAL_COLOR,
+    WARN_COLOR,
+    closeup_events,
+    closeup_slice,
+    focus_limit,
+    segments_of,
+    series_style,
+)
 from fdi_replay.results import SchemeOutcome
 
 if TYPE_CHECKING:
@@ -67,7 +73,7 @@ def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
             draw_band(ax, t, rj, segs, color=SIGNAL_COLOR, label="raw r (min/max)", alpha=0.10)
             tt, yy = trace(t, rf, segs)
             ax.plot(tt, yy, color=SIGNAL_COLOR, lw=1.4, label="filtered r (thresholded)")
-            _focus(ax, rj, rf, det.threshold_fault, j)
+            _focus(ax, rj, rf, None if det.threshold_fault is None else det.threshold_fault[:, j])
         else:
             tt, yy = trace(t, rj, segs)
             ax.plot(tt, yy, color=SIGNAL_COLOR, lw=1.2, label=f"r{j + 1}")
@@ -92,35 +98,18 @@ def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
     return fig
 
 
-def _focus(ax: Axes, raw: FloatArray, shown: FloatArray, h: FloatArray | None, j: int) -> None:
-    """Scale the axes to the thresholded residual and its thresholds ``h[:, j]`` (the
-    samples shown), noting clipped raw r."""
-    finite = shown[np.isfinite(shown)]
-    top = float(np.max(np.abs(finite))) if finite.size else 0.0
-    if h is not None:
-        hj = h[:, j][np.isfinite(h[:, j])]
-        if hj.size:
-            top = max(top, float(np.max(hj)))
-    if top <= 0:
+def _focus(ax: Axes, raw: FloatArray, shown: FloatArray, h: FloatArray | None) -> None:
+    """Scale the axes to the thresholded residual and its threshold ``h`` (the samples
+    shown), noting clipped raw r (:func:`fdi_replay.report.style.focus_limit`)."""
+    lim, note = focus_limit(shown, h, raw)
+    if lim is None:
         return
-    lim = 1.25 * top
     ax.set_ylim(-lim, lim)
-    rr = raw[np.isfinite(raw)]
-    if rr.size and (rr.min() < -lim or rr.max() > lim):
+    if note:
         ax.text(
-            0.995,
-            0.97,
-            f"raw r beyond the axes: {rr.min():+.3g} … {rr.max():+.3g} N·m",
-            transform=ax.transAxes,
-            fontsize=7,
-            va="top",
-            ha="right",
+            0.995, 0.97, note, transform=ax.transAxes, fontsize=7, va="top", ha="right",
             color="#444",
-        )
-
-
-#: close-ups drawn per scheme (the first fault events in time)
-MAX_ZOOMS = 6
+        )  # fmt: skip
 
 
 def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
@@ -129,7 +118,7 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
     Each panel spans the event ±0.5 s (at least 1 s), so on hour-long logs the
     onset and the detection delay stay visible.
     """
-    events = sorted(outcome.fault_events, key=lambda e: e.start_s)[:MAX_ZOOMS]
+    events = closeup_events(outcome)
     if not events:
         return None
     cols = 2 if len(events) > 1 else 1
@@ -152,10 +141,7 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
     for k, e in enumerate(events):
         ax = fig.add_subplot(rows, cols, k + 1)
         j = names.index(e.joint) if e.joint in names else 0
-        pad = max(0.5, 0.5 * (1.0 - (e.end_s - e.start_s)))
-        a = int(np.searchsorted(t, e.start_s - pad))
-        b = int(np.searchsorted(t, e.end_s + pad, side="right"))
-        sl = slice(a, max(b, a + 2))
+        sl = closeup_slice(t, e)
         tt = t[sl]
         # a long event costs no more to draw than a short one: min/max per quarter
         # pixel column of the panel (a close-up of up to 8 samples a column is whole)
@@ -178,8 +164,8 @@ def fig_event_zooms(data: ReportInput, outcome: SchemeOutcome) -> Figure | None:
             label="detected: fault",
         )  # fmt: skip
         if det.r_filtered is not None:  # scaled to what the panel shows: its window's
-            h_sl = None if det.threshold_fault is None else det.threshold_fault[sl]
-            _focus(ax, res.r[sl, j], det.r_filtered[sl, j], h_sl, j)
+            h_sl = None if det.threshold_fault is None else det.threshold_fault[sl, j]
+            _focus(ax, res.r[sl, j], det.r_filtered[sl, j], h_sl)
         if tt.size:
             ax.set_xlim(float(tt[0]), float(tt[-1]))
         ax.set_title(

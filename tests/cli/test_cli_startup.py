@@ -51,12 +51,16 @@ def test_top_level_help_imports_none_of_the_heavy_packages(argv: list[str]) -> N
 
 
 def test_an_analysis_without_a_table_export_does_not_import_pandas(tmp_path: Path) -> None:
-    """pandas (about 0.9 s to import) serves the CSV/Parquet tables only."""
-    got = _imports([str(SAMPLES / "experiment1.mcap"), "-q", "--scheme", "nominal", "--format",
-                    "html,json", "--out", str(tmp_path)])  # fmt: skip
+    """pandas (about 0.9 s to import) serves the CSV/Parquet tables only; matplotlib
+    (about 1.5 s, and 0.2–0.6 s a figure) the PNG figures only: the HTML report's
+    static figures are SVG."""
+    log = str(SAMPLES / "experiment1.mcap")
+    got = _imports([log, "-q", "--scheme", "nominal", "--format", "html,json", "--out",
+                    str(tmp_path / "html")])  # fmt: skip
     assert got["code"] == 0
     assert "pandas" not in got["heavy"]  # type: ignore[operator]
-    assert "matplotlib" in got["heavy"]  # type: ignore[operator]  # the figures were drawn
+    assert "matplotlib" not in got["heavy"]  # type: ignore[operator]
+    assert (tmp_path / "html" / "experiment1.html").is_file()  # the report was written
 
 
 @pytest.mark.parametrize(

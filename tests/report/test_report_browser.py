@@ -77,7 +77,7 @@ def test_page_loads_clean_and_every_figure_is_visible(
     assert browser.errors() == []
     n = _n_charts(page)
     assert n > 0 and browser.evaluate("window.fdiCharts.length") == n
-    # every chart canvas and every PNG outside a collapsed section has been laid out
+    # every chart canvas and every SVG figure has been laid out, none wider than the page
     hidden = browser.evaluate(
         """(() => {
           const bad = [];
@@ -85,19 +85,18 @@ def test_page_loads_clean_and_every_figure_is_visible(
             const r = c.getBoundingClientRect();
             if (r.width < 200 || r.height < 100) bad.push('canvas ' + k);
           });
-          document.querySelectorAll('img').forEach((img, k) => {
-            if (img.closest('details:not([open])')) return;
-            const r = img.getBoundingClientRect();
-            if (!img.complete || img.naturalWidth === 0 || r.width < 200) bad.push('img ' + k);
+          document.querySelectorAll('figure svg').forEach((s, k) => {
+            const r = s.getBoundingClientRect();
+            if (r.width < 400 || r.height < 60 || r.right > window.innerWidth) bad.push('svg ' + k);
           });
           return bad;
         })()"""
     )
     assert hidden == []
     assert browser.evaluate("document.querySelectorAll('#fdi-charts canvas').length") >= n
-    # the collapsed PNGs decode too, once opened
-    browser.evaluate("document.querySelectorAll('details').forEach(d => d.open = true)")
-    assert browser.evaluate("[...document.images].every(i => i.complete && i.naturalWidth > 0)")
+    # the timeline and each scheme's close-ups; no PNG left in an HTML report
+    assert browser.evaluate("document.querySelectorAll('figure svg').length") == 2
+    assert browser.evaluate("document.images.length") == 0
 
 
 def test_zoom_pan_and_hover_are_linked(
@@ -203,7 +202,7 @@ def test_examples_show_verdict_and_timeline_without_scrolling(browser: Browser, 
     _open(browser, page, width=1280, height=900)
     assert browser.errors() == []
     bottoms = browser.evaluate(
-        "['#verdict table', '#fig-timeline img'].map(s => "
+        "['#verdict table', '#fig-timeline svg'].map(s => "
         "document.querySelector(s).getBoundingClientRect().bottom)"
     )
     assert 0 < bottoms[0] <= 900 and 0 < bottoms[1] <= 900, bottoms

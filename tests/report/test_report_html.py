@@ -21,6 +21,8 @@ ALLOWED_TAGS = {
     "nav", "a", "section", "table", "thead", "tbody", "tr", "th", "td", "ul", "li", "code",
     "pre", "figure", "img", "figcaption", "footer", "details", "summary", "div", "strong",
     "span", "dl", "dt", "dd", "button", "noscript", "script",
+    # the inline SVG figures (timeline, close-ups)
+    "svg", "rect", "path", "text", "g", "clippath",
 }  # fmt: skip
 
 
@@ -30,6 +32,7 @@ class _Collect(HTMLParser):
         self.tags: list[str] = []
         self.attrs: list[tuple[str, str]] = []
         self.imgs: list[str] = []
+        self.svgs: list[str] = []
 
     def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
         self.tags.append(tag)
@@ -37,6 +40,8 @@ class _Collect(HTMLParser):
             self.attrs.append((k, v or ""))
             if tag == "img" and k == "src":
                 self.imgs.append(v or "")
+            if tag == "svg" and k == "aria-label":
+                self.svgs.append(v or "")
 
 
 def _parse(text: str) -> _Collect:
@@ -61,11 +66,13 @@ def test_report_has_sections_events_and_inlined_figures(tmp_path: Path) -> None:
     assert text.count("<tr><td>joint2</td><td>fault</td>") == 1
     assert ">bias<" in text and ">total<" in text
     parsed = _parse(text)
-    # timeline, residuals, close-ups of the events, positions, torques, velocities, parameters
-    assert len(parsed.imgs) == 7
-    for src in parsed.imgs:
-        assert src.startswith("data:image/png;base64,")
-        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    # no PNG (an HTML report draws nothing with matplotlib): the timeline and the
+    # close-ups inline as SVG, the other figures as charts in the page's data
+    assert parsed.imgs == []
+    assert parsed.svgs == [
+        "Timeline: events per joint and scheme",
+        "Close-ups of the first fault events, adapt-detect scheme",
+    ]
     # the snippet comes from the run's settings (K given at the top level)
     assert "K = 50.0" in text
     # log internals and settings are collapsed at the end
