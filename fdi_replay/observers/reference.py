@@ -57,6 +57,10 @@ def reference_run(
         nP = len(model.theta_p_names)
         # adapt-and-detect: joint i's copies [θ_p^i, θ_α^i] follow each other
         offsets = np.cumsum([0] + [len(rc.p) + len(rc.alpha) for rc in rows])
+        # row i of Y_p and Y_α on its own columns, gathered once: (N, columns) each
+        Yp_row = [Yp_all[:, i, list(rc.p)] for i, rc in enumerate(rows)]
+        Ya_row = [Ya_all[:, i, list(rc.alpha)] for i, rc in enumerate(rows)]
+        p_cols = [np.array(rc.p, dtype=np.intp) for rc in rows]
 
         def estimates(k: int, th: FloatArray) -> tuple[FloatArray, FloatArray]:
             if layout.scheme == "adaptive":
@@ -65,8 +69,8 @@ def reference_run(
             ah = np.empty(n)
             for i, rc in enumerate(rows):
                 o = offsets[i]
-                ph[i] = Yp_all[k, i, list(rc.p)] @ th[o : o + len(rc.p)]
-                ah[i] = Ya_all[k, i, list(rc.alpha)] @ th[o + len(rc.p) : offsets[i + 1]]
+                ph[i] = Yp_row[i][k] @ th[o : o + len(rc.p)]
+                ah[i] = Ya_row[i][k] @ th[o + len(rc.p) : offsets[i + 1]]
             return ph, ah
 
         def update(k: int, th: FloatArray, Kr: FloatArray, h: float, s0: int) -> FloatArray:
@@ -80,8 +84,8 @@ def reference_run(
             else:
                 for i, rc in enumerate(rows):  # (15), row i only
                     o = offsets[i]
-                    dth[o : o + len(rc.p)] = Dk[i, list(rc.p)] * Kr[i]
-                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_all[k, i, list(rc.alpha)] * Kr[i]
+                    dth[o : o + len(rc.p)] = Dk[i, p_cols[i]] * Kr[i]
+                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_row[i][k] * Kr[i]
             out: FloatArray = np.clip(th + h * layout.gamma * dth, layout.lo, layout.hi)
             return out
 
@@ -111,7 +115,7 @@ def reference_run(
             else:
                 for i, rc in enumerate(rows):
                     o = offsets[i]
-                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_all[k, i, list(rc.alpha)] * Kr_h[i]
+                    dth[o + len(rc.p) : offsets[i + 1]] = Ya_row[i][k] * Kr_h[i]
             out: FloatArray = layout.gamma * dth
             return out
 

@@ -134,24 +134,27 @@ def test_every_time_figure_has_the_logs_range_and_the_same_plot_area() -> None:
 def test_many_joints_get_small_multiples_untruncated_legends_and_no_layout_warning() -> None:
     import warnings
 
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from fdi_replay.report.render import figure_plan
     from fdi_replay.report.synthetic import many_joint_input
 
     data = many_joint_input(7, name="panda_joint_with_a_long_name_", n_params=12)
+    scheme = data.outcomes[0].scheme
+    drawn = {}
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # e.g. "constrained_layout not applied"
-        figs = render_figures(data)
-        fig = fig_positions(data)
-        res = fig_residuals(data, data.outcomes[0])
-        par = fig_parameters(data, data.outcomes[0])
-    assert len(figs) >= 7
+        for name, _caption, build in figure_plan(data):  # every figure, drawn once
+            f = build()
+            if f is not None:
+                FigureCanvasAgg(f).draw()
+                drawn[name] = f
+    assert len(drawn) >= 7
+    fig, res = drawn["positions"], drawn["residuals-" + scheme]
+    par = drawn["parameters-" + scheme]
     assert len(fig.axes) == 7 and len(res.axes) == 7
-    assert par is not None
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     for f in (fig, res, par):
-        canvas = FigureCanvasAgg(f)
-        canvas.draw()
-        renderer = canvas.get_renderer()
+        renderer = f.canvas.get_renderer()  # type: ignore[attr-defined]
         width = f.get_figwidth() * f.dpi
         for ax in f.axes:
             legend = ax.get_legend()
@@ -162,14 +165,14 @@ def test_many_joints_get_small_multiples_untruncated_legends_and_no_layout_warni
         titles = [ax.get_title(loc="left") for ax in f.axes]
         assert any("panda_joint_with_a_long_name_7" in t for t in titles) or f is par
     # each panel's title sits below the panel above it (no overlap with its axes)
-    renderer = FigureCanvasAgg(res).get_renderer()
+    renderer = res.canvas.get_renderer()  # type: ignore[attr-defined]
     for upper, lower in zip(res.axes[:-1], res.axes[1:], strict=True):
         title = lower._left_title
         assert title.get_window_extent(renderer).y1 < upper.get_window_extent(renderer).y0
 
 
 def test_colours_are_distinct_where_they_must_not_be_confused() -> None:
-    from fdi_replay.report.figures import (
+    from fdi_replay.report.style import (
         COLORS,
         FAULT_COLOR,
         STYLES,
