@@ -46,6 +46,7 @@ __all__ = [
     "JointLog",
     "LogFormat",
     "format_for_path",
+    "serialize_arrays",
     "serialize_messages",
     "write_log",
     "write_mcap",
@@ -155,8 +156,9 @@ def _find_once(buf: bytes, pat: bytes, what: str) -> int:
 
 def _batch(
     ts: Any, ros_version: int, log: JointLog, field: Literal["position", "effort"]
-) -> list[bytes]:
-    """Serialize N JointState messages with the log's ``field`` values, from one template."""
+) -> NDArray[np.uint8]:
+    """Serialize N JointState messages with the log's ``field`` values, from one
+    template: (N, L) bytes, message k in row k."""
     names, t_ns = log.joint_names, log.t_ns
     values = log.positions if field == "position" else log.efforts
     N, n = values.shape
@@ -178,7 +180,6 @@ def _batch(
     ]
     o_seq = _find_once(tmpl, s_seq.to_bytes(4, "little"), "seq") if ros_version == 1 else -1
 
-    L = len(tmpl)
     buf = np.tile(np.frombuffer(tmpl, dtype=np.uint8), (N, 1))
     sec = (t_ns // 1_000_000_000).astype("<u4")
     nsec = (t_ns % 1_000_000_000).astype("<u4")
@@ -190,8 +191,6 @@ def _batch(
     vals = np.ascontiguousarray(values, dtype="<f8")
     for i, o in enumerate(o_vals):
         buf[:, o : o + 8] = vals[:, i].copy().view(np.uint8).reshape(N, 8)
-    flat = buf.tobytes()
-    out = [flat[k * L : (k + 1) * L] for k in range(N)]
     # hold the template against the typestore's own serializer at both ends
     for k in {0, N - 1} if N else set():
         stamp = (int(sec[k]), int(nsec[k]))
@@ -205,21 +204,28 @@ def _batch(
             position=v if field == "position" else none,
             effort=v if field == "effort" else none,
         )
-        if _serialize_one(ts, ros_version, ref) != out[k]:  # pragma: no cover - self-check
+        if _serialize_one(ts, ros_version, ref) != buf[k].tobytes():  # pragma: no cover
             raise RuntimeError("templated JointState bytes differ from the typestore's")
-    return out
+    return buf
 
 
-def serialize_messages(log: JointLog, ros_version: int) -> tuple[list[bytes], list[bytes]]:
-    """``(/joint_states, /joint_commands)`` message bytes, CDR (2) or ROS 1 (1)."""
+def serialize_arrays(
+    log: JointLog, ros_version: int
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """``(/joint_states, /joint_commands)`` messages, CDR (2) or ROS 1 (1): (N, L) bytes
+    each, one message a row."""
     if ros_version not in (1, 2):
         raise ValueError("ros_version must be 1 or 2")
     if int(log.t_ns[-1]) // 1_000_000_000 >= 2**31:
         raise UsageError("stamps beyond 2038 do not fit a ROS time; use a smaller start time")
     ts = _typestore(ros_version)
-    states = _batch(ts, ros_version, log, "position")
-    commands = _batch(ts, ros_version, log, "effort")
-    return states, commands
+    return _batch(ts, ros_version, log, "position"), _batch(ts, ros_version, log, "effort")
+
+
+def serialize_messages(log: JointLog, ros_version: int) -> tuple[list[bytes], list[bytes]]:
+    """``(/joint_states, /joint_commands)`` message bytes, CDR (2) or ROS 1 (1)."""
+    states, commands = serialize_arrays(log, ros_version)
+    return [row.tobytes() for row in states], [row.tobytes() for row in commands]
 
 
 def _msgdef(ros_version: int) -> tuple[str, str]:
@@ -242,19 +248,23 @@ def write_mcap(
     """
     from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 
-    from fdi_replay.io.mcap_writer import mcap_file
+    from fdi_replay.io.mcap_writer import write_samples
 
-    states, commands = serialize_messages(log, 2)
+    states, commands = serialize_arrays(log, 2)
     text, _ = _msgdef(2)
-    with mcap_file(path, profile=Profile.ROS2, library=_LIBRARY, chunk_size=256 * 1024) as w:
-        schema = w.register_schema(JOINT_STATE, SchemaEncoding.ROS2, text.encode())
-        ch_s = w.register_channel(STATES_TOPIC, MessageEncoding.CDR, schema)
-        ch_c = w.register_channel(COMMANDS_TOPIC, MessageEncoding.CDR, schema)
-        for k, t in enumerate(log.t_ns.tolist()):
-            w.add_message(ch_s, log_time=t, data=states[k], publish_time=t, sequence=k)
-            w.add_message(ch_c, log_time=t, data=commands[k], publish_time=t, sequence=k)
-        for name, data in (metadata or {}).items():
-            w.add_metadata(name, dict(data))
+    # the file mcap's writer makes, with the messages written as arrays (about 12×
+    # faster: a 10-minute log's 1.2 M messages are not 1.2 M Python calls)
+    write_samples(
+        path,
+        schema=(JOINT_STATE, SchemaEncoding.ROS2, text.encode()),
+        topics=[(STATES_TOPIC, MessageEncoding.CDR), (COMMANDS_TOPIC, MessageEncoding.CDR)],
+        t_ns=log.t_ns,
+        payloads=[states, commands],
+        profile=Profile.ROS2,
+        library=_LIBRARY,
+        metadata=metadata,
+        chunk_size=256 * 1024,
+    )
     return Path(path)
 
 
