@@ -176,11 +176,6 @@ class Panel:
                 f"height='{_n(hh)}' {style}/>"
             )
 
-    def text(self, x: float, y: float, text: str, *, anchor: str = "start", size: int = 11,
-             color: str = "#333", weight: str = "normal") -> None:  # fmt: skip
-        """Text at pixel ``(x, y)`` of the chart (not clipped)."""
-        self.chart.text(x, y, text, anchor=anchor, size=size, color=color, weight=weight)
-
     def frame(
         self,
         *,
@@ -194,7 +189,7 @@ class Panel:
         c = self.chart
         grid: list[str] = []
         if xticks:
-            xt = [v for v in nice_ticks(*self.xlim, target=max(int(self.w / 90), 2))]
+            xt = nice_ticks(*self.xlim, target=max(int(self.w / 90), 2))
             for v in xt:
                 X = float(self.px(v))
                 grid.append(f"M{_n(X)} {_n(self.y)}V{_n(self.y + self.h)}")
