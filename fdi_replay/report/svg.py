@@ -6,14 +6,14 @@ scripts off, in print and in a PDF of the page), and scales sharply. The report'
 timeline and event close-ups are drawn here (:mod:`fdi_replay.report.svg_figures`);
 ``--format png`` still draws every figure with matplotlib.
 
-Every string that reaches the SVG passes :func:`html.escape`; ids are made of the
-caller's prefix reduced to ``[a-z0-9-]``, so text from a log can never close an
-element or reference another one.
+Every string that reaches the SVG passes the report's escaping
+(:func:`fdi_replay.report.html_blocks.esc`); ids are made of the caller's prefix
+reduced to ``[a-z0-9-]``, so text from a log can never close an element or reference
+another one.
 """
 
 from __future__ import annotations
 
-import html
 import math
 import re
 from collections.abc import Sequence
@@ -21,15 +21,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay.report.html_blocks import esc
+
 __all__ = ["Chart", "Panel", "merge_spans", "nice_ticks", "tick_label"]
 
 FloatArray = NDArray[np.float64]
 
 FONT = "system-ui, -apple-system, 'Segoe UI', sans-serif"
-
-
-def _e(text: object) -> str:
-    return html.escape(str(text), quote=True)
 
 
 def _n(v: float) -> str:
@@ -218,7 +216,7 @@ class Panel:
             cy = self.y + self.h / 2
             c.parts.append(
                 f"<text transform='translate({_n(self.x - 38)} {_n(cy)}) rotate(-90)' "
-                f"text-anchor='middle' font-size='10' fill='#333'>{_e(ylabel)}</text>"
+                f"text-anchor='middle' font-size='10' fill='#333'>{esc(ylabel)}</text>"
             )
 
 
@@ -251,7 +249,7 @@ class Chart:
         w = "" if weight == "normal" else f" font-weight='{weight}'"
         self.parts.append(
             f"<text x='{_n(x)}' y='{_n(y)}' text-anchor='{anchor}' font-size='{size}' "
-            f"fill='{color}'{w}>{_e(text)}</text>"
+            f"fill='{color}'{w}>{esc(text)}</text>"
         )
 
     def legend(self, items: Sequence[tuple[str, str, str]], x: float, y: float) -> float:
@@ -278,8 +276,8 @@ class Chart:
         return (
             f"<svg xmlns='http://www.w3.org/2000/svg' viewBox='0 0 {_n(self.width)} "
             f"{_n(self.height)}' width='{_n(self.width)}' height='{_n(self.height)}' "
-            f"role='img' aria-label='{_e(self.label)}' font-family=\"{FONT}\">"
-            f"<title>{_e(self.label)}</title><rect width='100%' height='100%' fill='#fff'/>"
+            f"role='img' aria-label='{esc(self.label)}' font-family=\"{FONT}\">"
+            f"<title>{esc(self.label)}</title><rect width='100%' height='100%' fill='#fff'/>"
             + "".join(self.parts)
             + "</svg>"
         )
