@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import sys
 import textwrap
 
 from fdi_replay.cli.options import add_reading_arguments, reading_values
+from fdi_replay.jsontext import pretty_json
 
 __all__ = ["add_arguments", "run", "topic_table"]
 
@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _clean(text: object) -> str:
     """Log-provided text made safe for a terminal (control characters escaped)."""
     s = str(text)
+    if s.isprintable():
+        return s
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
 
 
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     with open_log(args.log, msg_dir=options.msg_dir, strict=options.strict) as reader:
         info = describe(reader, options)
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(pretty_json(info, allow_nan=True, ensure_ascii=True))
         return 0
     w = sys.stdout.write
     w(f"log:      {_clean(info['path'])}\n")

@@ -42,32 +42,44 @@ if TYPE_CHECKING:
     from fdi_replay.io._scan import ChunkRecords
 
 
-class _Buf:
-    """Bounds-checked little-endian reads from one record's content."""
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
 
-    def __init__(self, data: bytes, where: str) -> None:
+
+class _Buf:
+    """Bounds-checked little-endian reads from one record's content (bytes or a view)."""
+
+    def __init__(self, data: bytes | memoryview, where: str) -> None:
         self.d = data
         self.p = 0
         self.where = where
 
-    def take(self, n: int) -> bytes:
-        if n < 0 or self.p + n > len(self.d):
+    def _at(self, n: int) -> int:
+        """Step over ``n`` bytes; their offset."""
+        p = self.p
+        if n < 0 or p + n > len(self.d):
             raise LogReadError(f"{self.where}: a record field runs past its record")
-        out = self.d[self.p : self.p + n]
-        self.p += n
-        return out
+        self.p = p + n
+        return p
+
+    def take(self, n: int) -> bytes:
+        p = self._at(n)
+        return bytes(self.d[p : p + n])
 
     def u16(self) -> int:
-        return int(struct.unpack("<H", self.take(2))[0])
+        return int(_U16.unpack_from(self.d, self._at(2))[0])
 
     def u32(self) -> int:
-        return int(struct.unpack("<I", self.take(4))[0])
+        return int(_U32.unpack_from(self.d, self._at(4))[0])
 
     def u64(self) -> int:
-        return int(struct.unpack("<Q", self.take(8))[0])
+        return int(_U64.unpack_from(self.d, self._at(8))[0])
 
     def string(self) -> str:
-        return self.take(self.u32()).decode("utf-8", errors="replace")
+        n = self.u32()
+        p = self._at(n)
+        return str(self.d[p : p + n], "utf-8", errors="replace")
 
     def blob32(self) -> bytes:
         return self.take(self.u32())
@@ -205,11 +217,17 @@ class McapReader(BaseReader):
     def _scan_all(self) -> None:
         """No usable summary: count messages by reading every chunk."""
         counts: dict[int, list[int]] = {}
-        for cid, log_ns in self._iter_channel_times():
-            c = counts.setdefault(cid, [0, 2**63 - 1, -(2**63)])
-            c[0] += int(log_ns.shape[0])
-            c[1] = min(c[1], int(log_ns.min()))
-            c[2] = max(c[2], int(log_ns.max()))
+        for buf, recs in self._iter_buffers():
+            # per channel of this buffer at once: count, first and last log time
+            for cid, n, lo, hi in _channel_stats(recs.channel, recs.log_time):
+                c = counts.get(cid)
+                if c is None:
+                    counts[cid] = [n, lo, hi]
+                else:
+                    c[0] += n
+                    c[1] = min(c[1], lo)
+                    c[2] = max(c[2], hi)
+            del buf
         for cid, (topic, sid, enc) in self._channels.items():
             n, lo, hi = counts.get(cid, [0, 0, 0])
             self._merge_topic(topic, sid, enc, n, lo if n else None, hi if n else None)
@@ -218,12 +236,6 @@ class McapReader(BaseReader):
                 "no_summary", f"{self.path.name}: no MCAP summary; read by a linear scan"
             )
         )
-
-    def _iter_channel_times(self) -> Iterator[tuple[int, NDArray[np.int64]]]:
-        for buf, recs in self._iter_buffers():
-            for cid, idx in _by_channel(recs.channel):
-                yield cid, recs.log_time[idx]
-            del buf
 
     def _count_records(self, where: str) -> Callable[[int], None]:
         def take(n: int) -> None:
@@ -234,8 +246,9 @@ class McapReader(BaseReader):
     def _register(self, buf: NDArray[np.uint8], other: NDArray[np.int64], where: str) -> None:
         """Add the Schema and Channel records among ``other`` (opcode, offset, length)."""
         keep = other[(other[:, 0] == OP_SCHEMA) | (other[:, 0] == OP_CHANNEL)]
+        view = buf.data  # records read in place, not copied one by one
         for o_op, o_off, o_len in keep.tolist():
-            sub = _Buf(buf[o_off : o_off + o_len].tobytes(), where)
+            sub = _Buf(view[o_off : o_off + o_len], where)
             if o_op == OP_SCHEMA:
                 self._add_schema(sub)
             else:
@@ -388,6 +401,20 @@ class McapReader(BaseReader):
                 if ch is None or ch[0] not in topics:
                     continue
                 yield Batch(ch[0], recs.log_time[idx], buf, recs.data_off[idx], recs.data_len[idx])
+
+
+def _channel_stats(
+    channel: NDArray[np.int64], log_time: NDArray[np.int64]
+) -> list[tuple[int, int, int, int]]:
+    """(channel id, records, first and last log time) of each channel present, in one sort."""
+    if channel.size == 0:
+        return []
+    order = np.argsort(channel, kind="stable")
+    cids, starts, counts = np.unique(channel[order], return_index=True, return_counts=True)
+    times = log_time[order]
+    lo = np.minimum.reduceat(times, starts)
+    hi = np.maximum.reduceat(times, starts)
+    return list(zip(cids.tolist(), counts.tolist(), lo.tolist(), hi.tolist(), strict=True))
 
 
 def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.int64]]]:

@@ -19,7 +19,6 @@ to read with ``grep``.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from fdi_replay.jsontext import pretty_json
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import SchemeOutcome
 
@@ -112,50 +112,6 @@ def events_document(data: ReportInput) -> dict[str, Any]:
     return result
 
 
-#: one-line items: the C encoder (``indent`` would select the pure-Python one)
-_ONE_LINE = json.JSONEncoder(allow_nan=False, ensure_ascii=False, separators=(", ", ": "))
-
-
-def _expanded(value: Any) -> bool:
-    """A list of dicts or lists, or a dict with a list inside, is written over lines.
-
-    (Exact type checks: the document is :func:`jsonable`, only plain lists and dicts.)"""
-    kind = type(value)
-    if kind is list:
-        return any(type(v) is dict or type(v) is list for v in value)
-    if kind is dict:
-        for v in value.values():
-            if type(v) is list or (type(v) is dict and _expanded(v)):
-                return True
-    return False
-
-
-def _pretty(value: Any, depth: int, out: list[str], memo: dict[int, str]) -> None:
-    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
-    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id)."""
-    if not _expanded(value):
-        if type(value) is dict:
-            text = memo.get(id(value))
-            if text is None:
-                text = memo[id(value)] = _ONE_LINE.encode(value)
-            out.append(text)
-        else:
-            out.append(_ONE_LINE.encode(value))
-        return
-    pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
-    is_dict = type(value) is dict
-    out.append("{" if is_dict else "[")
-    for k, (key, v) in enumerate(value.items() if is_dict else enumerate(value)):
-        out.append(("," if k else "") + inner)
-        if is_dict:
-            out.append(_ONE_LINE.encode(key) + ": ")
-        _pretty(v, depth + 1, out, memo)
-    out.append(pad + ("}" if is_dict else "]"))
-
-
 def dumps(data: ReportInput) -> str:
     """The document as indented strict JSON text (see module docstring)."""
-    out: list[str] = []
-    doc = events_document(data)  # alive while the memo's ids are
-    _pretty(doc, 0, out, {})
-    return "".join(out) + "\n"
+    return pretty_json(events_document(data)) + "\n"

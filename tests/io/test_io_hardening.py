@@ -135,6 +135,23 @@ def test_mcap_without_summary_is_scanned(tmp_path: Path) -> None:
     np.testing.assert_array_equal(load_signals(q).q, load_signals(p).q)
 
 
+def test_scanned_topics_equal_the_summary_over_many_chunks(tmp_path: Path) -> None:
+    """Counts and first/last times gathered chunk by chunk equal what the summary says."""
+    src = Path(__file__).resolve().parents[2] / "sample_logs" / "experiment1.mcap"
+    data = bytearray(src.read_bytes())
+    footer = len(data) - 8 - 29
+    assert data[footer] == 0x02
+    struct.pack_into("<QQ", data, footer + 9, 0, 0)  # footer: no summary
+    q = tmp_path / "nosummary.mcap"
+    q.write_bytes(bytes(data))
+    with open_log(src) as a, open_log(q) as b:
+        assert any(f.kind == "no_summary" for f in b.quality)
+        assert set(a.topics) == set(b.topics)
+        for name, info in a.topics.items():
+            got = b.topics[name]
+            assert (got.count, got.start_ns, got.end_ns) == (info.count, info.start_ns, info.end_ns)
+
+
 def test_mcap_declared_chunk_size_checked_before_allocation(tmp_path: Path) -> None:
     comp = b""
     content = struct.pack("<QQQI", 0, 0, 1 << 40, 0) + struct.pack("<I", 0) + comp

@@ -1,0 +1,64 @@
+"""JSON text that people read and machines write quickly: indented down to the lists
+of records, each record on one line.
+
+``json.dumps(indent=...)`` selects the pure-Python encoder, seconds for a document of
+tens of thousands of records (a long log's events, a bag's topics); here only the
+outline is walked in Python and every record goes through the C encoder.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+__all__ = ["pretty_json"]
+
+
+def _expanded(value: Any) -> bool:
+    """A list of dicts or lists, or a dict with a list inside, is written over lines.
+
+    (Exact type checks: the document is plain lists and dicts.)"""
+    kind = type(value)
+    if kind is list:
+        return any(type(v) is dict or type(v) is list for v in value)
+    if kind is dict:
+        for v in value.values():
+            if type(v) is list or (type(v) is dict and _expanded(v)):
+                return True
+    return False
+
+
+def _pretty(
+    value: Any, depth: int, out: list[str], memo: dict[int, str], one: json.JSONEncoder
+) -> None:
+    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
+    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id)."""
+    if not _expanded(value):
+        if type(value) is dict:
+            text = memo.get(id(value))
+            if text is None:
+                text = memo[id(value)] = one.encode(value)
+            out.append(text)
+        else:
+            out.append(one.encode(value))
+        return
+    pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
+    is_dict = type(value) is dict
+    out.append("{" if is_dict else "[")
+    for k, (key, v) in enumerate(value.items() if is_dict else enumerate(value)):
+        out.append(("," if k else "") + inner)
+        if is_dict:
+            out.append(one.encode(key) + ": ")
+        _pretty(v, depth + 1, out, memo, one)
+    out.append(pad + ("}" if is_dict else "]"))
+
+
+def pretty_json(value: Any, *, allow_nan: bool = False, ensure_ascii: bool = False) -> str:
+    """``value`` (plain dicts, lists and scalars) as indented JSON text, no final newline.
+
+    ``allow_nan=False`` refuses NaN and infinities (strict JSON) as :func:`json.dumps`
+    does; ``ensure_ascii`` escapes every non-ASCII character."""
+    one = json.JSONEncoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii, separators=(", ", ": "))
+    out: list[str] = []
+    _pretty(value, 0, out, {}, one)  # the caller's value is alive while the memo's ids are
+    return "".join(out)
