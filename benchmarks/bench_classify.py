@@ -7,8 +7,8 @@ onset and saturation candidate, one event at a time), with ``method="batched"`` 
 candidates of an event scanned in compiled loops, the rest in NumPy, one event at a
 time) and as the pipeline does, all events of a joint in one compiled call
 (:func:`fdi_replay.detect.classify_many.classify_many`). Prints the time per event of
-each and the ratios. Usage: ``python benchmarks/bench_classify.py [--repeat 3] [--log
-LONG.mcap]``.
+each and the ratios. Usage: ``python benchmarks/bench_classify.py [--repeat 3]
+[--sample-logs N] [--log LONG.mcap]``.
 """
 
 from __future__ import annotations
@@ -87,17 +87,20 @@ def best_of(fn: Any, repeat: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--sample-logs", type=int, default=len(LOGS), metavar="N",
+                        help=f"the first N of the {len(LOGS)} sample logs")  # fmt: skip
     parser.add_argument("--log", type=Path, action="append", default=[],
                         help="another log to take events from (e.g. a 10-minute one)")  # fmt: skip
     args = parser.parse_args()
-    batches = record_events([SAMPLES / f"{name}.mcap" for name in LOGS] + args.log)
+    names = LOGS[: max(args.sample_logs, 0)]
+    batches = record_events([SAMPLES / f"{name}.mcap" for name in names] + args.log)
     per_event(batches[:1], "batched")  # compiled kernels loaded before timing
     compiled(batches[:1])
     ref = best_of(lambda: per_event(batches, "reference"), args.repeat)
     bat = best_of(lambda: per_event(batches, "batched"), args.repeat)
     com = best_of(lambda: compiled(batches), args.repeat)
     n = max(sum(len(found) for _, found in batches), 1)
-    print(f"{n} events from {len(LOGS) + len(args.log)} logs, all three schemes")
+    print(f"{n} events from {len(names) + len(args.log)} logs, all three schemes")
     print(f"reference (one lstsq per candidate, per event): {1e3 * ref / n:8.3f} ms/event")
     print(f"batched (compiled candidate scans, per event):  {1e3 * bat / n:8.3f} ms/event")
     print(f"compiled (all of a joint's events in one call): {1e3 * com / n:8.3f} ms/event")

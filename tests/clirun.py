@@ -1,4 +1,5 @@
-"""``fdi-replay ARGV`` in a child process forked from a warm server, not a fresh interpreter.
+"""``fdi-replay ARGV`` (or a script) in a child process forked from a warm server, not a
+fresh interpreter.
 
 A fresh ``python -m fdi_replay`` spends about two seconds importing numba, loading its
 cached kernels and matplotlib's fonts before it reads a byte; tests that only need a
@@ -25,7 +26,7 @@ from collections.abc import Mapping, Sequence
 from multiprocessing import forkserver
 from pathlib import Path
 
-__all__ = ["run_cli"]
+__all__ = ["run_cli", "run_script"]
 
 
 @functools.cache
@@ -51,7 +52,14 @@ def _context() -> multiprocessing.context.ForkServerContext:
 
 
 def _child(
-    argv: list[str], *, cwd: str, env: dict[str, str], out: str, err: str, limit: int | None
+    argv: list[str],
+    *,
+    cwd: str,
+    env: dict[str, str],
+    out: str,
+    err: str,
+    limit: int | None,
+    script: str | None = None,
 ) -> None:  # pragma: no cover - runs in the child
     for fd, path in ((1, out), (2, err)):
         target = os.open(path, os.O_WRONLY | os.O_TRUNC)
@@ -65,6 +73,15 @@ def _child(
     os.chdir(cwd)
     os.environ.clear()
     os.environ.update(env)
+    if script is not None:  # as ``python SCRIPT ARGV`` would run it
+        import runpy
+
+        sys.argv = [script, *argv]
+        sys.path.insert(0, os.path.dirname(script))
+        runpy.run_path(script, run_name="__main__")
+        sys.stdout.flush()
+        sys.stderr.flush()
+        sys.exit(0)
     sys.argv = ["fdi-replay", *argv]
     from fdi_replay.cli import main
 
@@ -87,6 +104,27 @@ def run_cli(
     ``memory_limit``: bytes of address space (``RLIMIT_AS``) the child may use. On
     ``timeout`` the child is killed and :class:`subprocess.TimeoutExpired` raised.
     """
+    return _run(["fdi-replay"], argv, cwd=cwd, env=env, timeout=timeout, limit=memory_limit)
+
+
+def run_script(
+    script: str | Path, argv: Sequence[str], *, timeout: float = 300.0
+) -> subprocess.CompletedProcess[str]:
+    """``python SCRIPT ARGV`` in a forked child (the script run as ``__main__``)."""
+    path = str(Path(script).resolve())
+    return _run([sys.executable, path], argv, timeout=timeout, script=path)
+
+
+def _run(
+    shown: list[str],
+    argv: Sequence[str],
+    *,
+    cwd: str | Path | None = None,
+    env: Mapping[str, str] | None = None,
+    timeout: float,
+    limit: int | None = None,
+    script: str | None = None,
+) -> subprocess.CompletedProcess[str]:
     args = [str(a) for a in argv]
     with tempfile.TemporaryDirectory(prefix="clirun-") as tmp:
         out, err = os.path.join(tmp, "stdout"), os.path.join(tmp, "stderr")
@@ -100,7 +138,8 @@ def run_cli(
                 "env": dict(os.environ if env is None else env),
                 "out": out,
                 "err": err,
-                "limit": memory_limit,
+                "limit": limit,
+                "script": script,
             },
         )
         proc.start()
@@ -108,7 +147,7 @@ def run_cli(
         if proc.exitcode is None:
             proc.kill()
             proc.join()
-            raise subprocess.TimeoutExpired(["fdi-replay", *args], timeout)
+            raise subprocess.TimeoutExpired([*shown, *args], timeout)
         stdout = Path(out).read_text(encoding="utf-8", errors="replace")
         stderr = Path(err).read_text(encoding="utf-8", errors="replace")
-    return subprocess.CompletedProcess(["fdi-replay", *args], proc.exitcode, stdout, stderr)
+    return subprocess.CompletedProcess([*shown, *args], proc.exitcode, stdout, stderr)

@@ -8,11 +8,10 @@ generic decoder give identical arrays (its exit code).
 from __future__ import annotations
 
 import importlib.util
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from clirun import run_script
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
@@ -21,7 +20,7 @@ CASES = {
     "bench_io.py": (["--minutes", "0.05"], None),
     "bench_urdf.py": (["--seconds", "2"], "pinocchio"),
     "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1", "--first-run-only"], None),
-    "bench_classify.py": (["--repeat", "1"], None),
+    "bench_classify.py": (["--repeat", "1", "--sample-logs", "2"], None),
 }
 
 #: simulate, decode and analyse (and spawn the command): tens of seconds
@@ -39,10 +38,9 @@ def test_benchmark_script_runs(script: str) -> None:
     args, needs = CASES[script]
     if needs is not None and importlib.util.find_spec(needs) is None:
         pytest.skip(f"{script} needs {needs}")
-    proc = subprocess.run(
-        [sys.executable, str(BENCH / script), *args],
-        capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
+    # forked from the warm server (clirun): the script's own work, not a new interpreter
+    # loading numba again; bench_end_to_end still starts the command in a new one
+    proc = run_script(BENCH / script, args, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
     assert proc.stdout.strip()

@@ -5,8 +5,6 @@ log is said so, and thresholds that keep the sensitivity where the model is righ
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -113,10 +111,10 @@ def test_panda_standing_still_is_model_mismatch_not_faults() -> None:
 
 @pytest.mark.skipif(not PR2.is_file(), reason="shared/realdata not present")
 def test_a_robot_that_does_not_fit_the_log_is_said_so(tmp_path: Path) -> None:
-    argv = [sys.executable, "-m", "fdi_replay", str(PR2), "--command-topic", "joint_states",
+    argv = [str(PR2), "--command-topic", "joint_states",
             "--joint-map", "joint1=r_shoulder_pan_joint,joint2=r_shoulder_lift_joint",
             "--out", str(tmp_path)]  # fmt: skip
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=False)
+    proc = run_cli(argv, timeout=300)  # its own process: stdout and stderr as a user sees them
     assert proc.returncode == 0, proc.stderr
     warnings = [ln for ln in proc.stderr.splitlines() if ln.startswith("fdi-replay: warning:")]
     assert any("not its own" in w for w in warnings)

@@ -7,11 +7,11 @@ reaches it with ``--scheduler``, the same code path as a remote cluster.
 from __future__ import annotations
 
 import html
+import importlib.util
 import json
 import os
 import re
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
@@ -19,10 +19,7 @@ from urllib.parse import unquote
 import pandas as pd
 import pytest
 
-pytest.importorskip("distributed")
-
 from fdi_replay.cli import main
-from fdi_replay.fleet.engine import open_client
 from fdi_replay.fleet.summary import MIN_RATE_HOURS, SEVERITY
 from fdi_replay.fleet.worker import RECORD
 
@@ -30,15 +27,18 @@ SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 #: worker processes and Dask clusters: tens of seconds; one pytest worker runs them all, so
 #: the module's cluster and first batch are made once (``--dist loadgroup``)
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fleet-cluster")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.xdist_group("fleet-cluster"),  # with every user of conftest's dask_cluster
+    # imported by the tests that run, not by every pytest worker collecting this module
+    pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="no Dask"),
+]
 
 
 @pytest.fixture(scope="module")
-def cluster() -> Iterator[str]:
-    """A LocalCluster of 2 processes, started by the batch command's own code."""
-    with open_client(workers=2) as client:
-        assert len(client.scheduler_info()["workers"]) == 2
-        yield str(client.scheduler.address)
+def cluster(dask_cluster: str) -> str:
+    """The session's LocalCluster of 2 processes (``conftest.dask_cluster``)."""
+    return dask_cluster
 
 
 def _copy(name: str, dest: Path, as_name: str | None = None) -> Path:

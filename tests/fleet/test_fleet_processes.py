@@ -7,6 +7,7 @@ while it analyses a log, and every process is stopped by its PID at the end.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -24,13 +25,21 @@ import pytest
 from fdi_replay.cli import main
 from fdi_replay.fleet.worker import RECORD, LogTask, log_folder
 
-distributed = pytest.importorskip("distributed")
-
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 DASK = [sys.executable, "-m", "dask"]
 
-#: worker processes and Dask clusters: tens of seconds
-pytestmark = pytest.mark.slow
+#: worker processes and Dask clusters: tens of seconds (Dask imported by the tests that
+#: run, not by every pytest worker collecting this module)
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="no Dask"),
+]
+
+
+def _distributed() -> Any:
+    import distributed
+
+    return distributed
 
 
 def _wait_for(what: str, check: Any, limit_s: float = 120.0) -> Any:
@@ -78,7 +87,7 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, dict[int, subprocess.Popen[by
                        "--no-nanny", "--host", "127.0.0.1", "--name", name,
                        "--death-timeout", "60"], name)  # fmt: skip
             workers[p.pid] = p
-        with distributed.Client(address, timeout="30s") as client:
+        with _distributed().Client(address, timeout="30s") as client:
             _wait_for("2 workers", lambda: len(client.scheduler_info()["workers"]) == 2)
         yield address, workers
     finally:
@@ -104,7 +113,7 @@ def test_batch_survives_a_worker_killed_mid_task(
             main(["batch", str(folder), "--out", str(out), "--scheduler", address, "-q"])
         )
     )
-    with distributed.Client(address, timeout="30s") as client:
+    with _distributed().Client(address, timeout="30s") as client:
         by_pid = {pid: a for a, pid in client.run(os.getpid).items()}
         assert set(by_pid) == set(workers)  # the processes started above, by PID
         victim_pid = sorted(workers)[0]
@@ -154,10 +163,10 @@ def test_log_timeout_stops_a_hung_log_and_the_batch_goes_on(tmp_path: Path) -> N
         p.write_bytes(name.encode() * 10)
         tasks.append(LogTask(log=str(p), path=str(p), name=name, out=str(out), settings=Settings()))
     with open_client(workers=1) as client:  # one worker: the hung log holds the only slot
-        records = run_tasks(client, tasks, log_timeout_s=5.0, fn=_slow_or_quick)
+        records = run_tasks(client, tasks, log_timeout_s=3.0, fn=_slow_or_quick)
         assert len(client.scheduler_info()["workers"]) == 1  # restarted, not lost
     by_name = {r["name"]: r for r in records}
-    assert by_name["hang"]["status"] == "error" and "--log-timeout 5 s" in by_name["hang"]["error"]
+    assert by_name["hang"]["status"] == "error" and "--log-timeout 3 s" in by_name["hang"]["error"]
     assert by_name["a"]["status"] == by_name["b"]["status"] == "ok"
     cached = json.loads((log_folder(out, "hang") / RECORD).read_text())
     assert cached["status"] == "error" and cached["timed_out"] and cached["key"]

@@ -162,19 +162,19 @@ def test_unindexed_ros1_bag_of_bz2_bombs(tmp_path: Path, bz2_bomb: bytes) -> Non
 
 
 @pytest.mark.slow
-def test_parquet_of_forty_million_constant_rows(tmp_path: Path) -> None:
-    """A few MB of Parquet that expands to 40 M rows: refused from the footer."""
+def test_parquet_of_twenty_million_constant_rows(tmp_path: Path) -> None:
+    """Under a MB of Parquet that expands to 20 M rows (one joint; the samples budget is
+    max(2**24, file size) rows): refused from the footer."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     n = 4_000_000
-    block = pa.table({"time": np.zeros(n), "q1": np.zeros(n), "q2": np.zeros(n),
-                      "u1": np.zeros(n), "u2": np.zeros(n)})  # fmt: skip
+    block = pa.table({"time": np.zeros(n), "q1": np.zeros(n), "u1": np.zeros(n)})
     log = tmp_path / "rows.parquet"
     with pq.ParquetWriter(log, block.schema, compression="zstd") as w:
-        for _ in range(10):
+        for _ in range(5):
             w.write_table(block, row_group_size=n)
-    assert log.stat().st_size < 16 << 20
+    assert log.stat().st_size < 1 << 20
     assert_refused(run_limited([str(log), "-q"]), "samples budget", "--budget samples=")
 
 
@@ -467,15 +467,15 @@ def test_out_under_a_file_is_one_line(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_batch_folder_with_a_symlink_loop(tmp_path: Path) -> None:
+@pytest.mark.xdist_group("fleet-cluster")  # on conftest's dask_cluster
+def test_batch_folder_with_a_symlink_loop(tmp_path: Path, dask_cluster: str) -> None:
     """loop.mcap -> loop.mcap is reported as a failed log; the other log is analysed."""
     folder = tmp_path / "logs"
     folder.mkdir()
     (folder / "loop.mcap").symlink_to("loop.mcap")
     shutil.copy(MCAP, folder / "ok.mcap")
-    proc = run_limited(
-        ["batch", str(folder), "--out", str(tmp_path / "out"), "--workers", "1"], timeout=300
-    )
+    argv = ["batch", str(folder), "--out", str(tmp_path / "out"), "--scheduler", dask_cluster]
+    proc = run_limited(argv, timeout=300)
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "1 analysed" in proc.stdout + proc.stderr
     assert "loop.mcap" in proc.stdout + proc.stderr

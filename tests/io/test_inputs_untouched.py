@@ -107,7 +107,10 @@ def _realdata_logs() -> list[Path]:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not REALDATA.is_dir(), reason="the shared realdata folder is absent")
-def test_info_analysis_and_batch_leave_every_real_log_unchanged(tmp_path: Path) -> None:
+@pytest.mark.xdist_group("fleet-cluster")  # the batch runs on conftest's dask_cluster
+def test_info_analysis_and_batch_leave_every_real_log_unchanged(
+    tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
     logs = _realdata_logs()
     assert len(logs) >= 20  # ROS 1 bags, ROS 2 folders (sqlite3 and mcap), bare .db3, CSVs
     assert (REALDATA / "ros2/talker_db3/talker/talker.db3-shm").is_file()  # shipped so
@@ -120,10 +123,11 @@ def test_info_analysis_and_batch_leave_every_real_log_unchanged(tmp_path: Path) 
         assert rc in (0, 2), log
     assert _snapshot(REALDATA) == before
     pytest.importorskip("distributed")
+    scheduler = request.getfixturevalue("dask_cluster")
     csvs = sorted(str(p) for p in (REALDATA / "dfki_pendubot").glob("*.csv"))
     inputs = [str(REALDATA / "ros1"), str(REALDATA / "ros2"), *csvs]
     # events.json only: the reports are drawn from what was read, and reading is the point here
-    batch = ["batch", *inputs, "-q", "--out", str(tmp_path / "batch"), "--workers", "1"]
+    batch = ["batch", *inputs, "-q", "--out", str(tmp_path / "batch"), "--scheduler", scheduler]
     rc = main([*batch, "--format", "json"])
     assert rc in (0, 1)  # logs without joints fail; the batch finishes
     assert (tmp_path / "batch" / "summary.json").is_file()

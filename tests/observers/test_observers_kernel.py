@@ -65,7 +65,7 @@ def _assert_same(a: object, b: object, tol: float) -> None:
 
 CASES = {
     "uniform": ({}, 0.0, None),
-    "jitter+Tfd3+segments": ({"T_fd": 3e-3}, 0.3, [(0, 900), (950, 2000), (2100, 3000)]),
+    "jitter+Tfd3+segments": ({"T_fd": 3e-3}, 0.3, [(0, 600), (633, 1333), (1400, 2000)]),
     "perjoint-gains": (
         {"K": [40.0, 80.0], "gamma_alpha": {"a4": 0.5, "joint2.a5": 0.2}, "gamma_p": 0.3},
         0.1,
@@ -82,7 +82,11 @@ def test_compiled_matches_reference_on_synthetic(scheme: Scheme, case: str, mode
     kw, jitter, segments = CASES[case]
     if scheme == "adaptive" and case == "perjoint-gains":  # no per-joint copies there
         kw = {**kw, "gamma_alpha": {"a4": 0.5, "a5": 0.2}}
-    t, q, qd, u = _synthetic(3000, seed=len(case), jitter=jitter)
+    # the first 2 s at 1 kHz: the adaptation has moved every estimate well beyond 1e-9 by
+    # then (the sample logs below run the whole of a log through both). Not a new 2-s
+    # draw: a projection bound met within 1e-15 of a sample may clip in one and not the
+    # other, a discrete step past 1e-9 that says nothing about the discretisation
+    t, q, qd, u = (x[:2000] for x in _synthetic(3000, seed=len(case), jitter=jitter))
     s = ObserverSettings(**kw)
     assert isinstance(model, PlanarTwoR)
     fast = run_observer(model, t, q, qd, u, scheme=scheme, settings=s, segments=segments)
@@ -103,8 +107,8 @@ def test_compiled_matches_reference_on_a_simulated_log(scheme: Scheme) -> None:
 
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
-    t, q, qd, u = _synthetic(5000, seed=3, jitter=0.2)
-    segs = [(0, 1234), (1300, 5000)]
+    t, q, qd, u = _synthetic(2500, seed=3, jitter=0.2)  # block size 1: 2500 calls
+    segs = [(0, 1234), (1300, 2500)]
     s = ObserverSettings(T_fd=5e-3, gamma_alpha=1.0, gamma_p=1.0)
     whole = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, segments=segs,
                          block_size=10**6)  # fmt: skip

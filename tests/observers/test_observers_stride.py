@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 import pytest
 
 from fdi_replay.observers import ObserverSettings, run_observer
 from fdi_replay.observers.core import THETA_BUDGET
+from fdi_replay.results import ResidualResult
 from fdi_replay.robots import pendubot
 
 
@@ -20,6 +24,19 @@ def _data(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return t, q, qd, u
 
 
+def _kwargs(scheme: str, backend: str, N: int) -> dict[str, Any]:
+    segs = [(0, 1800), (1900, N)]  # a gap: held estimates are strided too
+    return dict(scheme=scheme, settings=ObserverSettings(), segments=segs, backend=backend,
+                block_size=256)  # fmt: skip
+
+
+@functools.cache
+def _full(scheme: str, backend: str, N: int) -> ResidualResult:
+    """The full history (stride 1), once per scheme and backend for every stride below."""
+    t, q, qd, u = _data(N)
+    return run_observer(pendubot(), t, q, qd, u, theta_stride=1, **_kwargs(scheme, backend, N))
+
+
 @pytest.mark.parametrize("scheme", ["adaptive", "adapt-detect"])
 @pytest.mark.parametrize("stride", [2, 7, 1000])
 @pytest.mark.parametrize("backend", ["numba", "reference"])
@@ -28,11 +45,8 @@ def test_strided_estimates_are_the_full_history_subsampled(
 ) -> None:
     N = 2500 if backend == "reference" else 5003
     t, q, qd, u = _data(N)
-    segs = [(0, 1800), (1900, N)]  # a gap: held estimates are strided too
-    kw = dict(scheme=scheme, settings=ObserverSettings(), segments=segs, backend=backend,
-              block_size=256)  # fmt: skip
-    full = run_observer(pendubot(), t, q, qd, u, theta_stride=1, **kw)  # type: ignore[arg-type]
-    part = run_observer(pendubot(), t, q, qd, u, theta_stride=stride, **kw)  # type: ignore[arg-type]
+    full = _full(scheme, backend, N)
+    part = run_observer(pendubot(), t, q, qd, u, theta_stride=stride, **_kwargs(scheme, backend, N))
     np.testing.assert_array_equal(part.r, full.r)
     assert part.theta_t_s is not None
     np.testing.assert_array_equal(part.theta_t_s, t[::stride])

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 
 from fdi_replay.report.decimate import minmax_decimate, minmax_indices
 from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
@@ -31,12 +30,28 @@ def test_single_spike_survives_decimation() -> None:
     assert np.all(np.diff(t) > 0)
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    y=arrays(np.float64, st.integers(1, 3000), elements=st.floats(-1e6, 1e6)),
-    width=st.integers(1, 400),
-)
-def test_each_bin_keeps_its_min_and_max(y: np.ndarray, width: int) -> None:
+@functools.cache
+def _minmax_cases() -> list[tuple[np.ndarray, int]]:
+    """Series and widths around every edge of the binning (1 sample, 1 bin, sizes at and
+    either side of 2 × width, bins that do not divide the size), with ties (few distinct
+    values), constant runs, ±1e6 extremes and random values."""
+    rng = np.random.default_rng(20261217)
+    cases: list[tuple[np.ndarray, int]] = []
+    for width in (1, 2, 7, 400):
+        for n in sorted({1, 2, 3, 2 * width - 1, 2 * width, 2 * width + 1, 3 * width + 2, 3000}):
+            cases.append((rng.uniform(-1e6, 1e6, n), width))
+            cases.append((rng.integers(-2, 3, n).astype(np.float64), width))  # ties
+    cases.append((np.zeros(1000), 13))
+    cases.append((np.r_[np.full(500, 1e6), np.full(500, -1e6)], 3))
+    for _ in range(30):
+        n, width = int(rng.integers(1, 3001)), int(rng.integers(1, 401))
+        cases.append((rng.standard_normal(n) * 10.0 ** rng.integers(-3, 7), width))
+    return cases
+
+
+@pytest.mark.parametrize("k", range(len(_minmax_cases())))
+def test_each_bin_keeps_its_min_and_max(k: int) -> None:
+    y, width = _minmax_cases()[k]
     idx = minmax_indices(y, width)
     assert np.all(np.diff(idx) > 0)
     assert idx.size <= max(2 * width, y.size)

@@ -131,11 +131,16 @@ def test_dynamics_methods_match_pinocchio(arm) -> None:  # type: ignore[no-untyp
         np.testing.assert_allclose(tau[s], rnea, rtol=0, atol=1e-10)
 
 
-def test_dynamics_over_more_samples_than_a_block_match_pinocchio(arm) -> None:  # type: ignore[no-untyped-def]
+def test_dynamics_over_more_samples_than_a_block_match_pinocchio(  # type: ignore[no-untyped-def]
+    arm, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Over a whole log the dynamics run in blocks of samples (bounded memory); samples on
-    both sides of every block boundary still match Pinocchio."""
-    from fdi_replay.robots.urdf.robot import _BLOCK
+    both sides of every block boundary still match Pinocchio (blocks made small here: the
+    boundaries, not the block length, are what is tested)."""
+    from fdi_replay.robots.urdf import robot
 
+    monkeypatch.setattr(robot, "_BLOCK", 256)
+    _BLOCK = robot._BLOCK
     pm = arm.pin_model
     N = 2 * _BLOCK + 3
     q, qd, qdd = _states(7, N, 7)
