@@ -192,3 +192,12 @@ def sqlite_bag(path: Path, rows: list[tuple[int, int, bytes]], *, view: str = ""
     db.commit()
     db.close()
     return path
+
+
+def mcap_without_summary(data: bytes) -> bytes:
+    """An MCAP file's bytes with its footer pointing at no summary (readers must scan)."""
+    b = bytearray(data)
+    footer = len(b) - 8 - 29
+    assert b[footer] == 0x02  # the footer record
+    struct.pack_into("<QQ", b, footer + 9, 0, 0)  # summary start = summary offset start = 0
+    return bytes(b)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from clirun import run_cli
+from hostile import mcap_without_summary
 from logfixtures import JS, F64Array, write_mcap
 
 from fdi_replay.cli import main
@@ -55,14 +56,6 @@ def cut_mcap(data: bytes) -> tuple[bytes, int]:
     """The file cut half-way through its third chunk, and the offset of that chunk."""
     off, length = mcap_chunks(data)[2]
     return data[: off + length // 2], off
-
-
-def mcap_without_summary(data: bytes) -> bytes:
-    b = bytearray(data)
-    footer = len(b) - 8 - 29
-    assert b[footer] == 0x02  # the footer record
-    struct.pack_into("<QQ", b, footer + 9, 0, 0)  # summary start = summary offset start = 0
-    return bytes(b)
 
 
 def bag_without_index(data: bytes) -> bytes:

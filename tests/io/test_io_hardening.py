@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzzing import mutate, read_checked, snapshot
+from hostile import mcap_without_summary
 from logfixtures import JS, write_mcap, write_ros1_bag, write_ros2_bag
 
 from fdi_replay.cli import main
@@ -123,12 +124,8 @@ def test_corrupt_chunk_crc(tmp_path: Path) -> None:
 
 def test_mcap_without_summary_is_scanned(tmp_path: Path) -> None:
     p = write_mcap(tmp_path / "x.mcap", topics())
-    data = bytearray(p.read_bytes())
-    footer = len(data) - 8 - 29
-    assert data[footer] == 0x02
-    struct.pack_into("<QQ", data, footer + 9, 0, 0)  # footer: no summary
     q = tmp_path / "nosummary.mcap"
-    q.write_bytes(bytes(data))
+    q.write_bytes(mcap_without_summary(p.read_bytes()))
     with open_log(q) as r:
         assert r.topics["/joint_states"].count == 400
         assert any(f.kind == "no_summary" for f in r.quality)
@@ -138,12 +135,8 @@ def test_mcap_without_summary_is_scanned(tmp_path: Path) -> None:
 def test_scanned_topics_equal_the_summary_over_many_chunks(tmp_path: Path) -> None:
     """Counts and first/last times gathered chunk by chunk equal what the summary says."""
     src = Path(__file__).resolve().parents[2] / "sample_logs" / "experiment1.mcap"
-    data = bytearray(src.read_bytes())
-    footer = len(data) - 8 - 29
-    assert data[footer] == 0x02
-    struct.pack_into("<QQ", data, footer + 9, 0, 0)  # footer: no summary
     q = tmp_path / "nosummary.mcap"
-    q.write_bytes(bytes(data))
+    q.write_bytes(mcap_without_summary(src.read_bytes()))
     with open_log(src) as a, open_log(q) as b:
         assert any(f.kind == "no_summary" for f in b.quality)
         assert set(a.topics) == set(b.topics)
