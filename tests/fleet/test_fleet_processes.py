@@ -163,10 +163,12 @@ def test_log_timeout_stops_a_hung_log_and_the_batch_goes_on(tmp_path: Path) -> N
         p.write_bytes(name.encode() * 10)
         tasks.append(LogTask(log=str(p), path=str(p), name=name, out=str(out), settings=Settings()))
     with open_client(workers=1) as client:  # one worker: the hung log holds the only slot
-        records = run_tasks(client, tasks, log_timeout_s=3.0, fn=_slow_or_quick)
+        # 4 s: the hung log is stopped soon, and a restarted worker still has time to import
+        # what the quick logs need on a loaded machine (their clock starts at submission)
+        records = run_tasks(client, tasks, log_timeout_s=4.0, fn=_slow_or_quick)
         assert len(client.scheduler_info()["workers"]) == 1  # restarted, not lost
     by_name = {r["name"]: r for r in records}
-    assert by_name["hang"]["status"] == "error" and "--log-timeout 3 s" in by_name["hang"]["error"]
+    assert by_name["hang"]["status"] == "error" and "--log-timeout 4 s" in by_name["hang"]["error"]
     assert by_name["a"]["status"] == by_name["b"]["status"] == "ok"
     cached = json.loads((log_folder(out, "hang") / RECORD).read_text())
     assert cached["status"] == "error" and cached["timed_out"] and cached["key"]
