@@ -17,7 +17,8 @@ tables passed through to that stage's settings object.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -37,6 +38,8 @@ if TYPE_CHECKING:
     from fdi_replay.detect import Detection, DetectSettings
     from fdi_replay.io import SignalOptions
     from fdi_replay.observers import ObserverSettings
+    from fdi_replay.observers.core import ProgressLike
+    from fdi_replay.results import ResidualResult
     from fdi_replay.robots.base import RobotModel
     from fdi_replay.robots.profile import RobotProfile
 
@@ -299,20 +302,25 @@ def analyze_log(
 
         u_used = apply_actuator(t_s, signals.u, profile.actuator, signals.segments)
     shared: dict[tuple[Any, ...], Any] = {}  # what detection computes once per log
+
+    def residuals(scheme: str, bar: ProgressLike) -> ResidualResult:
+        scheme_name: Scheme = scheme  # type: ignore[assignment]
+        return run_observer(
+            model,
+            t_s,
+            signals.q,
+            qd,
+            u_used,
+            scheme=scheme_name,
+            settings=obs,
+            segments=signals.segments,
+            progress=bar,
+        )
+
     with meter(total, progress_label) as bar:
-        for scheme in settings.scheme:
-            scheme_name: Scheme = scheme  # type: ignore[assignment]
-            result = run_observer(
-                model,
-                t_s,
-                signals.q,
-                qd,
-                u_used,
-                scheme=scheme_name,
-                settings=obs,
-                segments=signals.segments,
-                progress=bar,
-            )
+        for scheme, result in zip(
+            settings.scheme, residuals_in_turn(residuals, settings.scheme, bar), strict=True
+        ):
             det = detect(
                 result,
                 u_used,
@@ -361,6 +369,51 @@ def analyze_log(
         detections=detections,
         warnings=robot_fit_warnings(model, signals, settings.robot, joint_map),
     )
+
+
+class _CallerStoppedError(Exception):
+    """Raised in the observer thread once the caller has stopped."""
+
+
+class _StopAware:
+    """A progress meter that stops an observer at its next block once ``stop`` is set."""
+
+    def __init__(self, bar: ProgressLike, stop: threading.Event) -> None:
+        self.bar = bar
+        self.stop = stop
+
+    def update(self, advance: float = 1.0) -> None:
+        if self.stop.is_set():
+            raise _CallerStoppedError
+        self.bar.update(advance)
+
+
+def residuals_in_turn(
+    run: Callable[[str, ProgressLike], ResidualResult],
+    schemes: Sequence[str],
+    bar: ProgressLike,
+) -> Iterator[ResidualResult]:
+    """``run(scheme, bar)`` for each scheme, in order. With several schemes the
+    observers run one after the other in a worker thread (the compiled kernel releases
+    the GIL), so the caller detects on one scheme while the next one's residuals are
+    computed; only the worker advances ``bar``. When the caller stops (an error, an
+    interrupt, or it leaves the loop), the worker stops at its next block."""
+    if len(schemes) == 1:
+        yield run(schemes[0], bar)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    stop = threading.Event()
+    meter = _StopAware(bar, stop)
+    with ThreadPoolExecutor(1, thread_name_prefix="observers") as pool:
+        futures = [pool.submit(run, scheme, meter) for scheme in schemes]
+        try:
+            for future in futures:
+                yield future.result()
+        finally:
+            stop.set()
+            for future in futures:
+                future.cancel()
 
 
 def _profile(model: RobotModel) -> RobotProfile | None:

@@ -15,7 +15,9 @@ from __future__ import annotations
 import io
 import struct
 import zlib
-from collections.abc import Callable, Iterator
+from collections import deque
+from collections.abc import Callable, Generator, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
@@ -35,11 +37,15 @@ OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
 #: largest chunk the reader will decompress (declared size checked before allocation)
 _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
+#: chunk bytes (compressed and decompressed) read ahead of the caller, beyond the first chunk
+_AHEAD_BYTES = 1 << 24
 #: records that end a run of unchunked messages (a chunk, or the end of the data)
 _RUN_ENDS = np.array([OP_CHUNK, OP_DATA_END, OP_FOOTER], np.int64)
 
 if TYPE_CHECKING:
     from fdi_replay.io._scan import ChunkRecords
+
+    _Scanned = tuple[NDArray[np.uint8], ChunkRecords]
 
 
 _U16 = struct.Struct("<H")
@@ -256,77 +262,22 @@ class McapReader(BaseReader):
 
     # -- data -----------------------------------------------------------------------------------
     def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
-        """Yield (buffer, scanned records) for each chunk and each top-level message run."""
-        # the compiled scan (numba) is loaded only when a chunk is read, not by `info`
-        from fdi_replay.io._scan import ChunkRecords, scan_records
+        """Yield (buffer, scanned records) for each chunk and each top-level message run.
 
-        fh = self._fh
-        pos = 8
-        ended = False
+        Chunks are decompressed, CRC-checked and scanned in a worker thread a few
+        chunks ahead of the caller (the codecs, ``crc32`` and the compiled scan release
+        the GIL), at most :data:`_AHEAD_BYTES` of them at once. Records are still taken
+        in file order, and a chunk's error is raised when the caller reaches it."""
+        # the compiled scan (numba) is loaded only when a chunk is read, not by `info`
+        from fdi_replay.io._scan import scan_records
+
         report = not self.quality or all(q.kind != "truncated" for q in self.quality)
         self.tally.reset("decompressed", "messages")
-        while pos + 9 <= self.size:
-            fh.seek(pos)
-            head = fh.read(9)
-            op = head[0]
-            (length,) = struct.unpack_from("<Q", head, 1)
-            if length > self.size - pos - 9:
-                break
-            if op in (OP_DATA_END, OP_FOOTER):
-                ended = True
-                break
-            if op == OP_MESSAGE:  # unchunked file: take the run of message records at once
-                fh.seek(pos)
-                block = fh.read(max(9 + length, min(self.size - pos, _RUN_BYTES)))
-                raw = np.frombuffer(block, np.uint8)
-                where = f"{self.path} (records from byte {pos})"
-                recs = scan_records(raw, before_alloc=self._count_records(where))
-                # the run goes on over schemas, channels and other records (taken or skipped
-                # here, not one block read each) up to a chunk or the end of the data
-                stops = np.flatnonzero(np.isin(recs.other[:, 0], _RUN_ENDS))
-                cut = int(stops[0]) if stops.size else recs.other.shape[0]
-                limit = int(recs.other[cut, 1]) - 9 if stops.size else recs.stop
-                self._register(raw, recs.other[:cut], where)
-                if limit <= 0:  # the message record here is malformed: nothing to step over
-                    raise LogReadError(
-                        f"{self.path} (record at byte {pos}): a message record is malformed "
-                        f"(declares {length} bytes); the log is corrupt"
-                    )
-                keep = recs.data_off < limit
-                yield (
-                    raw,
-                    ChunkRecords(
-                        recs.channel[keep],
-                        recs.log_time[keep],
-                        recs.data_off[keep],
-                        recs.data_len[keep],
-                        recs.other[:0],
-                        limit,
-                    ),
-                )
-                pos += limit
-                if self.on_progress is not None:
-                    self.on_progress(pos / self.size)
-                continue
-            if op in (OP_CHUNK, OP_SCHEMA, OP_CHANNEL):
-                content = fh.read(length)
-                where = f"{self.path} (record at byte {pos})"
-                if op == OP_CHUNK:
-                    buf = self._decompress(content, where)
-                    recs = scan_records(buf, before_alloc=self._count_records(where))
-                    if recs.stop != buf.shape[0]:
-                        raise LogReadError(
-                            f"{where}: chunk records are malformed; the log is corrupt"
-                        )
-                    self._register(buf, recs.other, where)
-                    yield buf, recs
-                elif op == OP_SCHEMA:
-                    self._add_schema(_Buf(content, where))
-                else:
-                    self._add_channel(_Buf(content, where))
-            pos += 9 + length
-            if self.on_progress is not None and op == OP_CHUNK:
-                self.on_progress(pos / self.size)
+        pool = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunks")
+        try:
+            pos, ended = yield from self._walk(pool, scan_records)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
         if not ended and report:
             lost = self.size - pos
             if self.has_summary:  # the end is there: a record in the middle is damaged
@@ -346,6 +297,114 @@ class McapReader(BaseReader):
                     count=lost,
                 )
             )
+
+    def _walk(
+        self, pool: ThreadPoolExecutor, scan: Callable[..., ChunkRecords]
+    ) -> Generator[tuple[NDArray[np.uint8], ChunkRecords], None, tuple[int, bool]]:
+        """The record walk of :meth:`_iter_buffers`; returns (where it stopped, whether
+        the data section's end was reached)."""
+        fh = self._fh
+        ahead: deque[tuple[int, int, int, Future[_Scanned] | bytes]] = deque()
+        ahead_bytes = 0
+        at = 8  # the next record head the look-ahead reads
+        stop = ""  # why the look-ahead stopped: "" not yet, "run", "end" or "short"
+        while True:
+            while not stop and (not ahead or ahead_bytes < _AHEAD_BYTES):
+                if at + 9 > self.size:
+                    stop = "short"
+                    break
+                fh.seek(at)
+                head = fh.read(9)
+                op = head[0]
+                (length,) = struct.unpack_from("<Q", head, 1)
+                if length > self.size - at - 9:
+                    stop = "short"
+                elif op in (OP_DATA_END, OP_FOOTER):
+                    stop = "end"
+                elif op == OP_MESSAGE:
+                    stop = "run"  # unchunked messages: read here, when the caller gets there
+                if stop:
+                    break
+                if op == OP_CHUNK:
+                    content = fh.read(length)
+                    where = f"{self.path} (record at byte {at})"
+                    ahead.append((at, op, length, pool.submit(self._chunk, content, where, scan)))
+                    ahead_bytes += length + _declared_size(content)
+                elif op in (OP_SCHEMA, OP_CHANNEL):
+                    ahead.append((at, op, length, fh.read(length)))
+                at += 9 + length
+            if ahead:
+                rec_at, op, length, item = ahead.popleft()
+                where = f"{self.path} (record at byte {rec_at})"
+                if isinstance(item, bytes):
+                    if op == OP_SCHEMA:
+                        self._add_schema(_Buf(item, where))
+                    else:
+                        self._add_channel(_Buf(item, where))
+                    continue
+                buf, recs = item.result()
+                ahead_bytes -= length + buf.shape[0]
+                self._register(buf, recs.other, where)
+                yield buf, recs
+                if self.on_progress is not None:
+                    self.on_progress((rec_at + 9 + length) / self.size)
+                continue
+            if stop != "run":
+                return at, stop == "end"
+            at = yield from self._run(at, scan)
+            stop = ""
+
+    def _chunk(self, content: bytes, where: str, scan: Callable[..., ChunkRecords]) -> _Scanned:
+        """One chunk decompressed, CRC-checked and scanned (in the worker thread)."""
+        buf = self._decompress(content, where)
+        recs = scan(buf, before_alloc=self._count_records(where))
+        if recs.stop != buf.shape[0]:
+            raise LogReadError(f"{where}: chunk records are malformed; the log is corrupt")
+        return buf, recs
+
+    def _run(
+        self, pos: int, scan: Callable[..., ChunkRecords]
+    ) -> Generator[tuple[NDArray[np.uint8], ChunkRecords], None, int]:
+        """The run of unchunked message records at ``pos``, taken at once; returns the
+        offset after it."""
+        from fdi_replay.io._scan import ChunkRecords
+
+        fh = self._fh
+        fh.seek(pos)
+        head = fh.read(9)
+        (length,) = struct.unpack_from("<Q", head, 1)
+        fh.seek(pos)
+        block = fh.read(max(9 + length, min(self.size - pos, _RUN_BYTES)))
+        raw = np.frombuffer(block, np.uint8)
+        where = f"{self.path} (records from byte {pos})"
+        recs = scan(raw, before_alloc=self._count_records(where))
+        # the run goes on over schemas, channels and other records (taken or skipped
+        # here, not one block read each) up to a chunk or the end of the data
+        stops = np.flatnonzero(np.isin(recs.other[:, 0], _RUN_ENDS))
+        cut = int(stops[0]) if stops.size else recs.other.shape[0]
+        limit = int(recs.other[cut, 1]) - 9 if stops.size else recs.stop
+        self._register(raw, recs.other[:cut], where)
+        if limit <= 0:  # the message record here is malformed: nothing to step over
+            raise LogReadError(
+                f"{self.path} (record at byte {pos}): a message record is malformed "
+                f"(declares {length} bytes); the log is corrupt"
+            )
+        keep = recs.data_off < limit
+        yield (
+            raw,
+            ChunkRecords(
+                recs.channel[keep],
+                recs.log_time[keep],
+                recs.data_off[keep],
+                recs.data_len[keep],
+                recs.other[:0],
+                limit,
+            ),
+        )
+        pos += limit
+        if self.on_progress is not None:
+            self.on_progress(pos / self.size)
+        return pos
 
     def _decompress(self, content: bytes, where: str) -> NDArray[np.uint8]:
         b = _Buf(content, where)
@@ -401,6 +460,11 @@ class McapReader(BaseReader):
                 if ch is None or ch[0] not in topics:
                     continue
                 yield Batch(ch[0], recs.log_time[idx], buf, recs.data_off[idx], recs.data_len[idx])
+
+
+def _declared_size(content: bytes) -> int:
+    """A chunk record's declared uncompressed size (0 when the record is too short)."""
+    return int(_U64.unpack_from(content, 16)[0]) if len(content) >= 24 else 0
 
 
 def _channel_stats(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +11,10 @@ import pytest
 
 from fdi_replay.config import Settings, load_config, settings_from
 from fdi_replay.errors import ConfigError, UsageError
-from fdi_replay.pipeline import analyze_log, find_truth
+from fdi_replay.observers.core import ProgressLike
+from fdi_replay.pipeline import analyze_log, find_truth, residuals_in_turn
+
+SCHEMES = ("nominal", "adaptive", "adapt-detect")
 
 
 def _simulate(folder: Path, scenario: str, *, duration_s: float, ideal: bool) -> Path:
@@ -147,3 +152,62 @@ def test_gamma_takes_one_value(exp1_ideal: Path) -> None:
     # Γ = 0: (9)/(12) leave the estimates at θ̂(0)
     for name, values in res.outcomes[0].result.theta.items():
         assert np.all(values == res.outcomes[0].result.theta0[name])
+
+
+def test_schemes_run_together_give_what_each_gives_alone(exp1_ideal: Path) -> None:
+    # with several schemes the observers run in a worker thread beside detection
+    together = analyze_log(exp1_ideal, Settings(scheme=SCHEMES, quiet=True))
+    for outcome in together.outcomes:
+        (alone,) = analyze_log(exp1_ideal, Settings(scheme=(outcome.scheme,), quiet=True)).outcomes
+        np.testing.assert_array_equal(outcome.result.r, alone.result.r)
+        assert outcome.detection.events == alone.detection.events
+
+
+class _Meter:
+    def __init__(self) -> None:
+        self.done = 0.0
+
+    def update(self, advance: float = 1.0) -> None:
+        self.done += advance
+
+
+def _blocks(log: list[str], blocks: int = 50) -> Callable[[str, ProgressLike], str]:
+    def run(scheme: str, bar: ProgressLike) -> str:
+        for _ in range(blocks):
+            time.sleep(0.002)
+            bar.update(1.0)
+        log.append(scheme)
+        return scheme.upper()
+
+    return run
+
+
+def test_residuals_come_in_scheme_order_and_only_the_worker_advances_the_bar() -> None:
+    log: list[str] = []
+    bar = _Meter()
+    got = list(residuals_in_turn(_blocks(log), SCHEMES, bar))  # type: ignore[arg-type]
+    assert got == [s.upper() for s in SCHEMES]
+    assert log == list(SCHEMES)
+    assert bar.done == 50 * len(SCHEMES)
+
+
+def test_a_caller_that_stops_stops_the_observers_at_their_next_block() -> None:
+    log: list[str] = []
+    bar = _Meter()
+    turns = residuals_in_turn(_blocks(log, blocks=2000), SCHEMES, bar)  # type: ignore[arg-type]
+    assert next(turns) == SCHEMES[0].upper()
+    turns.close()  # as an error or Ctrl-C in detection does
+    assert log == [SCHEMES[0]]  # the second stopped within a block, the third never ran
+    assert bar.done < 2 * 2000
+
+
+def test_an_observer_error_is_raised_at_its_schemes_turn() -> None:
+    def run(scheme: str, bar: ProgressLike) -> str:
+        if scheme == SCHEMES[1]:
+            raise UsageError(f"{scheme}: bad settings")
+        return scheme
+
+    turns = residuals_in_turn(run, SCHEMES, _Meter())  # type: ignore[arg-type]
+    assert next(turns) == SCHEMES[0]  # the first scheme's result is still delivered
+    with pytest.raises(UsageError, match=f"{SCHEMES[1]}: bad settings"):
+        next(turns)
