@@ -232,11 +232,24 @@ def decode_baseline(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+#: the stages the pipeline's own thread runs one after the other (they add up)
+MAIN_THREAD = ("read", "differentiate", "wait", "detect")
+STAGE_LABEL = {
+    "observers": "observers (a worker thread, beside detect)",
+    "wait": "waiting for the observers",
+}
+
+
 @dataclass
 class Stages:
-    """Seconds per pipeline stage (summed over calls)."""
+    """Seconds per pipeline stage (summed over calls).
+
+    With several schemes the observers run in a worker thread beside detection
+    (``residuals_in_turn``): ``observers`` is then the worker's time and ``wait`` the
+    time the pipeline waited for it, so the stages other than ``observers`` add up."""
 
     seconds: dict[str, float] = field(default_factory=dict)
+    total: float = 0.0
 
     @contextlib.contextmanager
     def timing(self) -> Iterator[None]:
@@ -262,11 +275,35 @@ class Stages:
                     continue
                 saved.append((where, attr, orig))
                 setattr(where, attr, self._timed(orig, stage))
+        saved.append((pipe, "residuals_in_turn", pipe.residuals_in_turn))
+        pipe.residuals_in_turn = self._waited(pipe.residuals_in_turn)
         try:
             yield
         finally:
             for where, attr, orig in reversed(saved):
                 setattr(where, attr, orig)
+
+    def _waited(self, turns: Callable[..., Iterator[Any]]) -> Callable[..., Iterator[Any]]:
+        def wrapper(*args: Any, **kwargs: Any) -> Iterator[Any]:
+            it = turns(*args, **kwargs)
+            try:
+                while True:
+                    t0 = time.perf_counter()
+                    try:
+                        item = next(it)
+                    except StopIteration:
+                        return
+                    finally:
+                        self.seconds["wait"] = (
+                            self.seconds.get("wait", 0.0) + time.perf_counter() - t0
+                        )
+                    yield item
+            finally:
+                close = getattr(it, "close", None)
+                if close is not None:
+                    close()
+
+        return wrapper
 
     def _timed(self, fn: Callable[..., Any], stage: str) -> Callable[..., Any]:
         def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -293,10 +330,12 @@ def run_stages(
     with st.timing():
         result = analyze_log(path, settings)
     total = time.perf_counter() - t0
-    st.seconds["setup"] = total - sum(st.seconds.values())  # settings, checks, warnings
+    # settings, checks, warnings: what the pipeline's own thread did besides the stages
+    st.seconds["setup"] = total - sum(st.seconds.get(k, 0.0) for k in MAIN_THREAD)
     t0 = time.perf_counter()
     write_reports(result.report_input(), out, formats, settings_toml=result.settings_toml())
     st.seconds["report"] = time.perf_counter() - t0
+    st.total = total + st.seconds["report"]
     return st
 
 
@@ -355,10 +394,13 @@ def bench(
     ]
     for label, extra, schemes, formats in case.runs[:1] if first_run_only else case.runs:
         st = run_stages(log, case.robot, schemes, formats, out / "stages")
-        for stage in ("read", "differentiate", "observers", "detect", "report", "setup"):
-            rows.append(_row(f"  {label}: {stage}", st.seconds.get(stage, 0.0), base))
-        total = sum(st.seconds.values())
-        rows.append(_row(f"  {label}: all stages (in process)", total, base))
+        beside = len(schemes) > 1
+        for stage in ("read", "differentiate", "observers", "wait", "detect", "report", "setup"):
+            if stage == "wait" and not beside:
+                continue  # one scheme: its observer runs in the pipeline's thread
+            name = STAGE_LABEL.get(stage, stage) if beside else stage
+            rows.append(_row(f"  {label}: {name}", st.seconds.get(stage, 0.0), base))
+        rows.append(_row(f"  {label}: all stages (in process)", st.total, base))
         wall, rss = run_command([str(log), *extra, "-o", str(out / "cmd"), "-q"])
         rows.append(_row(f"  `fdi-replay LOG {' '.join(extra)}` (whole command)", wall, base, rss))
     return rows
