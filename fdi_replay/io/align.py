@@ -100,7 +100,8 @@ def align(
     # order and duplicates
     d = np.diff(t_raw)
     n_back = int((d < 0).sum())
-    order = np.argsort(t_raw, kind="stable")
+    # in time order already (the usual case): the arrays as they are, not sorted copies
+    order: NDArray[np.int64] | slice = np.argsort(t_raw, kind="stable") if n_back else slice(None)
     if n_back:
         steps = np.flatnonzero(d < 0)
         largest = int(-d[steps].min())
@@ -169,15 +170,17 @@ def align(
                 )
             )
             commands[j] = Stream(s.t[~nonfinite], s.v[~nonfinite])
-        o = np.argsort(commands[j].t, kind="stable")
-        commands[j] = Stream(commands[j].t[o], commands[j].v[o])
+        if (np.diff(commands[j].t) < 0).any():
+            o = np.argsort(commands[j].t, kind="stable")
+            commands[j] = Stream(commands[j].t[o], commands[j].v[o])
     # time window (seconds from the log start)
     if options.start_s is not None:
         keep &= t >= base0 + round(options.start_s * 1e9)
     if options.end_s is not None:
         keep &= t <= base0 + round(options.end_s * 1e9)
     n_usable = int((~dup & ~missing & ~bad).sum())
-    t, q = t[keep], q[keep]
+    if not keep.all():
+        t, q = t[keep], q[keep]
     if t.shape[0] < 2:
         span = f"positions span 0 to {_rel(int(t_raw.max()), base0):.3f} s"
         windowed = options.start_s is not None or options.end_s is not None
@@ -269,7 +272,8 @@ def align(
             )
         )
     ok = ~drop_before & ~drop_stale
-    t, q, u = t[ok], q[ok], u[ok]
+    if not ok.all():
+        t, q, u = t[ok], q[ok], u[ok]
     if t.shape[0] < 2:
         raise SignalError(
             "fewer than 2 samples have both positions and a current command; check that the "

@@ -9,7 +9,7 @@ generic decoder (:mod:`fdi_replay.io.typesys`) message by message.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,8 +37,9 @@ class JointStateArrays:
 
     ``names`` is the union of joint names in order of first appearance; value
     arrays are (N, len(names)) with NaN where a message lacks the joint or the
-    field, and ``has_<field>`` says which entries the message really carried.
-    ``header_ns`` is 0 where the stamp was not set.
+    field, and ``has[field]`` says which entries the message really carried.
+    ``values`` and ``has`` hold the fields that were asked for (all of
+    :data:`FIELDS` by default). ``header_ns`` is 0 where the stamp was not set.
     """
 
     topic: str
@@ -90,10 +91,19 @@ class _Part:
 
 
 def load_joint_states(
-    reader: BaseReader, topics: Iterable[str], *, fast: bool = True
+    reader: BaseReader,
+    topics: Iterable[str],
+    *,
+    fast: bool = True,
+    fields: Mapping[str, Sequence[str]] | None = None,
 ) -> dict[str, JointStateArrays]:
-    """Load JointState topics in one pass; ``fast=False`` forces the generic decoder."""
+    """Load JointState topics in one pass; ``fast=False`` forces the generic decoder.
+
+    ``fields``: per topic, the fields of :data:`FIELDS` to keep (default all); the
+    others are neither copied out of the messages nor given arrays. Every field is
+    still checked, so a malformed array counts whether it is kept or not."""
     wanted = reader.check_topics(topics)
+    keep = {t: _keep(t, fields) for t in wanted}
     for t in wanted:
         if short_msgtype(reader.topics[t].msgtype).split("/")[-1] != "JointState":
             raise TopicError(
@@ -114,7 +124,7 @@ def load_joint_states(
         kind = reader.topics[b.topic].encoding
         rest = np.arange(m)
         if fast and kind in ("cdr", "ros1"):
-            rest = _fast_batch(b, kind, seq, layouts[b.topic], parts[b.topic])
+            rest = _fast_batch(b, kind, seq, layouts[b.topic], parts[b.topic], keep[b.topic])
         for k in rest:
             off, ln = int(b.offsets[k]), int(b.lengths[k])
             try:
@@ -129,7 +139,7 @@ def load_joint_states(
             parts[b.topic].append(_Part(seq[k : k + 1], b.log_ns[k : k + 1], *part, fast=False))
     out = {}
     for t in wanted:
-        arr = _assemble(t, parts[t], reader.tally)
+        arr = _assemble(t, parts[t], reader.tally, keep[t])
         arr.n_layouts = sum(len(v) for v in layouts[t].values())
         arr.n_malformed = malformed[t]
         arr.n_undecodable = undecodable[t]
@@ -138,40 +148,51 @@ def load_joint_states(
     return out
 
 
-def _fast_batch(
+def _keep(topic: str, fields: Mapping[str, Sequence[str]] | None) -> tuple[bool, ...]:
+    """Which of :data:`FIELDS` to keep for ``topic``."""
+    if fields is None or topic not in fields:
+        return (True,) * len(FIELDS)
+    unknown = set(fields[topic]) - set(FIELDS)
+    if unknown:
+        raise ValueError(f"unknown JointState fields {sorted(unknown)}; use {', '.join(FIELDS)}")
+    return tuple(f in fields[topic] for f in FIELDS)
+
+
+def _fast_batch(  # noqa: PLR0917
     b: Batch,
     kind: str,
     seq: NDArray[np.int64],
     layouts: dict[int, list[Layout]],
     parts: list[_Part],
+    keep: tuple[bool, ...],
 ) -> NDArray[np.int64]:
     """Decode what matches a known layout; return indices left for the generic decoder."""
     leftover: list[NDArray[np.int64]] = []
-    sizes, inverse = np.unique(b.lengths, return_inverse=True)
-    for si, size in enumerate(sizes.tolist()):
-        idx = np.flatnonzero(inverse == si)
-        cands = layouts.setdefault(int(size), [])
+    lengths = b.lengths
+    if lengths.size and lengths.min() == lengths.max():  # one size: no grouping needed
+        groups = [(int(lengths[0]), np.arange(lengths.size))]
+    else:
+        sizes, inverse = np.unique(lengths, return_inverse=True)
+        groups = [(int(size), np.flatnonzero(inverse == si)) for si, size in enumerate(sizes)]
+    for size, group in groups:
+        idx = group
+        cands = layouts.setdefault(size, [])
         tried = 0
         while idx.size and tried < 4:
             layout = cands[tried] if tried < len(cands) else None
             if layout is None:
                 off = int(b.offsets[idx[0]])
-                layout = parse_layout(b.buf[off : off + int(size)].tobytes(), kind)
+                layout = parse_layout(b.buf[off : off + size].tobytes(), kind)
                 if layout is None:
                     break
                 cands.append(layout)
             tried += 1
-            ok, stamp, vals = decode_same_layout(b.buf, b.offsets[idx], layout)
+            ok, stamp, vals = decode_same_layout(b.buf, b.offsets[idx], layout, keep)
             if ok.any():
                 hit = idx[ok]
                 n_names = len(layout.names)
-                fixed_vals = tuple(
-                    v if v.shape[1] == n_names else np.empty((v.shape[0], 0)) for v in vals
-                )
-                if all(v.shape[1] in (0, n_names) for v in vals):
-                    parts.append(
-                        _Part(seq[hit], b.log_ns[hit], stamp, layout.names, fixed_vals, True)
-                    )
+                if all(count in (0, n_names) for _, count in layout.arrays):
+                    parts.append(_Part(seq[hit], b.log_ns[hit], stamp, layout.names, vals, True))
                 else:  # arrays of a length other than the names: let the generic path judge
                     leftover.append(hit)
             idx = idx[~ok]
@@ -352,7 +373,9 @@ def stamp_ns(msg: Any) -> int:
 _STAMP_MAX_S = 9.2e9  # seconds: int64 nanoseconds end near 2262
 
 
-def _assemble(topic: str, parts: list[_Part], tally: Tally) -> JointStateArrays:
+def _assemble(
+    topic: str, parts: list[_Part], tally: Tally, keep: tuple[bool, ...]
+) -> JointStateArrays:
     names: list[str] = []
     index: dict[str, int] = {}
     where = f"{tally.where}: topic {printable(topic)!r}"
@@ -371,8 +394,9 @@ def _assemble(topic: str, parts: list[_Part], tally: Tally) -> JointStateArrays:
     seq = np.empty(total, np.int64)
     log_ns = np.empty(total, np.int64)
     header_ns = np.empty(total, np.int64)
-    values = {f: np.full((total, nj), np.nan) for f in FIELDS}
-    has = {f: np.zeros((total, nj), bool) for f in FIELDS}
+    kept = [(k, f) for k, f in enumerate(FIELDS) if keep[k]]
+    values = {f: np.full((total, nj), np.nan) for _, f in kept}
+    has = {f: np.zeros((total, nj), bool) for _, f in kept}
     row = 0
     n_fast = 0
     for p in parts:
@@ -381,11 +405,16 @@ def _assemble(topic: str, parts: list[_Part], tally: Tally) -> JointStateArrays:
         seq[sl] = p.seq
         log_ns[sl] = p.log_ns
         header_ns[sl] = p.header_ns
-        cols = np.array([index[nm] for nm in p.names], np.int64)
-        for f, v in zip(FIELDS, p.values, strict=True):
-            if v.shape[1] and cols.size:
-                values[f][sl, cols] = v
-                has[f][sl, cols] = True
+        cols = [index[nm] for nm in p.names]
+        # the union's own order (the usual case): a block copy, not a scatter by column
+        at: slice | NDArray[np.int64] = (
+            slice(None) if cols == list(range(nj)) else np.array(cols, np.int64)
+        )
+        for k, f in kept:
+            v = p.values[k]
+            if v.shape[1] and cols:
+                values[f][sl, at] = v
+                has[f][sl, at] = True
         if p.fast:
             n_fast += m
         row += m

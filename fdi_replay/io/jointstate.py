@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +38,13 @@ class Layout:
     arrays: tuple[tuple[int, int], ...]  # (offset, count) for position, velocity, effort
     fixed: NDArray[np.bool_]  # (size,) True where every message must equal the template
     template: NDArray[np.uint8]
+
+    @cached_property
+    def fixed_runs(self) -> tuple[NDArray[np.int64], NDArray[np.uint8]]:
+        """The runs of fixed bytes, (offset, length) each, and the bytes they must hold."""
+        from fdi_replay.io._scan import byte_runs
+
+        return byte_runs(self.fixed), self.template[self.fixed]
 
 
 class _Cursor:
@@ -147,21 +155,29 @@ def parse_f64array_layout(data: bytes, kind: str) -> Layout | None:
 
 
 def decode_same_layout(
-    buf: NDArray[np.uint8], offsets: NDArray[np.int64], layout: Layout
+    buf: NDArray[np.uint8],
+    offsets: NDArray[np.int64],
+    layout: Layout,
+    keep: tuple[bool, ...] | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.int64], tuple[NDArray[np.float64], ...]]:
     """Decode messages of ``layout.size`` bytes at ``offsets`` in ``buf``.
 
     Returns ``(ok, stamp_ns, (position, velocity, effort))`` for the rows where
     the fixed bytes match the template (``ok``); the arrays hold only those rows.
+    ``keep`` (per field, default all): a field not kept is not copied out and comes
+    back with no columns.
     """
-    fixed_idx = np.flatnonzero(layout.fixed).astype(np.int64)
+    keep = keep if keep is not None else (True,) * len(layout.arrays)
+    fixed_runs, fixed_val = layout.fixed_runs
     stamp_span = [(layout.stamp_off, 8)] if layout.stamp_off >= 0 else []
     spans = np.array(
-        stamp_span + [(off, 8 * count) for off, count in layout.arrays], dtype=np.int64
+        stamp_span
+        + [(off, 8 * count) for (off, count), k in zip(layout.arrays, keep, strict=True) if k],
+        dtype=np.int64,
     ).reshape(-1, 2)
     from fdi_replay.io._scan import gather_matching  # compiled: loaded when first used
 
-    ok, rows = gather_matching(buf, offsets, fixed_idx, layout.template[fixed_idx], spans)
+    ok, rows = gather_matching(buf, offsets, fixed_runs, fixed_val, spans)
     if layout.stamp_off >= 0:
         signed = "<i4" if layout.kind == "cdr" else "<u4"
         sec = rows[:, 0:4].view(signed)[:, 0].astype(np.int64)
@@ -172,7 +188,10 @@ def decode_same_layout(
         stamp = np.zeros(rows.shape[0], np.int64)
         col = 0
     values = []
-    for _, count in layout.arrays:
+    for (_, count), k in zip(layout.arrays, keep, strict=True):
+        if not k:
+            values.append(np.empty((rows.shape[0], 0)))
+            continue
         block = rows[:, col : col + 8 * count]
         col += 8 * count
         values.append(block.view("<f8").reshape(rows.shape[0], count).astype(np.float64))

@@ -37,6 +37,8 @@ OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
 #: largest chunk the reader will decompress (declared size checked before allocation)
 _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
+#: channel ids within this span are grouped by comparison, not by sorting
+_FEW_CHANNELS = 8
 #: chunk bytes (compressed and decompressed) read ahead of the caller, beyond the first chunk
 _AHEAD_BYTES = 1 << 24
 #: records that end a run of unchunked messages (a chunk, or the end of the data)
@@ -482,8 +484,14 @@ def _channel_stats(
 
 
 def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.int64]]]:
-    """(channel id, indices of its records in order) for each channel, in one sort."""
+    """(channel id, indices of its records in order) for each channel, in one sort (or,
+    for the few channels of a usual chunk, one comparison each)."""
     if channel.size == 0:
+        return
+    lo, hi = int(channel.min()), int(channel.max())
+    if hi - lo < _FEW_CHANNELS:
+        for cid in (lo + np.flatnonzero(np.bincount(channel - lo))).tolist():
+            yield cid, np.flatnonzero(channel == cid)
         return
     order = np.argsort(channel, kind="stable")
     cids, starts = np.unique(channel[order], return_index=True)

@@ -11,7 +11,7 @@ buffer with message offsets). Decoding is the next layer
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -149,7 +149,11 @@ class Source(Protocol):
     def decode(self, topic: str, data: bytes) -> Any: ...
 
     def load_joint_states(
-        self, topics: Iterable[str], *, fast: bool = True
+        self,
+        topics: Iterable[str],
+        *,
+        fast: bool = True,
+        fields: Mapping[str, Sequence[str]] | None = None,
     ) -> dict[str, JointStateArrays]: ...
 
     def load_field(self, topic: str, field_path: str, *, fast: bool = True) -> FieldArrays: ...
@@ -270,12 +274,17 @@ class BaseReader:
             raise LogReadError(f"{self.path}: topic {topic!r}: {err}") from None
 
     def load_joint_states(
-        self, topics: Iterable[str], *, fast: bool = True
+        self,
+        topics: Iterable[str],
+        *,
+        fast: bool = True,
+        fields: Mapping[str, Sequence[str]] | None = None,
     ) -> dict[str, JointStateArrays]:
-        """Load JointState topics in one pass; ``fast=False`` forces the generic decoder."""
+        """Load JointState topics in one pass; ``fast=False`` forces the generic decoder;
+        ``fields`` (per topic) keeps only those JointState fields."""
         from fdi_replay.io.decode import load_joint_states
 
-        return load_joint_states(self, topics, fast=fast)
+        return load_joint_states(self, topics, fast=fast, fields=fields)
 
     def load_field(self, topic: str, field_path: str, *, fast: bool = True) -> FieldArrays:
         """Load a numeric array field (dotted path, e.g. ``data``) of every message of ``topic``."""

@@ -143,7 +143,11 @@ def message_streams(
     js_topics = {pos_t}
     if choice.command_field == "effort" and short_type(reader.topics[cmd_t]) == "JointState":
         js_topics.add(cmd_t)
-    arrays = reader.load_joint_states(js_topics, fast=options.fast)
+    # only what the signals use: positions of the one topic, efforts of the other
+    fields: dict[str, tuple[str, ...]] = {pos_t: ("position",)}
+    if cmd_t in js_topics:
+        fields[cmd_t] = (*fields.get(cmd_t, ()), "effort")
+    arrays = reader.load_joint_states(js_topics, fast=options.fast, fields=fields)
     pos = arrays[pos_t]
     meta["decoded_fast"] = sum(a.n_fast for a in arrays.values())
     meta["decoded_generic"] = sum(a.n_generic for a in arrays.values())

@@ -1,0 +1,97 @@
+"""The bulk decoder's shortcuts give what the general paths give."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from logfixtures import JS, write_mcap
+
+from fdi_replay.io import open_log
+from fdi_replay.io._scan import byte_runs, gather_matching
+from fdi_replay.io.mcap_format import _by_channel
+
+T0 = 1_600_000_000_000_000_000
+DT = 1_000_000
+NAMES = ("joint1", "joint2")
+
+
+def _log(path: Path, n: int = 300, bad_velocity_every: int = 0) -> Path:
+    msgs = []
+    for k in range(n):
+        vel: tuple[float, ...] = (0.5 * k, -0.5 * k)
+        if bad_velocity_every and k % bad_velocity_every == 0:
+            vel = (1.0,)  # one velocity for two names: a malformed message
+        msgs.append(
+            JS(T0 + k * DT, NAMES, position=(0.1 * k, -0.2 * k), velocity=vel, effort=(k, 2.0 * k))
+        )
+    return write_mcap(path, {"/joint_states": msgs}, chunk_size=4000)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_only_the_fields_asked_for_are_kept_with_the_same_values(
+    tmp_path: Path, fast: bool
+) -> None:
+    p = _log(tmp_path / "a.mcap", bad_velocity_every=7)
+    with open_log(p) as r:
+        every = r.load_joint_states(["/joint_states"], fast=fast)["/joint_states"]
+        some = r.load_joint_states(
+            ["/joint_states"], fast=fast, fields={"/joint_states": ("position", "effort")}
+        )["/joint_states"]
+    assert set(every.values) == {"position", "velocity", "effort"}
+    assert set(some.values) == set(some.has) == {"position", "effort"}
+    for f in ("position", "effort"):
+        np.testing.assert_array_equal(some.values[f], every.values[f])
+        np.testing.assert_array_equal(some.has[f], every.has[f])
+    np.testing.assert_array_equal(some.log_ns, every.log_ns)
+    # a malformed field is found whether or not it is kept
+    assert some.n_malformed == every.n_malformed == len(range(0, 300, 7))
+    assert not every.has["velocity"][::7].any() and every.has["velocity"][1::7].all()
+
+
+def test_an_unknown_field_is_refused(tmp_path: Path) -> None:
+    p = _log(tmp_path / "a.mcap", n=20)
+    with open_log(p) as r, pytest.raises(ValueError, match="unknown JointState fields"):
+        r.load_joint_states(["/joint_states"], fields={"/joint_states": ("pos",)})
+
+
+@pytest.mark.parametrize(
+    "ids", [[3], [0, 1], [5, 6, 7, 5], [0, 7], [0, 8], [2, 40, 9], list(range(30))]
+)
+def test_grouping_by_channel_equals_a_sort(ids: list[int]) -> None:
+    rng = np.random.default_rng(len(ids))
+    channel = rng.choice(np.array(ids, np.int64), size=500)
+    got = {cid: idx.tolist() for cid, idx in _by_channel(channel)}
+    want = {int(c): np.flatnonzero(channel == c).tolist() for c in np.unique(channel)}
+    assert got == want
+    assert list(got) == sorted(got)  # channels in id order, as a sort gives them
+
+
+def test_byte_runs() -> None:
+    mask = np.array([1, 1, 0, 1, 0, 0, 1, 1, 1], bool)
+    assert byte_runs(mask).tolist() == [[0, 2], [3, 1], [6, 3]]
+    assert byte_runs(np.zeros(4, bool)).shape == (0, 2)
+    assert byte_runs(np.ones(3, bool)).tolist() == [[0, 3]]
+
+
+def test_gather_takes_exactly_the_messages_whose_fixed_bytes_match() -> None:
+    rng = np.random.default_rng(5)
+    size, m = 40, 3000
+    fixed = np.ones(size, bool)
+    fixed[4:12] = fixed[20:36] = False  # a stamp and two arrays vary
+    template = rng.integers(0, 256, size, dtype=np.uint8)
+    msgs = np.tile(template, (m, 1))
+    msgs[:, ~fixed] = rng.integers(0, 256, (m, int((~fixed).sum())), dtype=np.uint8)
+    spoil = rng.random(m) < 0.3  # a fixed byte changed in 30 % of the messages
+    where = rng.choice(np.flatnonzero(fixed), size=m)
+    msgs[spoil, where[spoil]] ^= rng.integers(1, 256, int(spoil.sum()), dtype=np.uint8)
+    gap = 7  # the messages sit apart in the buffer, as records do in a chunk
+    buf = np.zeros(m * (size + gap), np.uint8)
+    offsets = np.arange(m, dtype=np.int64) * (size + gap)
+    for k in range(m):
+        buf[offsets[k] : offsets[k] + size] = msgs[k]
+    spans = np.array([[4, 8], [20, 16]], np.int64)
+    ok, rows = gather_matching(buf, offsets, byte_runs(fixed), template[fixed], spans)
+    np.testing.assert_array_equal(ok, ~spoil)
+    np.testing.assert_array_equal(rows, np.hstack([msgs[~spoil, 4:12], msgs[~spoil, 20:36]]))
