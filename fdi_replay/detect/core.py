@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
+from fdi_replay.detect.numeric import gradient
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
@@ -206,7 +207,7 @@ def threshold_features(
     h = np.zeros(t_s.shape[0])
     for a, b in segments:
         if b - a > 2:
-            qdd[a:b] = np.gradient(qdf[a:b], t_s[a:b], axis=0)
+            qdd[a:b] = gradient(np.ascontiguousarray(qdf[a:b]), t_s[a:b])  # np.gradient, compiled
             h[a + 1 : b] = np.diff(t_s[a:b])
             h[a] = h[a + 1]
     h = smooth(h)

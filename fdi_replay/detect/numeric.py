@@ -1,7 +1,8 @@
 """Small compiled numeric helpers of the event classification, each the same
 arithmetic as the NumPy call it stands for inside a compiled loop.
 
-:func:`pairwise_sum` adds in NumPy's pairwise order, so :func:`mean` is bit-identical to
+:func:`gradient` is ``numpy.gradient`` along the first axis; :func:`pairwise_sum` adds in
+NumPy's pairwise order, so :func:`mean` is bit-identical to
 :func:`numpy.mean`; :func:`median` and :func:`quantiles` (the linear method) pick the
 same order statistics as NumPy; :func:`search_right` is ``searchsorted(side="right")``
 and :func:`argmin` NumPy's first minimum. :func:`gains` are the first-order lag's gains
@@ -21,6 +22,7 @@ __all__ = [
     "decay",
     "dot",
     "gains",
+    "gradient",
     "mean",
     "median",
     "pairwise_sum",
@@ -172,4 +174,39 @@ def quantiles(x: FloatArray, q: FloatArray) -> FloatArray:  # pragma: no cover -
         b = s[min(i + 1, n - 1)]
         d = b - a
         out[j] = b - d * (1 - gamma) if gamma >= 0.5 else a + d * gamma
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def gradient(f: FloatArray, x: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """``numpy.gradient(f, x, axis=0)`` of a 2-D ``f`` (at least 2 rows): central
+    differences inside, one-sided at the ends (``edge_order=1``), with NumPy's
+    formulas and order of operations, the uniform-spacing one when every step is the same."""
+    n, m = f.shape
+    out = np.empty((n, m))
+    dx = np.empty(n - 1)
+    for i in range(n - 1):
+        dx[i] = x[i + 1] - x[i]
+    uniform = True
+    for i in range(1, n - 1):
+        if dx[i] != dx[0]:
+            uniform = False
+            break
+    if uniform:
+        two_dx = 2.0 * dx[0]
+        for i in range(1, n - 1):
+            for j in range(m):
+                out[i, j] = (f[i + 1, j] - f[i - 1, j]) / two_dx
+    else:
+        for i in range(1, n - 1):
+            dx1 = dx[i - 1]
+            dx2 = dx[i]
+            a = -(dx2) / (dx1 * (dx1 + dx2))
+            b = (dx2 - dx1) / (dx1 * dx2)
+            c = dx1 / (dx2 * (dx1 + dx2))
+            for j in range(m):
+                out[i, j] = a * f[i - 1, j] + b * f[i, j] + c * f[i + 1, j]
+    for j in range(m):
+        out[0, j] = (f[1, j] - f[0, j]) / dx[0]
+        out[n - 1, j] = (f[n - 1, j] - f[n - 2, j]) / dx[n - 2]
     return out

@@ -94,6 +94,21 @@ def test_quantiles_and_median_are_numpys_to_the_bit() -> None:
             assert median_1d(x) == float(np.median(x)), n
 
 
+def test_compiled_gradient_is_numpys_to_the_bit() -> None:
+    rng = np.random.default_rng(6)
+    for n in (2, 3, 4, 17, 1000):
+        f = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 3)
+        uniform = 0.001 * np.arange(n)  # every step the same: NumPy's scalar-step formula
+        jitter = np.cumsum(rng.uniform(0.0005, 0.0015, size=n))  # a clock with jitter
+        steps = np.concatenate([uniform[: n // 2], uniform[n // 2 - 1 :] + 0.05])[:n]
+        for x in (uniform, jitter, steps):
+            assert np.array_equal(numeric.gradient(f, x), np.gradient(f, x, axis=0)), n
+    x = np.array([0.0, 0.001, 0.001, 0.003])  # a repeated time: inf and NaN, as in NumPy
+    f = rng.normal(size=(4, 2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        assert np.array_equal(numeric.gradient(f, x), np.gradient(f, x, axis=0), equal_nan=True)
+
+
 def test_compiled_numeric_helpers_are_numpys_to_the_bit() -> None:
     rng = np.random.default_rng(4)
     q = np.linspace(0.05, 0.95, 19)
