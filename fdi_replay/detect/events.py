@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = ["Interval", "confirm_indices", "hysteresis", "intervals"]
@@ -27,18 +28,24 @@ class Interval:
 
 
 def hysteresis(a: FloatArray, on: FloatArray, off: FloatArray, blocked: BoolArray) -> BoolArray:
-    """Active where the last of (a > on) / (a < off or blocked) was an "on".
-
-    Vectorised: compare the index of the most recent "on" sample with that of the
-    most recent "off" sample.
-    """
-    idx = np.arange(a.shape[0])
-    up = (a > on) & ~blocked
-    down = (a < off) | blocked
-    last_up = np.maximum.accumulate(np.where(up, idx, -1))
-    last_down = np.maximum.accumulate(np.where(down, idx, -1))
-    out: BoolArray = last_up > last_down
+    """Active where the last of (a > on) / (a < off or blocked) was an "on" (an "off"
+    wins a sample where both hold). One compiled pass."""
+    out = np.empty(a.shape[0], np.bool_)
+    _hysteresis(a, on, off, blocked, out)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _hysteresis(
+    a: FloatArray, on: FloatArray, off: FloatArray, blocked: BoolArray, out: BoolArray
+) -> None:  # pragma: no cover - compiled
+    state = False
+    for k in range(a.shape[0]):
+        if a[k] < off[k] or blocked[k]:
+            state = False
+        elif a[k] > on[k]:
+            state = True
+        out[k] = state
 
 
 def _runs(mask: BoolArray) -> list[tuple[int, int]]:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
-from fdi_replay.detect.events import confirm_indices, intervals
+from fdi_replay.detect.events import confirm_indices, hysteresis, intervals
 from fdi_replay.detect.filters import filter_signal, lowpass, median_dt, moving_average
 from fdi_replay.errors import UsageError
 from fdi_replay.results import ResidualResult, TrueFault, Truth
@@ -163,6 +163,30 @@ def test_spike_shorter_than_min_duration_is_not_an_event() -> None:
     res.r[500:510, 0] = 0.2
     assert len(detect(res, u, t_ns, s).events) == 1
     assert t.shape[0] == 1000
+
+
+def test_hysteresis_is_the_last_crossing_rule() -> None:
+    # the rule as array operations: on where the latest "up" sample comes after the
+    # latest "down" one (a sample both up and down counts as down)
+    rng = np.random.default_rng(8)
+    n = 5000
+    on = np.full(n, 1.0)
+    on[::97] = np.nan
+    off = rng.choice([0.5, 1.5, np.nan], size=n, p=[0.8, 0.1, 0.1])  # 1.5: both at once
+    a = np.abs(rng.normal(0.0, 1.0, n)).cumsum() % 2.0
+    a[::53] = np.nan
+    blocked = rng.random(n) < 0.02
+    idx = np.arange(n)
+    up = (a > on) & ~blocked
+    down = (a < off) | blocked
+    last_up = np.maximum.accumulate(np.where(up, idx, -1))
+    last_down = np.maximum.accumulate(np.where(down, idx, -1))
+    got = hysteresis(a, on, off, blocked)
+    np.testing.assert_array_equal(got, last_up > last_down)
+    assert 0.1 < got.mean() < 0.9
+    # column views of an (N, n) array, as detection passes them
+    wide = np.stack([a, a[::-1]], axis=1)
+    np.testing.assert_array_equal(hysteresis(wide[:, 0], on, off, blocked), got)
 
 
 def test_hysteresis_keeps_one_event_while_above_release() -> None:
