@@ -167,10 +167,14 @@ class Event:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the ``events.json`` entry)."""
-        d = {f.name: getattr(self, f.name) for f in fields(self)}  # asdict deep-copies
+        d = {name: getattr(self, name) for name in _EVENT_FIELDS}  # asdict deep-copies
         d["fit"] = dict(self.fit)
         d["type"] = d.pop("kind")
         return d
+
+
+#: the fields of :class:`Event` in order (``dataclasses.fields`` is slow per event)
+_EVENT_FIELDS = tuple(f.name for f in fields(Event))
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from fdi_replay.report.style import (
     SIGNAL_COLOR,
     WARN_COLOR,
     focus_limit,
+    same_series,
     series_style,
     time_range,
 )
@@ -208,7 +209,7 @@ def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
         key = [r]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
         y_range = None
-        if rf is not None and not np.allclose(rf, r, equal_nan=True):
+        if rf is not None and not same_series(rf, r):
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf, r]

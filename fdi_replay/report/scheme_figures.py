@@ -41,6 +41,7 @@ from fdi_replay.report.style import (
     closeup_events,
     closeup_slice,
     focus_limit,
+    same_series,
     segments_of,
     series_style,
 )
@@ -68,7 +69,7 @@ def fig_residuals(data: ReportInput, outcome: SchemeOutcome) -> Figure:
     for j, (ax, name) in enumerate(zip(axes, names, strict=True)):
         rj = res.r[:, j]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
-        filtered = rf is not None and not np.allclose(rf, rj, equal_nan=True)
+        filtered = rf is not None and not same_series(rf, rj)
         if filtered and rf is not None:
             draw_band(ax, t, rj, segs, color=SIGNAL_COLOR, label="raw r (min/max)", alpha=0.10)
             tt, yy = trace(t, rf, segs)

@@ -80,6 +80,18 @@ def closeup_slice(t: NDArray[np.float64], e: Event) -> slice:
     return slice(a, max(b, a + 2))
 
 
+def same_series(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+    """``numpy.allclose(a, b, equal_nan=True)``, block by block: a filtered residual
+    differs from the raw one within its first samples, so the whole log is rarely read."""
+    if a.shape != b.shape:
+        return False
+    step = 1 << 16
+    return all(
+        np.allclose(a[k : k + step], b[k : k + step], equal_nan=True)
+        for k in range(0, a.shape[0], step)
+    )
+
+
 def focus_limit(
     shown: NDArray[np.float64],
     h: NDArray[np.float64] | None,

@@ -275,3 +275,17 @@ def test_no_fork_from_a_process_with_threads() -> None:
         stop.set()
         other.join()
     assert default_workers(1) == 1  # one figure: nothing to share
+
+
+def test_same_series_is_allclose_over_the_whole_log() -> None:
+    from fdi_replay.report.style import same_series
+
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=200_000)
+    a[::1000] = np.nan
+    late = a.copy()
+    late[-1] += 1.0  # differs only in the last block
+    near = a * (1.0 + 1e-12)
+    for b in (a.copy(), late, near, a[:-1], np.where(np.isnan(a), 0.0, a)):
+        want = a.shape == b.shape and np.allclose(a, b, equal_nan=True)
+        assert same_series(a, b) == want
