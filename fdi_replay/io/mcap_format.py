@@ -39,6 +39,9 @@ _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
 #: channel ids within this span are grouped by comparison, not by sorting
 _FEW_CHANNELS = 8
+#: chunk bytes (compressed and decompressed) handed to the worker at once and decoded
+#: as one buffer: fewer, larger batches for the decoder
+_GROUP_BYTES = 1 << 20
 #: chunk bytes (compressed and decompressed) read ahead of the caller, beyond the first chunk
 _AHEAD_BYTES = 1 << 24
 #: records that end a run of unchunked messages (a chunk, or the end of the data)
@@ -47,7 +50,18 @@ _RUN_ENDS = np.array([OP_CHUNK, OP_DATA_END, OP_FOOTER], np.int64)
 if TYPE_CHECKING:
     from fdi_replay.io._scan import ChunkRecords
 
-    _Scanned = tuple[NDArray[np.uint8], ChunkRecords]
+    #: one buffer of joined chunks: (bytes, records, the chunks' schema and channel
+    #: records to take first as (chunk, records, where), offset after the last chunk),
+    #: or the error of the chunk that failed
+    _Piece = (
+        tuple[
+            NDArray[np.uint8],
+            ChunkRecords,
+            list[tuple[NDArray[np.uint8], NDArray[np.int64], str]],
+            int,
+        ]
+        | Exception
+    )
 
 
 _U16 = struct.Struct("<H")
@@ -304,12 +318,25 @@ class McapReader(BaseReader):
         self, pool: ThreadPoolExecutor, scan: Callable[..., ChunkRecords]
     ) -> Generator[tuple[NDArray[np.uint8], ChunkRecords], None, tuple[int, bool]]:
         """The record walk of :meth:`_iter_buffers`; returns (where it stopped, whether
-        the data section's end was reached)."""
+        the data section's end was reached). Consecutive chunks go to the worker in
+        groups of about :data:`_GROUP_BYTES`, decoded as one buffer (see :meth:`_chunks`)."""
         fh = self._fh
-        ahead: deque[tuple[int, int, int, Future[_Scanned] | bytes]] = deque()
+        # (file offset, opcode, bytes ahead, a schema's or channel's content or a group)
+        ahead: deque[tuple[int, int, int, Future[list[_Piece]] | bytes]] = deque()
         ahead_bytes = 0
         at = 8  # the next record head the look-ahead reads
         stop = ""  # why the look-ahead stopped: "" not yet, "run", "end" or "short"
+        group: list[tuple[int, bytes]] = []  # chunks (offset, content) not yet submitted
+        group_bytes = 0
+
+        def submit() -> None:
+            nonlocal group, group_bytes, ahead_bytes
+            if group:
+                job = pool.submit(self._chunks, group, scan)
+                ahead.append((group[0][0], OP_CHUNK, group_bytes, job))
+                ahead_bytes += group_bytes
+                group, group_bytes = [], 0
+
         while True:
             while not stop and (not ahead or ahead_bytes < _AHEAD_BYTES):
                 if at + 9 > self.size:
@@ -329,40 +356,90 @@ class McapReader(BaseReader):
                     break
                 if op == OP_CHUNK:
                     content = fh.read(length)
-                    where = f"{self.path} (record at byte {at})"
-                    ahead.append((at, op, length, pool.submit(self._chunk, content, where, scan)))
-                    ahead_bytes += length + _declared_size(content)
+                    group.append((at, content))
+                    group_bytes += length + _declared_size(content)
+                    if group_bytes >= _GROUP_BYTES:
+                        submit()
                 elif op in (OP_SCHEMA, OP_CHANNEL):
-                    ahead.append((at, op, length, fh.read(length)))
+                    submit()  # the chunks before it come out before it is taken
+                    ahead.append((at, op, 0, fh.read(length)))
                 at += 9 + length
+            submit()
             if ahead:
-                rec_at, op, length, item = ahead.popleft()
-                where = f"{self.path} (record at byte {rec_at})"
+                rec_at, op, size, item = ahead.popleft()
                 if isinstance(item, bytes):
+                    where = f"{self.path} (record at byte {rec_at})"
                     if op == OP_SCHEMA:
                         self._add_schema(_Buf(item, where))
                     else:
                         self._add_channel(_Buf(item, where))
                     continue
-                buf, recs = item.result()
-                ahead_bytes -= length + buf.shape[0]
-                self._register(buf, recs.other, where)
-                yield buf, recs
-                if self.on_progress is not None:
-                    self.on_progress((rec_at + 9 + length) / self.size)
+                ahead_bytes -= size
+                for piece in item.result():
+                    if isinstance(piece, Exception):
+                        raise piece  # a bad chunk: the ones before it have come out
+                    buf, recs, registered, end_at = piece
+                    for r_buf, r_other, r_where in registered:
+                        self._register(r_buf, r_other, r_where)
+                    yield buf, recs
+                    if self.on_progress is not None:
+                        self.on_progress(end_at / self.size)
                 continue
             if stop != "run":
                 return at, stop == "end"
             at = yield from self._run(at, scan)
             stop = ""
 
-    def _chunk(self, content: bytes, where: str, scan: Callable[..., ChunkRecords]) -> _Scanned:
-        """One chunk decompressed, CRC-checked and scanned (in the worker thread)."""
-        buf = self._decompress(content, where)
-        recs = scan(buf, before_alloc=self._count_records(where))
-        if recs.stop != buf.shape[0]:
-            raise LogReadError(f"{where}: chunk records are malformed; the log is corrupt")
-        return buf, recs
+    def _chunks(
+        self, group: list[tuple[int, bytes]], scan: Callable[..., ChunkRecords]
+    ) -> list[_Piece]:
+        """Consecutive chunks decompressed, CRC-checked and scanned one by one (in the
+        worker thread), then joined into as few buffers as keep every schema and channel
+        record where it was: a chunk holding one starts a new buffer. A chunk that fails
+        ends the list with its error, after the buffers of the chunks before it."""
+        from fdi_replay.io._scan import ChunkRecords
+
+        out: list[_Piece] = []
+        run: list[tuple[NDArray[np.uint8], ChunkRecords, str, int]] = []
+
+        def flush() -> None:
+            if not run:
+                return
+            if len(run) == 1:
+                buf, recs = run[0][0], run[0][1]
+            else:
+                bases = np.cumsum([0] + [b.shape[0] for b, *_ in run[:-1]])
+                buf = np.concatenate([b for b, *_ in run])
+                recs = ChunkRecords(
+                    np.concatenate([r.channel for _, r, *_ in run]),
+                    np.concatenate([r.log_time for _, r, *_ in run]),
+                    np.concatenate(
+                        [r.data_off + o for (_, r, *_), o in zip(run, bases, strict=True)]
+                    ),
+                    np.concatenate([r.data_len for _, r, *_ in run]),
+                    run[0][1].other[:0],
+                    int(buf.shape[0]),
+                )
+            registered = [(b, r.other, w) for b, r, w, _ in run if r.other.shape[0]]
+            out.append((buf, recs, registered, run[-1][3]))
+            run.clear()
+
+        for at, content in group:
+            where = f"{self.path} (record at byte {at})"
+            try:
+                buf = self._decompress(content, where)
+                recs = scan(buf, before_alloc=self._count_records(where))
+                if recs.stop != buf.shape[0]:
+                    raise LogReadError(f"{where}: chunk records are malformed; the log is corrupt")
+            except Exception as err:  # handed to the caller in its place
+                flush()
+                out.append(err)
+                return out
+            if recs.other.shape[0] and run:
+                flush()  # its schemas and channels are taken before its messages
+            run.append((buf, recs, where, at + 9 + len(content)))
+        flush()
+        return out
 
     def _run(
         self, pos: int, scan: Callable[..., ChunkRecords]
