@@ -171,9 +171,11 @@ class _Meter:
         self.done += advance
 
 
-def _blocks(log: list[str], blocks: int = 50) -> Callable[[str, ProgressLike], str]:
+def _blocks(
+    log: list[str], blocks: int = 50, first: int | None = None
+) -> Callable[[str, ProgressLike], str]:
     def run(scheme: str, bar: ProgressLike) -> str:
-        for _ in range(blocks):
+        for _ in range(first if first is not None and scheme == SCHEMES[0] else blocks):
             time.sleep(0.002)
             bar.update(1.0)
         log.append(scheme)
@@ -194,11 +196,12 @@ def test_residuals_come_in_scheme_order_and_only_the_worker_advances_the_bar() -
 def test_a_caller_that_stops_stops_the_observers_at_their_next_block() -> None:
     log: list[str] = []
     bar = _Meter()
-    turns = residuals_in_turn(_blocks(log, blocks=2000), SCHEMES, bar)  # type: ignore[arg-type]
+    run = _blocks(log, blocks=2000, first=5)  # the second scheme's run would take 4 s
+    turns = residuals_in_turn(run, SCHEMES, bar)  # type: ignore[arg-type]
     assert next(turns) == SCHEMES[0].upper()
     turns.close()  # as an error or Ctrl-C in detection does
     assert log == [SCHEMES[0]]  # the second stopped within a block, the third never ran
-    assert bar.done < 2 * 2000
+    assert bar.done < 5 + 2000
 
 
 def test_an_observer_error_is_raised_at_its_schemes_turn() -> None:
