@@ -42,7 +42,7 @@ _FEW_CHANNELS = 8
 #: chunk bytes (compressed and decompressed) handed to the worker at once and decoded
 #: as one buffer: fewer, larger batches for the decoder
 _GROUP_BYTES = 1 << 20
-#: chunk bytes (compressed and decompressed) read ahead of the caller, beyond the first chunk
+#: chunk bytes (compressed and decompressed) read ahead of the caller, beyond the first group
 _AHEAD_BYTES = 1 << 24
 #: records that end a run of unchunked messages (a chunk, or the end of the data)
 _RUN_ENDS = np.array([OP_CHUNK, OP_DATA_END, OP_FOOTER], np.int64)
@@ -280,10 +280,11 @@ class McapReader(BaseReader):
     def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
         """Yield (buffer, scanned records) for each chunk and each top-level message run.
 
-        Chunks are decompressed, CRC-checked and scanned in a worker thread a few
-        chunks ahead of the caller (the codecs, ``crc32`` and the compiled scan release
-        the GIL), at most :data:`_AHEAD_BYTES` of them at once. Records are still taken
-        in file order, and a chunk's error is raised when the caller reaches it."""
+        Chunks are decompressed, CRC-checked and scanned in a worker thread ahead of the
+        caller (the codecs, ``crc32`` and the compiled scan release the GIL), at most
+        :data:`_AHEAD_BYTES` at once, and consecutive ones come out joined into one buffer
+        (:meth:`_chunks`). Records are still taken in file order, and a chunk's error is
+        raised when the caller reaches it, after the chunks before it."""
         # the compiled scan (numba) is loaded only when a chunk is read, not by `info`
         from fdi_replay.io._scan import scan_records
 
