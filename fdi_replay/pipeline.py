@@ -16,9 +16,10 @@ tables passed through to that stage's settings object.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -317,10 +318,12 @@ def analyze_log(
             progress=bar,
         )
 
-    with meter(total, progress_label) as bar:
-        for scheme, result in zip(
-            settings.scheme, residuals_in_turn(residuals, settings.scheme, bar), strict=True
-        ):
+    with (
+        meter(total, progress_label) as bar,
+        # closed on the way out, so an error or Ctrl-C here stops the observers' thread
+        contextlib.closing(residuals_in_turn(residuals, settings.scheme, bar)) as turns,
+    ):
+        for scheme, result in zip(settings.scheme, turns, strict=True):
             det = detect(
                 result,
                 u_used,
@@ -392,7 +395,7 @@ def residuals_in_turn(
     run: Callable[[str, ProgressLike], ResidualResult],
     schemes: Sequence[str],
     bar: ProgressLike,
-) -> Iterator[ResidualResult]:
+) -> Generator[ResidualResult, None, None]:
     """``run(scheme, bar)`` for each scheme, in order. With several schemes the
     observers run one after the other in a worker thread (the compiled kernel releases
     the GIL), so the caller detects on one scheme while the next one's residuals are

@@ -214,3 +214,21 @@ def test_an_observer_error_is_raised_at_its_schemes_turn() -> None:
     assert next(turns) == SCHEMES[0]  # the first scheme's result is still delivered
     with pytest.raises(UsageError, match=f"{SCHEMES[1]}: bad settings"):
         next(turns)
+
+
+def test_an_error_in_detection_stops_the_observers_thread(
+    exp1_ideal: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    import fdi_replay.detect as det
+
+    def failing(*args: object, **kwargs: object) -> None:
+        raise UsageError("detection failed")
+
+    monkeypatch.setattr(det, "detect", failing)
+    with pytest.raises(UsageError, match="detection failed") as info:
+        analyze_log(exp1_ideal, Settings(scheme=SCHEMES, quiet=True))
+    # the traceback (kept here) holds the pipeline's frame, yet its thread is gone
+    assert info.traceback
+    assert not [t for t in threading.enumerate() if t.name.startswith("observers")]
