@@ -28,6 +28,7 @@ from fdi_replay import naming
 from fdi_replay.checks import check_joints, check_rate, check_span, robot_fit_warnings
 from fdi_replay.config import Settings, to_toml
 from fdi_replay.errors import ConfigError, SignalError, UsageError
+from fdi_replay.heap import release_free_memory
 from fdi_replay.progress import Progress
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import DetectionView, Event, Scheme, SchemeOutcome, Truth, load_truth
@@ -278,6 +279,7 @@ def analyze_log(
             on_note=None if settings.quiet else on_note,
             on_progress=lambda frac: bar.update(frac - bar.done),
         )
+    release_free_memory()  # the decoded batches' heap pages, before the long arrays come
     check_joints(signals, joints, log_path)
     check_span(signals, obs, det_settings, log_path)
     check_rate(signals, obs, joints)
@@ -335,6 +337,7 @@ def analyze_log(
                 shared=shared,
             )
             detections[scheme] = det
+            release_free_memory()  # detection's temporaries, before the next scheme's
             view = DetectionView.from_detection(det, (n, len(joints)), scheme)
             metrics = (
                 score(

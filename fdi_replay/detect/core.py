@@ -19,6 +19,7 @@ from fdi_replay.detect.thresholds import (
     blank_mask,
     envelope_of,
     fault_thresholds,
+    profile_threshold,
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
@@ -276,20 +277,27 @@ def detect(
     )  # fmt: skip
     # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
     applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
+    del uf  # each (N, n) array is let go once used: on long logs they are the peak
     blanked = blank_mask(t_s, segs, settings.blank_s)
-    features = None
+    levels = None
     if settings.profile is not None:
         if qd is None:
             raise UsageError("detection: a threshold model (profile) needs the velocities q̇")
-        key = ("features", _win(settings), tuple(segs))
+        models = [settings.profile.get(j) for j in joints]
+        key = ("levels", _win(settings), tuple(segs), repr(models))
         if shared is not None and key in shared:
-            features = shared[key]
-        else:
+            levels = shared[key]
+        else:  # the model's h(t) per joint; the smoothed signals it reads are let go
             features = threshold_features(
                 t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs, dts=dts
             )
+            levels = [
+                None if m is None else profile_threshold(dict(m), features[i])
+                for i, m in enumerate(models)
+            ]
+            del features
             if shared is not None:
-                shared[key] = features
+                shared[key] = levels
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
     # the noise scales of the residual around its slow level when that is followed
@@ -308,18 +316,20 @@ def detect(
         segments=segs,
         blanked=blanked,
         u=u,
-        features=features,
+        levels=levels,
         init_fraction=_init_fraction(result),
         scheme=result.scheme,
         window_samples=samples_for(_win(settings), whole_dt),
         tracked=tracked,
     )
+    del applied, rf_scales, levels
     h_w = settings.warning_fraction * h_f
     rf_raw = rf
     if tracked:
         base = track_baseline(t_s, rf, h_w, blanked, tau_s=tau_b, release=settings.release_fraction)
         rf = rf - base
         r = r - base  # the fit sees the fault measured from the level before it
+        del base
     a = np.abs(rf)
 
     events: list[Event] = []

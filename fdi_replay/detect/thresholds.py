@@ -202,7 +202,7 @@ def fault_thresholds(
     segments: Sequence[tuple[int, int]],
     blanked: BoolArray,
     u: FloatArray | None = None,
-    features: Sequence[dict[str, FloatArray]] | None = None,
+    levels: Sequence[FloatArray | None] | None = None,
     init_fraction: float = 1.0,
     scheme: str = "",
     window_samples: int = 1,
@@ -212,8 +212,9 @@ def fault_thresholds(
 
     ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive joints)
     that the model-uncertainty term scales with. ``u``: the commanded torques (for
-    the default floor); ``features``: per joint the smoothed q̇, q̈, u, Δu a threshold
-    model (``settings.profile``) needs; ``init_fraction``: where the adaptive
+    the default floor); ``levels``: per joint the threshold model's h(t)
+    (:func:`profile_threshold` of ``settings.profile``; None where a joint has none);
+    ``init_fraction``: where the adaptive
     estimates started (θ̂(0) = f·θ), which sets the default uncertainty margin.
     """
     N, n = r_filtered.shape
@@ -263,6 +264,7 @@ def fault_thresholds(
         )
         rec: dict[str, Any] = {"mode": mode}
         base_t: FloatArray | None = None
+        model_h = None if levels is None else levels[i]
         # precedence: calibration source > --threshold > threshold model > the log's noise
         if env is not None and mode != "fixed":
             base = max(floor[i], settings.margin * env)
@@ -270,8 +272,8 @@ def fault_thresholds(
         elif fixed is not None:
             base = fixed[i]
             rec["source"] = "fixed"
-        elif profile is not None and features is not None:
-            base_t = np.maximum(profile_threshold(profile, features[i]), floor[i])
+        elif profile is not None and model_h is not None:
+            base_t = np.maximum(model_h, floor[i])
             base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
             rec.update(source="profile", profile=profile)
         else:

@@ -399,7 +399,9 @@ def _assemble(
     has = {f: np.zeros((total, nj), bool) for _, f in kept}
     row = 0
     n_fast = 0
-    for p in parts:
+    parts.reverse()  # taken from the end, each part let go once copied: no second copy held
+    while parts:
+        p = parts.pop()
         m = int(p.seq.shape[0])
         sl = slice(row, row + m)
         seq[sl] = p.seq
