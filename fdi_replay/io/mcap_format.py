@@ -547,14 +547,24 @@ def _declared_size(content: bytes) -> int:
     return int(_U64.unpack_from(content, 16)[0]) if len(content) >= 24 else 0
 
 
+def _channel_runs(
+    channel: NDArray[np.int64],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """The records sorted by channel (stably): that order, the channel ids present and
+    where each one's run starts in it."""
+    order = np.argsort(channel, kind="stable")
+    cids, starts = np.unique(channel[order], return_index=True)
+    return order, cids, starts
+
+
 def _channel_stats(
     channel: NDArray[np.int64], log_time: NDArray[np.int64]
 ) -> list[tuple[int, int, int, int]]:
     """(channel id, records, first and last log time) of each channel present, in one sort."""
     if channel.size == 0:
         return []
-    order = np.argsort(channel, kind="stable")
-    cids, starts, counts = np.unique(channel[order], return_index=True, return_counts=True)
+    order, cids, starts = _channel_runs(channel)
+    counts = np.diff(np.append(starts, order.shape[0]))
     times = log_time[order]
     lo = np.minimum.reduceat(times, starts)
     hi = np.maximum.reduceat(times, starts)
@@ -571,8 +581,7 @@ def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.in
         for cid in (lo + np.flatnonzero(np.bincount(channel - lo))).tolist():
             yield cid, np.flatnonzero(channel == cid)
         return
-    order = np.argsort(channel, kind="stable")
-    cids, starts = np.unique(channel[order], return_index=True)
+    order, cids, starts = _channel_runs(channel)
     ends = [*starts[1:].tolist(), int(order.shape[0])]
     for cid, a, b in zip(cids.tolist(), starts.tolist(), ends, strict=True):
         yield int(cid), order[a:b]
