@@ -371,12 +371,12 @@ def detect(
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
-        if not found:  # nothing to classify: no copies of the joint's columns
-            fit_ctx = JointFit(t_s, r[:, i], u[:, i], act[i], gains[i], settings)
-        else:  # the columns made contiguous once, not by each compiled chunk of events
-            r_i, u_i = np.ascontiguousarray(r[:, i]), np.ascontiguousarray(u[:, i])
-            fit_ctx = JointFit(t_s, r_i, u_i, act[i], gains[i], settings)
-        per_joint.append((found, first_idx, fit_ctx))
+        # the columns made contiguous once, not by each compiled chunk of events (and not
+        # at all when there is nothing to classify)
+        r_i, u_i = r[:, i], u[:, i]
+        if found:
+            r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
+        per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
     # each joint's events in compiled chunks; side by side where that pays for the fork,
     # the costliest chunks (most samples) first so no worker is left with a long one
     chunks = [
