@@ -37,5 +37,5 @@ def test_freed_small_arrays_are_returned_to_the_system() -> None:
 
 
 def test_without_malloc_trim_nothing_is_done(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(heap, "_TRIM", [None])
+    monkeypatch.setattr(heap, "_malloc_trim", lambda: None)
     assert heap.release_free_memory() is False
