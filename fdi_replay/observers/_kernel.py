@@ -18,10 +18,14 @@ Discretisation, sample k with h = t_k − t_{k−1} (see :mod:`fdi_replay.observ
     θ̂_k  = Π(θ̂_{k−1} + h Γ (Y_α,kᵀ; D_kᵀ) K r_k)   D_k = finite difference of Y_p
     r_k  = r⁰_k − C Y_α,k (θ̂_k − θ̂_{k−1}),   I_k = p̂_k + r_k/K   (r = K (I − p̂) of (4))
 
-The e_k line is (5) ṙ = −K r + K (w̄ − dp̂/dt) solved exactly over the sample with
-w̄ held and p̂ linear: S − p̂_k − e_{k−1} = h w̄ − (p̂_k − p̂_{k−1}). The linear
-system is (9)/(15) solved jointly with (5), implicit in θ̂_α (α̂ over the sample
-with θ̂_k); the last line re-evaluates r_k with the projected θ̂_k.
+a, c and 1 − e^{−K_i h} are computed once per distinct h among the last :data:`_HS`
+(a clock of integer nanoseconds gives a handful of h values in seconds), the same
+numbers as computed afresh. The e_k line is (5) ṙ = −K r + K (w̄ − dp̂/dt) solved
+exactly over the sample with w̄ held and p̂ linear: S − p̂_k − e_{k−1} = h w̄ −
+(p̂_k − p̂_{k−1}). The linear system is (9)/(15) solved jointly with (5), implicit in
+θ̂_α (α̂ over the sample with θ̂_k); it is diagonal when no θ̂_α entry is in two joints'
+rows (adapt-and-detect), and is then divided out joint by joint. The last line
+re-evaluates r_k with the projected θ̂_k.
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ import numpy as np
 from numba import njit
 
 __all__ = ["observer_kernel"]
+
+#: distinct sample periods whose e^{−K h} terms are kept
+_HS = 8
 
 
 @njit(cache=True, nogil=True)
@@ -52,6 +59,7 @@ def observer_kernel(  # noqa: PLR0917
     p_col: np.ndarray,
     p_par: np.ndarray,
     adapt: bool,
+    coupled: bool,
     restart: bool,
     integ: np.ndarray,
     r: np.ndarray,
@@ -69,6 +77,8 @@ def observer_kernel(  # noqa: PLR0917
     State: ``integ`` (n,) the integral I, ``r`` (n,) residual, ``g`` (n,) = u − ½ α̂ at the
     previous sample with the current θ̂, ``theta`` (P,), ``tprev`` (1,) last time.
     ``restart`` starts a segment at sample 0: r = 0 and integ = p̂ = Y_p θ̂_p.
+    ``coupled``: some θ̂_α entry is in two joints' rows (:attr:`Layout.coupled`); when not,
+    the coupled step's matrix is diagonal and each joint's r_k is solved on its own.
     ``th_out`` (P, ⌈N/stride⌉) gets θ̂ at every global sample index ``k0 + k`` that is
     a multiple of ``stride``.
     """
@@ -80,6 +90,12 @@ def observer_kernel(  # noqa: PLR0917
     r0 = np.empty(n)  # r_k with θ̂_{k−1}
     W = np.zeros((n, P))  # row i of Y_α,k on θ̂'s indices (zero elsewhere)
     th_old = np.empty(P)
+    # a, 1 − a and c per joint for the last _HS distinct sample periods hs
+    hs = np.full(_HS, np.nan)
+    ta = np.empty((_HS, n))
+    tom = np.empty((_HS, n))
+    tc = np.empty((_HS, n))
+    slot_next = 0
     start = 0
     if restart and L > 0:
         for i in range(n):
@@ -98,8 +114,23 @@ def observer_kernel(  # noqa: PLR0917
                 th_out[j, k0 // stride] = theta[j]
         tprev[0] = t[0]
         start = 1
+    until = (stride - (k0 + start) % stride) % stride  # samples before the next stored θ̂
     for k in range(start, L):
         h = t[k] - tprev[0]
+        s = -1
+        for slot in range(_HS):
+            if hs[slot] == h:
+                s = slot
+                break
+        if s < 0:
+            s = slot_next
+            slot_next = (slot_next + 1) % _HS
+            hs[s] = h
+            for i in range(n):
+                x = K[i] * h
+                ta[s, i] = math.exp(-x)
+                tom[s, i] = -math.expm1(-x)
+                tc[s, i] = 1.0 if x == 0.0 else tom[s, i] / x  # (1 − e^{−Kh})/(Kh)
         for i in range(n):
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
@@ -110,10 +141,9 @@ def observer_kernel(  # noqa: PLR0917
             # (4)/(7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p], i.e. (5)
             # ṙ = −K r + K (u − α̂ − dp̂/dt), exact over the sample for u held,
             # α̂ at its trapezoid mean and p̂ linear in time
-            x = K[i] * h
-            a = math.exp(-x)
-            om[i] = -math.expm1(-x)
-            c = 1.0 if x == 0.0 else om[i] / x  # (1 − e^{−Kh})/(Kh)
+            a = ta[s, i]
+            om[i] = tom[s, i]
+            c = tc[s, i]
             S = integ[i] + h * (g[i] - 0.5 * ah)  # I_{k−1} + ∫(u − α̂)dt
             e = r[i] / K[i]  # = I_{k−1} − p̂_{k−1}
             ek = a * e + c * (S - ph - e)  # S − p̂_k − e = h w̄ − (p̂_k − p̂_{k−1})
@@ -128,15 +158,23 @@ def observer_kernel(  # noqa: PLR0917
                 r0[i] = r[i]
                 for m in range(a_ptr[i], a_ptr[i + 1]):
                     W[i, a_par[m]] = Ya[k, i, a_col[m]]
-            for i in range(n):
-                for c in range(n):
+            if coupled:
+                for i in range(n):
+                    for c in range(n):
+                        acc = 0.0
+                        for m in range(a_ptr[i], a_ptr[i + 1]):
+                            j = a_par[m]
+                            acc += W[i, j] * gamma[j] * W[c, j]
+                        A[i, c] = om[i] * h * acc * K[c]
+                    A[i, i] += 1.0
+                _solve(A, r, n)
+            else:  # A is diagonal: the same sums, its off-diagonal entries are zero
+                for i in range(n):
                     acc = 0.0
                     for m in range(a_ptr[i], a_ptr[i + 1]):
                         j = a_par[m]
-                        acc += W[i, j] * gamma[j] * W[c, j]
-                    A[i, c] = om[i] * h * acc * K[c]
-                A[i, i] += 1.0
-            _solve(A, r, n)
+                        acc += W[i, j] * gamma[j] * W[i, j]
+                    r[i] = r[i] / (om[i] * h * acc * K[i] + 1.0)
             for j in range(P):
                 th_old[j] = theta[j]
             for i in range(n):
@@ -169,9 +207,12 @@ def observer_kernel(  # noqa: PLR0917
             for m in range(a_ptr[i], a_ptr[i + 1]):
                 ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
             g[i] = u[k, i] - 0.5 * ah
-        if store_theta and (k0 + k) % stride == 0:
-            for j in range(P):
-                th_out[j, (k0 + k) // stride] = theta[j]
+        if store_theta:
+            if until == 0:
+                for j in range(P):
+                    th_out[j, (k0 + k) // stride] = theta[j]
+                until = stride
+            until -= 1
         tprev[0] = t[k]
 
 

@@ -180,6 +180,7 @@ def _compiled_run(
     tprev = np.zeros(1)
     held = 0  # samples before `held` have their θ̂ written
     adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
+    coupled = layout.coupled
     for s0, s1 in segs:
         if store and held < s0:
             th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
@@ -198,7 +199,7 @@ def _compiled_run(
                 t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
                 layout.a_ptr, layout.a_col, layout.a_par,
                 layout.p_ptr, layout.p_col, layout.p_par,
-                layout.adapt, a == s0, integ, r, g, theta, tprev,
+                layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
                 r_out[a:b], th_out, store, a, stride,
             )  # fmt: skip
             if progress is not None:

@@ -62,6 +62,18 @@ class Layout:
         """Whether the estimates are updated (not for the nominal scheme)."""
         return self.scheme != "nominal"
 
+    @property
+    def coupled(self) -> bool:
+        """Whether some θ̂_α entry multiplies a column in two joints' rows (the shared
+        vector of (9)); adapt-and-detect's per-joint copies (15) never are, so its
+        parameter step decouples joint by joint."""
+        owner: dict[int, int] = {}
+        for i in range(self.a_ptr.shape[0] - 1):
+            for j in self.a_par[self.a_ptr[i] : self.a_ptr[i + 1]].tolist():
+                if owner.setdefault(j, i) != i:
+                    return True
+        return False
+
     def describe(self) -> dict[str, dict[str, object]]:
         """Per result name: group, model parameter, owning joint (for reports)."""
         return {

@@ -120,6 +120,47 @@ def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
             np.testing.assert_array_equal(part.theta[name], whole.theta[name])
 
 
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_a_nanosecond_clock_repeats_periods_and_gives_the_per_sample_values(scheme: Scheme) -> None:
+    """Stamps in integer ns give a few distinct periods h in seconds, so the kernel reuses
+    its e^{−K h} terms (a table of the last few h); block size 1 computes them afresh at
+    every sample. The two are equal to the bit, table misses and evictions included."""
+    rng = np.random.default_rng(8)
+    N = 3000
+    t_ns = np.concatenate([[0], np.cumsum(rng.choice(np.arange(999_994, 1_000_006), N - 1))])
+    t = (t_ns + 1_700_000_000_000_000_000 - 1_700_000_000_000_000_000) / 1e9
+    periods, counts = np.unique(np.diff(t), return_counts=True)
+    assert 8 < periods.size < N // 20 and counts.max() > 50  # repeats, and more than the table
+    _, q, qd, u = _synthetic(N, seed=5)
+    s = ObserverSettings(gamma_alpha=1.0, gamma_p=1.0)
+    whole = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, block_size=10**6)
+    fresh = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, block_size=1)
+    np.testing.assert_array_equal(fresh.r, whole.r)
+    for name in whole.theta:
+        np.testing.assert_array_equal(fresh.theta[name], whole.theta[name])
+
+
+@pytest.mark.parametrize("model", [pendubot(), GEARED], ids=["pendubot", "geared"])
+def test_the_per_joint_step_of_adapt_detect_equals_the_coupled_solve(
+    model: PlanarTwoR, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Adapt-and-detect's per-joint copies make the step's matrix diagonal: the kernel
+    divides per joint instead of eliminating, with the same result to the bit."""
+    from fdi_replay.observers.layout import Layout
+
+    s = ObserverSettings(gamma_alpha=5.0, gamma_p=2.0, bounds=(0.7, 1.2))  # bounds are met
+    assert not build_layout(model, "adapt-detect", s).coupled
+    assert build_layout(model, "adaptive", s).coupled  # one θ̂ shared by both rows
+    t, q, qd, u = _synthetic(2500, seed=6, jitter=0.1)
+    own = run_observer(model, t, q, qd, u, scheme="adapt-detect", settings=s)
+    monkeypatch.setattr(Layout, "coupled", property(lambda self: True))
+    solved = run_observer(model, t, q, qd, u, scheme="adapt-detect", settings=s)
+    np.testing.assert_array_equal(own.r, solved.r)
+    for name in own.theta:
+        np.testing.assert_array_equal(own.theta[name], solved.theta[name])
+    assert np.nanmax(np.abs(own.r)) > 1e-4
+
 def test_theta_names_and_result_shape() -> None:
     t, q, qd, u = _synthetic(200)
     m = pendubot()
