@@ -92,16 +92,22 @@ def merge_fragments(
     return out_f, out_k
 
 
+_RMS_KEYS = (
+    ("bias", "rms_bias"),
+    ("partial", "rms_partial"),
+    ("total", "rms_total"),
+    ("saturation", "rms_saturation"),
+)
+
+
 def candidate(fit: Mapping[str, float]) -> str:
     """The best-fitting type of an event whose fit did not reach the evidence bar."""
-    rms = {
-        "bias": fit.get("rms_bias"),
-        "partial": fit.get("rms_partial"),
-        "total": fit.get("rms_total"),
-        "saturation": fit.get("rms_saturation"),
-    }
-    have = {k: float(v) for k, v in rms.items() if v is not None and math.isfinite(float(v))}
-    return min(have, key=lambda k: have[k]) if have else ""
+    best, low = "", math.inf
+    for kind, key in _RMS_KEYS:  # the first of equal ones, in this order
+        v = fit.get(key)
+        if v is not None and math.isfinite(x := float(v)) and x < low:
+            best, low = kind, x
+    return best
 
 
 def mismatch_of(

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
-from fdi_replay.detect.numeric import gradient
+from fdi_replay.detect.numeric import abs_argmax, gradient
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
@@ -434,10 +434,16 @@ def detect(
             )
             found = [f for k, f in enumerate(found) if k not in drop]
             fits = [x for k, x in enumerate(fits) if k not in drop]
-        for f, (kind, fit) in zip(found, fits, strict=True):
+        # each event's largest |r̄| of all events at once; the mean is np.mean's own sum
+        # (NumPy's pairwise add.reduce) over the count, without its per-call overhead
+        peaks = abs_argmax(
+            rf[:, i],
+            np.array([f.start for f in found], np.int64),
+            np.array([f.stop for f in found], np.int64),
+        ).tolist()
+        for f, (kind, fit), k_peak in zip(found, fits, peaks, strict=True):
             seg_r = rf[f.start : f.stop, i]
-            k_peak = int(np.argmax(np.abs(seg_r)))
-            mean = float(np.mean(seg_r))
+            mean = float(np.add.reduce(seg_r)) / (f.stop - f.start)
             peak = float(seg_r[k_peak])
             fit["confirm_s"] = float(t_s[f.confirm])
             events.append(

@@ -48,14 +48,13 @@ def _hysteresis(
         out[k] = state
 
 
-def _runs(mask: BoolArray) -> list[tuple[int, int]]:
-    """``[start, stop)`` of each run of True."""
+def _run_bounds(mask: BoolArray) -> tuple[IntArray, IntArray]:
+    """``(starts, stops)``: ``[start, stop)`` of each run of True."""
     if mask.size == 0:
-        return []
+        empty = np.zeros(0, np.int64)
+        return empty, empty
     d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    starts = np.flatnonzero(d == 1)
-    stops = np.flatnonzero(d == -1)
-    return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+    return np.flatnonzero(d == 1).astype(np.int64), np.flatnonzero(d == -1).astype(np.int64)
 
 
 #: the median sampling interval at a run's start is taken over its first 64 samples
@@ -115,31 +114,39 @@ def intervals(
     """
     warn_on = hysteresis(a, h_warning, release_fraction * h_warning, blocked)
     fault_on = hysteresis(a, h_fault, release_fraction * h_fault, blocked) & warn_on
-    runs = _runs(warn_on)
-    # merge runs separated by at most merge_gap_s
-    if merge_gap_s > 0 and len(runs) > 1:
-        merged = [runs[0]]
-        for s, e in runs[1:]:
-            ps, pe = merged[-1]
-            if t_s[s] - t_s[pe - 1] <= merge_gap_s and not blocked[pe:s].any():
-                merged[-1] = (ps, e)
-            else:
-                merged.append((s, e))
-        runs = merged
+    starts, stops = _run_bounds(warn_on)
+    # merge runs separated by at most merge_gap_s with no blocked sample between them:
+    # run k joins run k + 1 when the gap from k's last sample to k + 1's first is short
+    if merge_gap_s > 0 and starts.size > 1:
+        gap = t_s[starts[1:]] - t_s[stops[:-1] - 1]
+        blocked_before = np.concatenate(([0], np.cumsum(blocked, dtype=np.int64)))
+        clear = blocked_before[starts[1:]] == blocked_before[stops[:-1]]
+        join = (gap <= merge_gap_s) & clear
+        starts = starts[np.concatenate(([True], ~join))]
+        stops = stops[np.concatenate((~join, [True]))]
     # fault_on ⊆ warn_on: each run of fault_on lies inside one (merged) warning run
-    fault_runs = np.array(_runs(fault_on), dtype=np.int64).reshape(-1, 2)
-    fault_ok = confirm_indices(t_s, fault_runs[:, 0], fault_runs[:, 1], min_duration_s)
+    f_starts, f_stops = _run_bounds(fault_on)
+    fault_ok = confirm_indices(t_s, f_starts, f_stops, min_duration_s)
     lasting = np.flatnonzero(fault_ok >= 0)  # the fault runs that are confirmed
-    spans = np.array(runs, dtype=np.int64).reshape(-1, 2)
-    confirm = confirm_indices(t_s, spans[:, 0], spans[:, 1], min_duration_s)
+    confirm = confirm_indices(t_s, starts, stops, min_duration_s)
     # the first confirmed fault run starting inside each warning run, if any
-    first = np.searchsorted(fault_runs[lasting, 0], spans[:, 0])
-    out: list[Interval] = []
-    for (s, e), c, i in zip(runs, confirm.tolist(), first.tolist(), strict=True):
-        if c < 0:
-            continue
-        fc = -1
-        if i < lasting.size and fault_runs[lasting[i], 0] < e:
-            fc = int(fault_ok[lasting[i]])
-        out.append(Interval(start=s, stop=e, confirm=c, fault_confirm=fc))
-    return out
+    first_start = f_starts[lasting]
+    i = np.searchsorted(first_start, starts)
+    inside = i < lasting.size
+    i = np.minimum(i, max(lasting.size - 1, 0))
+    if lasting.size:
+        inside &= first_start[i] < stops
+        fault_confirm = np.where(inside, fault_ok[lasting[i]], -1)
+    else:
+        fault_confirm = np.full(starts.shape, -1, np.int64)
+    kept = confirm >= 0
+    return [
+        Interval(start=s, stop=e, confirm=c, fault_confirm=fc)
+        for s, e, c, fc in zip(
+            starts[kept].tolist(),
+            stops[kept].tolist(),
+            confirm[kept].tolist(),
+            fault_confirm[kept].tolist(),
+            strict=True,
+        )
+    ]

@@ -5,7 +5,8 @@ arithmetic as the NumPy call it stands for inside a compiled loop.
 NumPy's pairwise order, so :func:`mean` is bit-identical to
 :func:`numpy.mean`; :func:`median` and :func:`quantiles` (the linear method) pick the
 same order statistics as NumPy; :func:`search_right` is ``searchsorted(side="right")``
-and :func:`argmin` NumPy's first minimum. :func:`gains` are the first-order lag's gains
+and :func:`argmin` NumPy's first minimum; :func:`abs_argmax` is ``argmax(abs(·))`` over many
+ranges at once. :func:`gains` are the first-order lag's gains
 of :func:`fdi_replay.detect.filters.lowpass_gains`.
 """
 
@@ -18,6 +19,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
+    "abs_argmax",
     "argmin",
     "decay",
     "dot",
@@ -31,6 +33,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 @njit(cache=True)
@@ -82,6 +85,28 @@ def argmin(x: FloatArray) -> int:  # pragma: no cover - compiled
         if x[i] < x[best]:
             best = i
     return best
+
+
+@njit(cache=True, nogil=True)
+def abs_argmax(x: FloatArray, starts: IntArray, stops: IntArray) -> IntArray:  # pragma: no cover
+    """Per non-empty range ``[starts[e], stops[e])`` of ``x``: ``np.argmax(np.abs(x[a:b]))``
+    (the first largest |x|, or the first NaN), relative to the range's start."""
+    out = np.empty(starts.shape[0], np.int64)
+    for e in range(starts.shape[0]):
+        a, b = starts[e], stops[e]
+        best = a
+        top = abs(x[a])
+        if not math.isnan(top):
+            for k in range(a + 1, b):
+                v = abs(x[k])
+                if math.isnan(v):
+                    best = k
+                    break
+                if v > top:
+                    top = v
+                    best = k
+        out[e] = best - a
+    return out
 
 
 @njit(cache=True)

@@ -109,6 +109,20 @@ def test_compiled_gradient_is_numpys_to_the_bit() -> None:
         assert np.array_equal(numeric.gradient(f, x), np.gradient(f, x, axis=0), equal_nan=True)
 
 
+def test_abs_argmax_of_many_ranges_is_numpys_argmax_of_abs() -> None:
+    """The first largest |x| (ties: the first; a NaN: the first NaN), as np.argmax."""
+    rng = np.random.default_rng(9)
+    x = np.round(rng.normal(size=(5000, 2)), 1)  # many ties, ± of the same size too
+    x[rng.choice(5000, 40, replace=False), 1] = np.nan
+    col = x[:, 1]  # a strided column, as detection passes r̄[:, i]
+    starts = rng.integers(0, 4990, 800)
+    stops = starts + rng.integers(1, 300, 800).clip(max=5000 - starts)
+    got = numeric.abs_argmax(col, starts, stops)
+    want = [int(np.argmax(np.abs(col[a:b]))) for a, b in zip(starts, stops, strict=True)]
+    assert got.tolist() == want
+    assert any(np.isnan(col[a + k]) for a, k in zip(starts, want, strict=True))
+
+
 def test_compiled_numeric_helpers_are_numpys_to_the_bit() -> None:
     rng = np.random.default_rng(4)
     q = np.linspace(0.05, 0.95, 19)

@@ -420,6 +420,65 @@ def test_intervals_confirm_the_first_fault_run_that_lasts_inside_merged_warnings
     assert got[1].confirm == 159 and got[1].fault_confirm == 159
 
 
+def _intervals_written_out(
+    t: np.ndarray, a: np.ndarray, h_w: np.ndarray, h_f: np.ndarray, blocked: np.ndarray,
+    *, release_fraction: float, min_duration_s: float, merge_gap_s: float,
+) -> list[tuple[int, int, int, int]]:  # fmt: skip
+    """The rule of ``intervals`` run by run: warning runs, each joined to the one before
+    it when at most ``merge_gap_s`` separates them with no blocked sample between; kept
+    when confirmed; the fault confirmation of the first lasting fault run inside."""
+    warn = hysteresis(a, h_w, release_fraction * h_w, blocked)
+    fault = hysteresis(a, h_f, release_fraction * h_f, blocked) & warn
+
+    def runs(mask: np.ndarray) -> list[list[int]]:
+        out: list[list[int]] = []
+        for k in range(mask.shape[0]):
+            if mask[k] and (k == 0 or not mask[k - 1]):
+                out.append([k, k + 1])
+            elif mask[k]:
+                out[-1][1] = k + 1
+        return out
+
+    merged: list[list[int]] = []
+    for s, e in runs(warn):
+        end = merged[-1][1] if merged else -1  # the last run's stop
+        close = end > 0 and merge_gap_s > 0 and t[s] - t[end - 1] <= merge_gap_s
+        if close and not blocked[end:s].any():
+            merged[-1][1] = e
+        else:
+            merged.append([s, e])
+    lasting = [
+        (fs, c) for fs, fe in runs(fault) if (c := _confirm_one(t, fs, fe, min_duration_s)) >= 0
+    ]
+    got = []
+    for s, e in merged:
+        c = _confirm_one(t, s, e, min_duration_s)
+        if c >= 0:
+            fc = next((c2 for fs, c2 in lasting if s <= fs < e), -1)
+            got.append((s, e, c, fc))
+    return got
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_intervals_follow_the_rule_run_by_run(seed: int) -> None:
+    """Hundreds of random excursions, gaps, blocked samples and two levels: the
+    vectorised merge and confirmation give exactly the run-by-run rule."""
+    rng = np.random.default_rng(seed)
+    n = 20_000
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, n)) + 100.0
+    a = np.abs(rng.standard_normal(n)).cumsum()
+    a = np.abs(np.sin(a / 40.0)) * rng.uniform(0.5, 2.0, n)  # runs of every length
+    h_w, h_f = np.full(n, 0.6), np.full(n, 1.2)
+    blocked = np.zeros(n, bool)
+    for b0 in rng.choice(n - 50, 30, replace=False):
+        blocked[b0 : b0 + int(rng.integers(1, 40))] = True
+    kw = dict(release_fraction=0.8, min_duration_s=0.004, merge_gap_s=0.006)
+    got = intervals(t, a, h_w, h_f, blocked, **kw)  # type: ignore[arg-type]
+    want = _intervals_written_out(t, a, h_w, h_f, blocked, **kw)  # type: ignore[arg-type]
+    assert len(want) > 100 and any(fc >= 0 for *_, fc in want)
+    assert [(i.start, i.stop, i.confirm, i.fault_confirm) for i in got] == want
+
+
 def _confirm_one(t: np.ndarray, start: int, stop: int, min_duration_s: float) -> int:
     """One run's confirmation, written out as the docstring of confirm_indices says."""
     if min_duration_s <= 0:

@@ -120,7 +120,6 @@ def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
             np.testing.assert_array_equal(part.theta[name], whole.theta[name])
 
 
-
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_a_nanosecond_clock_repeats_periods_and_gives_the_per_sample_values(scheme: Scheme) -> None:
     """Stamps in integer ns give a few distinct periods h in seconds, so the kernel reuses
@@ -160,6 +159,7 @@ def test_the_per_joint_step_of_adapt_detect_equals_the_coupled_solve(
     for name in own.theta:
         np.testing.assert_array_equal(own.theta[name], solved.theta[name])
     assert np.nanmax(np.abs(own.r)) > 1e-4
+
 
 def test_theta_names_and_result_shape() -> None:
     t, q, qd, u = _synthetic(200)
