@@ -33,14 +33,15 @@ def _pretty(
 ) -> None:
     """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
     (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id)."""
+    text = memo.get(id(value))
+    if text is not None:  # a one-line dict met before
+        out.append(text)
+        return
     if not _expanded(value):
+        text = one.encode(value)
         if type(value) is dict:
-            text = memo.get(id(value))
-            if text is None:
-                text = memo[id(value)] = one.encode(value)
-            out.append(text)
-        else:
-            out.append(one.encode(value))
+            memo[id(value)] = text
+        out.append(text)
         return
     pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
     is_dict = type(value) is dict

@@ -34,3 +34,32 @@ def test_nan_is_refused_unless_allowed_and_ascii_on_request() -> None:
     assert "NaN" in pretty_json({"x": [math.nan]}, allow_nan=True)
     assert pretty_json({"j": "gelenk\u00e4"}, ensure_ascii=True) == '{"j": "gelenk\\u00e4"}'
     assert "\u00e4" in pretty_json({"j": "gelenk\u00e4"})
+
+
+def test_jsonable_makes_plain_json_types_at_every_depth() -> None:
+    from pathlib import Path
+
+    import numpy as np
+
+    from fdi_replay.report.events_json import jsonable
+
+    value = {
+        "f": 1.5, "nan": math.nan, "inf": -math.inf, "i": 3, "b": True, "s": "x", "none": None,
+        "np": [np.float64(0.25), np.int64(7), np.bool_(False), np.float32(math.inf)],
+        "arr": np.array([[1.0, math.nan], [2.0, 3.0]]),
+        "tuple": (1, (2.0, math.nan)), "set": {4},
+        "fit": {"r2": math.nan, "rms_bias": 0.1, 2: "int key", "path": Path("/a/b")},
+        "rows": [{"x": math.inf}, [math.nan, "y"]],
+    }  # fmt: skip
+    assert jsonable(value) == {
+        "f": 1.5, "nan": None, "inf": None, "i": 3, "b": True, "s": "x", "none": None,
+        "np": [0.25, 7, False, None],
+        "arr": [[1.0, None], [2.0, 3.0]],
+        "tuple": [1, [2.0, None]], "set": [4],
+        "fit": {"r2": None, "rms_bias": 0.1, "2": "int key", "path": "/a/b"},
+        "rows": [{"x": None}, [None, "y"]],
+    }  # fmt: skip
+    plain = jsonable(value)
+    assert type(plain["np"][1]) is int and type(plain["np"][0]) is float
+    assert type(plain["np"][2]) is bool
+    json.dumps(plain, allow_nan=False)  # strict JSON

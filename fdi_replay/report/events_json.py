@@ -41,9 +41,9 @@ def jsonable(value: Any) -> Any:
     if kind is str or kind is int or kind is bool or value is None:
         return value
     if kind is dict or isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
+        return _plain_dict(value)
     if isinstance(value, list | tuple | set):
-        return [jsonable(v) for v in value]
+        return [_plain(v) for v in value]
     if isinstance(value, np.ndarray):
         return [jsonable(v) for v in value.tolist()]
     if isinstance(value, bool | np.bool_):
@@ -56,6 +56,32 @@ def jsonable(value: Any) -> Any:
     if value is None or isinstance(value, str):
         return value
     return str(value)
+
+
+def _plain(v: Any) -> Any:
+    """:func:`jsonable` with the plain scalars first."""
+    t = type(v)
+    if t is float:
+        return v if math.isfinite(v) else None
+    if t is str or t is int or t is bool or v is None:
+        return v
+    return jsonable(v)
+
+
+def _plain_dict(value: Mapping[Any, Any]) -> dict[str, Any]:
+    """:func:`jsonable` of a mapping, its plain scalars taken in the loop (an event's
+    dozens of numbers without a call each)."""
+    out: dict[str, Any] = {}
+    for k, v in value.items():
+        key = k if type(k) is str else str(k)
+        t = type(v)
+        if t is float:
+            out[key] = v if math.isfinite(v) else None
+        elif t is str or t is int or t is bool or v is None:
+            out[key] = v
+        else:
+            out[key] = jsonable(v)
+    return out
 
 
 def _event_dicts(outcome: SchemeOutcome) -> list[dict[str, Any]]:
