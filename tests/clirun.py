@@ -15,18 +15,20 @@ start-up, a terminal) keep a real ``subprocess`` of a new interpreter.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import multiprocessing
 import os
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from multiprocessing import forkserver
 from pathlib import Path
 
-__all__ = ["run_cli", "run_script"]
+__all__ = ["children_get_sigint", "run_cli", "run_script"]
 
 
 @functools.cache
@@ -151,3 +153,17 @@ def _run(
         stdout = Path(out).read_text(encoding="utf-8", errors="replace")
         stderr = Path(err).read_text(encoding="utf-8", errors="replace")
     return subprocess.CompletedProcess([*shown, *args], proc.exitcode, stdout, stderr)
+
+
+@contextlib.contextmanager
+def children_get_sigint() -> Iterator[None]:
+    """Children started inside get SIGINT at its default, as a terminal's foreground job
+    does. A suite started in the background (``cmd &`` in a script) has SIGINT ignored,
+    an ignored signal stays ignored across ``exec``, and Python then installs no
+    KeyboardInterrupt handler, so the Ctrl-C a test sends would be lost; a handled
+    signal is reset to its default in the child."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)

@@ -247,6 +247,8 @@ def test_sigint_stops_a_run_with_130_and_keeps_the_old_report(exp1: Path, tmp_pa
     import sys
     import textwrap
 
+    from clirun import children_get_sigint
+
     out = tmp_path / "out"
     assert main([str(exp1), "--report", "--out", str(out), "--scheme", "nominal", "-q"]) == 0
     before = (out / "exp1.html").read_bytes()
@@ -264,9 +266,13 @@ def test_sigint_stops_a_run_with_130_and_keeps_the_old_report(exp1: Path, tmp_pa
         sys.exit(main([{str(exp1)!r}, "--report", "--out", {str(out)!r}]))
         """
     )
-    proc = subprocess.Popen(
-        [sys.executable, "-c", script], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True
-    )
+    with children_get_sigint():  # the Ctrl-C reaches it even when the suite runs in the background
+        proc = subprocess.Popen(
+            [sys.executable, "-c", script],
+            stderr=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
     assert proc.stderr is not None
     assert proc.stderr.readline().strip() == "started"
     proc.send_signal(signal.SIGINT)

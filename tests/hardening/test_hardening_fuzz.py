@@ -25,6 +25,7 @@ from types import FrameType
 
 import numpy as np
 import pytest
+from clirun import children_get_sigint
 from fuzzing import Recipe, mutate, read_checked, snapshot, unzstd
 from logfixtures import JS, F64Array, write_mcap, write_ros1_bag
 
@@ -408,13 +409,14 @@ def test_sigint_stops_a_long_real_run_promptly(tmp_path: Path) -> None:
     old = out / "l.html"
     old.write_text("<html>the earlier report</html>\n", encoding="utf-8")
     argv = [sys.executable, "-m", "fdi_replay", str(log), "--report", "--scheme", "all"]
-    proc = subprocess.Popen(
-        [*argv, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
+    with children_get_sigint():  # the Ctrl-C reaches it even when the suite runs in the background
+        proc = subprocess.Popen(
+            [*argv, "--out", str(out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
     time.sleep(3.0)  # reading and observers under way (the whole run takes longer)
     assert proc.poll() is None, proc.communicate()
     sent = time.monotonic()
