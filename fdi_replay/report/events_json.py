@@ -43,7 +43,7 @@ def jsonable(value: Any) -> Any:
     if kind is dict or isinstance(value, Mapping):
         return _plain_dict(value)
     if isinstance(value, list | tuple | set):
-        return [_plain(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
         return [jsonable(v) for v in value.tolist()]
     if isinstance(value, bool | np.bool_):
@@ -56,16 +56,6 @@ def jsonable(value: Any) -> Any:
     if value is None or isinstance(value, str):
         return value
     return str(value)
-
-
-def _plain(v: Any) -> Any:
-    """:func:`jsonable` with the plain scalars first."""
-    t = type(v)
-    if t is float:
-        return v if math.isfinite(v) else None
-    if t is str or t is int or t is bool or v is None:
-        return v
-    return jsonable(v)
 
 
 def _plain_dict(value: Mapping[Any, Any]) -> dict[str, Any]:
