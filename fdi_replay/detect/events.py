@@ -8,6 +8,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from fdi_replay.runs import true_runs
+
 __all__ = ["Interval", "confirm_indices", "hysteresis", "intervals"]
 
 FloatArray = NDArray[np.float64]
@@ -46,15 +48,6 @@ def _hysteresis(
         elif a[k] > on[k]:
             state = True
         out[k] = state
-
-
-def _run_bounds(mask: BoolArray) -> tuple[IntArray, IntArray]:
-    """``(starts, stops)``: ``[start, stop)`` of each run of True."""
-    if mask.size == 0:
-        empty = np.zeros(0, np.int64)
-        return empty, empty
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return np.flatnonzero(d == 1).astype(np.int64), np.flatnonzero(d == -1).astype(np.int64)
 
 
 #: the median sampling interval at a run's start is taken over its first 64 samples
@@ -114,7 +107,7 @@ def intervals(
     """
     warn_on = hysteresis(a, h_warning, release_fraction * h_warning, blocked)
     fault_on = hysteresis(a, h_fault, release_fraction * h_fault, blocked) & warn_on
-    starts, stops = _run_bounds(warn_on)
+    starts, stops = true_runs(warn_on)
     # merge runs separated by at most merge_gap_s with no blocked sample between them:
     # run k joins run k + 1 when the gap from k's last sample to k + 1's first is short
     if merge_gap_s > 0 and starts.size > 1:
@@ -125,7 +118,7 @@ def intervals(
         starts = starts[np.concatenate(([True], ~join))]
         stops = stops[np.concatenate((~join, [True]))]
     # fault_on ⊆ warn_on: each run of fault_on lies inside one (merged) warning run
-    f_starts, f_stops = _run_bounds(fault_on)
+    f_starts, f_stops = true_runs(fault_on)
     fault_ok = confirm_indices(t_s, f_starts, f_stops, min_duration_s)
     lasting = np.flatnonzero(fault_ok >= 0)  # the fault runs that are confirmed
     confirm = confirm_indices(t_s, starts, stops, min_duration_s)

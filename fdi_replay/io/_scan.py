@@ -16,6 +16,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay.runs import true_runs
+
 __all__ = ["ChunkRecords", "byte_runs", "gather_matching", "scan_records"]
 
 _OP_MESSAGE = 0x05
@@ -169,8 +171,8 @@ def _gather(  # noqa: PLR0917 - numba: positional only
 
 def byte_runs(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
     """(offset, length) of each run of True in ``mask``: a (k, 2) array."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return np.stack([edges[0::2], edges[1::2] - edges[0::2]], axis=1).astype(np.int64)
+    starts, stops = true_runs(mask)
+    return np.stack([starts, stops - starts], axis=1)
 
 
 def gather_matching(

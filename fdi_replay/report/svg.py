@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi_replay.report.html_blocks import esc
+from fdi_replay.runs import true_runs
 
 __all__ = ["Chart", "Panel", "merge_spans", "nice_ticks", "tick_label"]
 
@@ -133,10 +134,9 @@ class Panel:
     ) -> None:
         """The area between ``lo`` and ``hi``; NaN columns split it."""
         ok = np.isfinite(x) & np.isfinite(lo) & np.isfinite(hi)
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], ok.astype(np.int8), [0]))))
         xs, ylo, yhi = self.px(x), self.py(lo), self.py(hi)
         parts = []
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
+        for a, b in zip(*true_runs(ok), strict=True):
             top = self._path(xs[a:b], yhi[a:b])
             back = self._path(xs[a:b][::-1], ylo[a:b][::-1]).replace("M", "L", 1)
             parts.append(top + back + "Z")
