@@ -26,19 +26,29 @@ from numpy.typing import NDArray
 
 from fdi_replay.errors import LogFormatError, LogReadError
 from fdi_replay.io.chunks import decompress_chunk
+from fdi_replay.io.mcap_records import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_SCHEMA,
+    by_channel,
+    channel_record,
+    channel_stats,
+    chunk_header,
+    declared_size,
+    schema_record,
+)
 from fdi_replay.io.source import BaseReader, Batch, Message, TopicInfo
 from fdi_replay.signals import QualityFinding
 
-__all__ = ["MAGIC", "McapReader"]
+__all__ = ["McapReader"]
 
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 8, 11, 15
 #: largest chunk the reader will decompress (declared size checked before allocation)
 _FOOTER_LEN = 1 + 8 + 20
 _RUN_BYTES = 1 << 22  # unchunked files are read in blocks of this many bytes
-#: channel ids within this span are grouped by comparison, not by sorting
-_FEW_CHANNELS = 8
 #: chunk bytes (compressed and decompressed) handed to the worker at once and decoded
 #: as one buffer: fewer, larger batches for the decoder
 _GROUP_BYTES = 1 << 20
@@ -62,49 +72,6 @@ if TYPE_CHECKING:
         ]
         | Exception
     )
-
-
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
-
-
-class _Buf:
-    """Bounds-checked little-endian reads from one record's content (bytes or a view)."""
-
-    def __init__(self, data: bytes | memoryview, where: str) -> None:
-        self.d = data
-        self.p = 0
-        self.where = where
-
-    def _at(self, n: int) -> int:
-        """Step over ``n`` bytes; their offset."""
-        p = self.p
-        if n < 0 or p + n > len(self.d):
-            raise LogReadError(f"{self.where}: a record field runs past its record")
-        self.p = p + n
-        return p
-
-    def take(self, n: int) -> bytes:
-        p = self._at(n)
-        return bytes(self.d[p : p + n])
-
-    def u16(self) -> int:
-        return int(_U16.unpack_from(self.d, self._at(2))[0])
-
-    def u32(self) -> int:
-        return int(_U32.unpack_from(self.d, self._at(4))[0])
-
-    def u64(self) -> int:
-        return int(_U64.unpack_from(self.d, self._at(8))[0])
-
-    def string(self) -> str:
-        n = self.u32()
-        p = self._at(n)
-        return str(self.d[p : p + n], "utf-8", errors="replace")
-
-    def blob32(self) -> bytes:
-        return self.take(self.u32())
 
 
 class McapReader(BaseReader):
@@ -214,18 +181,12 @@ class McapReader(BaseReader):
             )
         return True
 
-    def _add_schema(self, b: _Buf) -> None:
-        sid = b.u16()
-        name = b.string()
-        enc = b.string()
-        data = b.blob32()
+    def _add_schema(self, content: bytes | memoryview, where: str) -> None:
+        sid, name, enc, data = schema_record(content, where)
         self._schemas[sid] = (name, enc, data)
 
-    def _add_channel(self, b: _Buf) -> None:
-        cid = b.u16()
-        sid = b.u16()
-        topic = b.string()
-        enc = b.string()
+    def _add_channel(self, content: bytes | memoryview, where: str) -> None:
+        cid, sid, topic, enc = channel_record(content, where)
         self._channels[cid] = (topic, sid, enc)
 
     def _merge_topic(  # noqa: PLR0917
@@ -241,7 +202,7 @@ class McapReader(BaseReader):
         counts: dict[int, list[int]] = {}
         for buf, recs in self._iter_buffers():
             # per channel of this buffer at once: count, first and last log time
-            for cid, n, lo, hi in _channel_stats(recs.channel, recs.log_time):
+            for cid, n, lo, hi in channel_stats(recs.channel, recs.log_time):
                 c = counts.get(cid)
                 if c is None:
                     counts[cid] = [n, lo, hi]
@@ -270,11 +231,8 @@ class McapReader(BaseReader):
         keep = other[(other[:, 0] == OP_SCHEMA) | (other[:, 0] == OP_CHANNEL)]
         view = buf.data  # records read in place, not copied one by one
         for o_op, o_off, o_len in keep.tolist():
-            sub = _Buf(view[o_off : o_off + o_len], where)
-            if o_op == OP_SCHEMA:
-                self._add_schema(sub)
-            else:
-                self._add_channel(sub)
+            add = self._add_schema if o_op == OP_SCHEMA else self._add_channel
+            add(view[o_off : o_off + o_len], where)
 
     # -- data -----------------------------------------------------------------------------------
     def _iter_buffers(self) -> Iterator[tuple[NDArray[np.uint8], ChunkRecords]]:
@@ -358,7 +316,7 @@ class McapReader(BaseReader):
                 if op == OP_CHUNK:
                     content = fh.read(length)
                     group.append((at, content))
-                    group_bytes += length + _declared_size(content)
+                    group_bytes += length + declared_size(content)
                     if group_bytes >= _GROUP_BYTES:
                         submit()
                 elif op in (OP_SCHEMA, OP_CHANNEL):
@@ -370,10 +328,8 @@ class McapReader(BaseReader):
                 rec_at, op, size, item = ahead.popleft()
                 if isinstance(item, bytes):
                     where = f"{self.path} (record at byte {rec_at})"
-                    if op == OP_SCHEMA:
-                        self._add_schema(_Buf(item, where))
-                    else:
-                        self._add_channel(_Buf(item, where))
+                    add = self._add_schema if op == OP_SCHEMA else self._add_channel
+                    add(item, where)
                     continue
                 ahead_bytes -= size
                 for piece in item.result():
@@ -487,14 +443,7 @@ class McapReader(BaseReader):
         return pos
 
     def _decompress(self, content: bytes, where: str) -> NDArray[np.uint8]:
-        b = _Buf(content, where)
-        b.u64()
-        b.u64()
-        usize = b.u64()
-        crc = b.u32()
-        compression = b.string()
-        clen = b.u64()
-        data = b.take(clen)
+        usize, crc, compression, data = chunk_header(content, where)
         if compression not in ("", "none"):  # checked before anything is decompressed
             self.tally.take("decompressed", usize, where)
         out = decompress_chunk(data, compression, usize, where)
@@ -535,53 +484,8 @@ class McapReader(BaseReader):
     def batches(self, topics: set[str]) -> Iterator[Batch]:
         """Message batches of ``topics``, chunk by chunk (one batch per topic and chunk)."""
         for buf, recs in self._iter_buffers():
-            for cid, idx in _by_channel(recs.channel):
+            for cid, idx in by_channel(recs.channel):
                 ch = self._channels.get(cid)
                 if ch is None or ch[0] not in topics:
                     continue
                 yield Batch(ch[0], recs.log_time[idx], buf, recs.data_off[idx], recs.data_len[idx])
-
-
-def _declared_size(content: bytes) -> int:
-    """A chunk record's declared uncompressed size (0 when the record is too short)."""
-    return int(_U64.unpack_from(content, 16)[0]) if len(content) >= 24 else 0
-
-
-def _channel_runs(
-    channel: NDArray[np.int64],
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """The records sorted by channel (stably): that order, the channel ids present and
-    where each one's run starts in it."""
-    order = np.argsort(channel, kind="stable")
-    cids, starts = np.unique(channel[order], return_index=True)
-    return order, cids, starts
-
-
-def _channel_stats(
-    channel: NDArray[np.int64], log_time: NDArray[np.int64]
-) -> list[tuple[int, int, int, int]]:
-    """(channel id, records, first and last log time) of each channel present, in one sort."""
-    if channel.size == 0:
-        return []
-    order, cids, starts = _channel_runs(channel)
-    counts = np.diff(np.append(starts, order.shape[0]))
-    times = log_time[order]
-    lo = np.minimum.reduceat(times, starts)
-    hi = np.maximum.reduceat(times, starts)
-    return list(zip(cids.tolist(), counts.tolist(), lo.tolist(), hi.tolist(), strict=True))
-
-
-def _by_channel(channel: NDArray[np.int64]) -> Iterator[tuple[int, NDArray[np.int64]]]:
-    """(channel id, indices of its records in order) for each channel, in one sort (or,
-    for the few channels of a usual chunk, one comparison each)."""
-    if channel.size == 0:
-        return
-    lo, hi = int(channel.min()), int(channel.max())
-    if hi - lo < _FEW_CHANNELS:
-        for cid in (lo + np.flatnonzero(np.bincount(channel - lo))).tolist():
-            yield cid, np.flatnonzero(channel == cid)
-        return
-    order, cids, starts = _channel_runs(channel)
-    ends = [*starts[1:].tolist(), int(order.shape[0])]
-    for cid, a, b in zip(cids.tolist(), starts.tolist(), ends, strict=True):
-        yield int(cid), order[a:b]

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from fdi_replay.errors import LogFormatError, LogReadError
-from fdi_replay.io.mcap_format import MAGIC
+from fdi_replay.io.mcap_records import MAGIC
 from fdi_replay.io.source import BaseReader, ProgressCallback, Source
 from fdi_replay.naming import is_bag_folder
 

@@ -10,7 +10,7 @@ from logfixtures import JS, write_mcap
 
 from fdi_replay.io import open_log
 from fdi_replay.io._scan import byte_runs, gather_matching
-from fdi_replay.io.mcap_format import _by_channel
+from fdi_replay.io.mcap_records import by_channel
 
 T0 = 1_600_000_000_000_000_000
 DT = 1_000_000
@@ -62,7 +62,7 @@ def test_an_unknown_field_is_refused(tmp_path: Path) -> None:
 def test_grouping_by_channel_equals_a_sort(ids: list[int]) -> None:
     rng = np.random.default_rng(len(ids))
     channel = rng.choice(np.array(ids, np.int64), size=500)
-    got = {cid: idx.tolist() for cid, idx in _by_channel(channel)}
+    got = {cid: idx.tolist() for cid, idx in by_channel(channel)}
     want = {int(c): np.flatnonzero(channel == c).tolist() for c in np.unique(channel)}
     assert got == want
     assert list(got) == sorted(got)  # channels in id order, as a sort gives them

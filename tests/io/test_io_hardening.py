@@ -23,7 +23,7 @@ from fdi_replay.errors import (
     UsageError,
 )
 from fdi_replay.io import SignalOptions, load_signals, open_log
-from fdi_replay.io.mcap_format import MAGIC
+from fdi_replay.io.mcap_records import MAGIC
 
 T0 = 1_600_000_000_000_000_000
 DT = 1_000_000
