@@ -33,9 +33,11 @@ Backend = Literal["numba", "reference"]
 #: samples per block: one block's regressors (~2 MB) stay in cache for the loop
 DEFAULT_BLOCK = 1 << 13
 #: with ``theta_stride=None``, θ̂ is stored every k-th sample so that the stored
-#: estimates hold at most this many values (160 MB): every sample for the Pendubot
-#: up to ~25 minutes at 1 kHz, every 58th for a 7-joint arm over an hour
-THETA_BUDGET = 20_000_000
+#: estimates hold at most this many values (64 MB, about what the residuals of an hour
+#: of the Pendubot take): every sample for the Pendubot up to 10 minutes at 1 kHz, every
+#: 6th over an hour; every 143rd for a 7-joint arm over an hour (7 Hz, more points than
+#: a figure of the hour draws)
+THETA_BUDGET = 8_000_000
 
 
 #: largest K·h (h = median sample period) a log's rate supports: beyond it the
