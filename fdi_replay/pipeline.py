@@ -304,7 +304,9 @@ def analyze_log(
         from fdi_replay.robots.profile import apply_actuator
 
         u_used = apply_actuator(t_s, signals.u, profile.actuator, signals.segments)
-    shared: dict[tuple[Any, ...], Any] = {}  # what detection computes once per log
+    # what detection computes once per log, kept for the next scheme (with one scheme
+    # there is none: its arrays are let go as soon as that scheme is done with them)
+    shared: dict[tuple[Any, ...], Any] | None = {} if len(settings.scheme) > 1 else None
 
     def residuals(scheme: str, bar: ProgressLike) -> ResidualResult:
         scheme_name: Scheme = scheme  # type: ignore[assignment]

@@ -271,15 +271,21 @@ def detect(
         t_s, r, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs,
         dts=dts,
     )  # fmt: skip
-    uf = filter_signal(
-        t_s, u, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs,
-        dts=dts,
-    )  # fmt: skip
-    # applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive joint applies none
-    applied = np.where(np.asarray(act, dtype=bool)[None, :], uf - rf, 0.0)
-    del uf  # each (N, n) array is let go once used: on long logs they are the peak
+
+    def applied(i: int) -> FloatArray:
+        """Joint i's applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive
+        joint applies none. Made only for a threshold that needs it, one joint at a time
+        (each column is filtered on its own): on long logs (N, n) arrays are the peak."""
+        if not act[i]:
+            return np.zeros(N)
+        uf = filter_signal(
+            t_s, u[:, i : i + 1], window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s,
+            segments=segs, dts=dts,
+        )[:, 0]  # fmt: skip
+        return np.subtract(uf, rf[:, i], out=uf)
+
     blanked = blank_mask(t_s, segs, settings.blank_s)
-    levels = None
+    levels: list[FloatArray | None] | None = None
     if settings.profile is not None:
         if qd is None:
             raise UsageError("detection: a threshold model (profile) needs the velocities q̇")
@@ -287,26 +293,34 @@ def detect(
         key = ("levels", _win(settings), tuple(segs), repr(models))
         if shared is not None and key in shared:
             levels = shared[key]
-        else:  # the model's h(t) per joint; the smoothed signals it reads are let go
-            features = threshold_features(
-                t_s, np.asarray(qd, dtype=np.float64), u, _win(settings), segs, dts=dts
-            )
-            levels = [
-                None if m is None else profile_threshold(dict(m), features[i])
-                for i, m in enumerate(models)
-            ]
-            del features
+        else:  # the model's h(t), one joint at a time: the smoothed signals it reads are
+            # let go before the next joint's are made (each column is filtered on its own)
+            qd64 = np.asarray(qd, dtype=np.float64)
+            levels = []
+            for i, coeffs in enumerate(models):
+                if coeffs is None:
+                    levels.append(None)
+                    continue
+                col = slice(i, i + 1)
+                (features,) = threshold_features(
+                    t_s, qd64[:, col], u[:, col], _win(settings), segs, dts=dts
+                )
+                levels.append(profile_threshold(dict(coeffs), features))
+                del features
             if shared is not None:
                 shared[key] = levels
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
-    # the noise scales of the residual around its slow level when that is followed
-    # (per segment: the slow level restarts where the observers do)
-    rf_scales = (
-        rf - filter_signal(t_s, rf, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
-        if tracked
-        else rf
-    )
+
+    def rf_scales() -> FloatArray:
+        """r̄ less its slow level when that is followed, whose noise scales a threshold
+        (per segment: the slow level restarts where the observers do); made only if a
+        threshold needs it."""
+        if not tracked:
+            return rf
+        slow = filter_signal(t_s, rf, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
+        return np.subtract(rf, slow, out=slow)
+
     h_f, info = fault_thresholds(
         t_s,
         rf_scales,
@@ -322,15 +336,24 @@ def detect(
         window_samples=samples_for(_win(settings), whole_dt),
         tracked=tracked,
     )
-    del applied, rf_scales, levels
+    del levels
     h_w = settings.warning_fraction * h_f
-    rf_raw = rf
+    base: FloatArray | None = None
     if tracked:
         base = track_baseline(t_s, rf, h_w, blanked, tau_s=tau_b, release=settings.release_fraction)
-        rf = rf - base
-        r = r - base  # the fit sees the fault measured from the level before it
-        del base
-    a = np.abs(rf)
+        rf -= base  # r̄ − b, in place (its column of r̄ is filtered again if ever needed)
+
+    def raw_filtered(i: int) -> FloatArray:
+        """Joint i's r̄ before the baseline was taken off (for a mismatch's size)."""
+        if not tracked:
+            return rf[:, i]
+        col = filter_signal(
+            t_s, r[:, i : i + 1], window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s,
+            segments=segs, dts=dts,
+        )  # fmt: skip
+        return col[:, 0]
+
+    live_all = ~blanked
 
     events: list[Event] = []
     mismatch: list[JointMismatch] = []
@@ -338,7 +361,14 @@ def detect(
     # side where that is safe: each fit reads only its joint's r and u), then each
     # joint's events merged, screened and recorded
     per_joint: list[tuple[list[Found], dict[int, int], JointFit]] = []
+    #: per joint, the fraction of the analysed time |r̄| is beyond the warning level
+    beyond: list[float] = []
+    n_live = int(np.count_nonzero(live_all))
     for i in range(len(joints)):
+        a_i = np.abs(rf[:, i])  # one joint's |r̄| at a time: (N,), not (N, n)
+        # np.mean of the live samples' comparison, as a count: the same number without
+        # copying the live samples of |r̄| and h_w
+        beyond.append(np.count_nonzero((a_i > h_w[:, i]) & live_all) / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
@@ -349,14 +379,14 @@ def detect(
                 continue
             ts = t_s[s0:s1]
             m = samples_for(_win(settings), dt)
-            live = np.flatnonzero(~blanked[s0:s1])
-            if live.size:
+            first_live = int(np.argmax(live_all[s0:s1]))  # the segment's first unblanked
+            if live_all[s0 + first_live]:
                 settle = max(0.0, 3.0 / gains[i] - settings.blank_s)
                 extra = math.ceil(settle / dt) if dt > 0 else 0
-                first_idx[s0] = s0 + int(live[0]) + m + extra
+                first_idx[s0] = s0 + first_live + m + extra
             for iv in intervals(
                 ts,
-                a[s0:s1, i],
+                a_i[s0:s1],
                 h_w[s0:s1, i],
                 h_f[s0:s1, i],
                 blanked[s0:s1],
@@ -371,12 +401,17 @@ def detect(
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
+        del a_i
         # the columns made contiguous once, not by each compiled chunk of events (and not
-        # at all when there is nothing to classify)
+        # at all when there is nothing to classify); the fit sees the fault measured from
+        # the level before it, r − b
         r_i, u_i = r[:, i], u[:, i]
+        if base is not None:
+            r_i = r_i - base[:, i]
         if found:
             r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
         per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
+    del base
     # each joint's events in compiled chunks; side by side where that pays for the fork,
     # the costliest chunks (most samples) first so no worker is left with a long one
     chunks = [
@@ -408,8 +443,7 @@ def detect(
         fits = fitted[done : done + len(found)]
         done += len(found)
         found, fits = merge_fragments(found, fits, ctx)
-        live_all = ~blanked
-        frac = float(np.mean(a[live_all, i] > h_w[live_all, i])) if live_all.any() else 0.0
+        frac = beyond[i]
         # an event that is already on at the first analysed sample has no onset
         from_start = [k for k, f in enumerate(found) if f.start <= first_idx.get(f.seg_start, -1)]
         # a short excursion at the start is the observers' and filters' start-up (the
@@ -430,7 +464,9 @@ def detect(
             whole = frac > 0.5
             drop = set(range(len(found))) if whole else set(from_start)
             mismatch.append(
-                mismatch_of(joint, rf_raw[live_all, i], frac, len(drop), result.scheme, whole=whole)
+                mismatch_of(
+                    joint, raw_filtered(i)[live_all], frac, len(drop), result.scheme, whole=whole
+                )
             )
             found = [f for k, f in enumerate(found) if k not in drop]
             fits = [x for k, x in enumerate(fits) if k not in drop]

@@ -29,21 +29,38 @@ class Interval:
     fault_confirm: int
 
 
-def hysteresis(a: FloatArray, on: FloatArray, off: FloatArray, blocked: BoolArray) -> BoolArray:
+def hysteresis(
+    a: FloatArray, on: FloatArray, off: FloatArray | float, blocked: BoolArray
+) -> BoolArray:
     """Active where the last of (a > on) / (a < off or blocked) was an "on" (an "off"
-    wins a sample where both hold). One compiled pass."""
+    wins a sample where both hold). ``off``: the release level per sample, or a number
+    f for the level f·on (made sample by sample, not as an array). One compiled pass."""
     out = np.empty(a.shape[0], np.bool_)
-    _hysteresis(a, on, off, blocked, out)
+    if isinstance(off, float | int):
+        _hysteresis(a, on, _NO_LEVEL, float(off), blocked, out)
+    else:
+        _hysteresis(a, on, off, 0.0, blocked, out)
     return out
 
 
+_NO_LEVEL = np.zeros(0)
+
+
 @njit(cache=True, nogil=True)
-def _hysteresis(
-    a: FloatArray, on: FloatArray, off: FloatArray, blocked: BoolArray, out: BoolArray
+def _hysteresis(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
+    a: FloatArray,
+    on: FloatArray,
+    off: FloatArray,
+    fraction: float,
+    blocked: BoolArray,
+    out: BoolArray,
 ) -> None:  # pragma: no cover - compiled
+    """``off`` per sample, or (when it is empty) ``fraction``·``on``."""
     state = False
+    scaled = off.shape[0] == 0
     for k in range(a.shape[0]):
-        if a[k] < off[k] or blocked[k]:
+        level = fraction * on[k] if scaled else off[k]
+        if a[k] < level or blocked[k]:
             state = False
         elif a[k] > on[k]:
             state = True
@@ -105,15 +122,17 @@ def intervals(
 
     ``blocked`` marks blanked samples: no event starts or spans them.
     """
-    warn_on = hysteresis(a, h_warning, release_fraction * h_warning, blocked)
-    fault_on = hysteresis(a, h_fault, release_fraction * h_fault, blocked) & warn_on
+    warn_on = hysteresis(a, h_warning, release_fraction, blocked)
+    fault_on = hysteresis(a, h_fault, release_fraction, blocked)
+    fault_on &= warn_on
     starts, stops = true_runs(warn_on)
     # merge runs separated by at most merge_gap_s with no blocked sample between them:
     # run k joins run k + 1 when the gap from k's last sample to k + 1's first is short
     if merge_gap_s > 0 and starts.size > 1:
         gap = t_s[starts[1:]] - t_s[stops[:-1] - 1]
-        blocked_before = np.concatenate(([0], np.cumsum(blocked, dtype=np.int64)))
-        clear = blocked_before[starts[1:]] == blocked_before[stops[:-1]]
+        # no blocked sample in [stop_k, start_(k+1)): counted among the blocked ones only
+        at = np.flatnonzero(blocked)
+        clear = np.searchsorted(at, starts[1:]) == np.searchsorted(at, stops[:-1])
         join = (gap <= merge_gap_s) & clear
         starts = starts[np.concatenate(([True], ~join))]
         stops = stops[np.concatenate((~join, [True]))]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -184,18 +184,32 @@ def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray])
     return h
 
 
+def _once(x: FloatArray | Callable[[], FloatArray]) -> Callable[[], FloatArray]:
+    """``x`` as a function: an array returned as it is, a function called once."""
+    if not callable(x):
+        return lambda: x
+    made: list[FloatArray] = []
+
+    def get() -> FloatArray:
+        if not made:
+            made.append(x())
+        return made[0]
+
+    return get
+
+
 def _torque_floor(u: FloatArray, sel: BoolArray) -> list[float]:
     """1 % of each joint's torque scale (RMS of u; the largest joint's if u is 0)."""
-    x = u[sel] if sel.any() else u
-    rms = np.sqrt(np.mean(x * x, axis=0)) if x.size else np.zeros(u.shape[1])
+    x = u[sel] if sel.any() else u.copy()
+    rms = np.sqrt(np.mean(np.multiply(x, x, out=x), axis=0)) if x.size else np.zeros(u.shape[1])
     top = float(rms.max()) if rms.size else 0.0
     return [max(0.01 * (float(v) if v > 0 else top), 1e-9) for v in rms]
 
 
 def fault_thresholds(
     t_s: FloatArray,
-    r_filtered: FloatArray,
-    applied: FloatArray,
+    r_filtered: FloatArray | Callable[[], FloatArray],
+    applied: FloatArray | Callable[[int], FloatArray],
     joints: Sequence[str],
     *,
     settings: DetectSettings,
@@ -210,14 +224,22 @@ def fault_thresholds(
 ) -> tuple[FloatArray, dict[str, Any]]:
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
-    ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive joints)
-    that the model-uncertainty term scales with. ``u``: the commanded torques (for
-    the default floor); ``levels``: per joint the threshold model's h(t)
-    (:func:`profile_threshold` of ``settings.profile``; None where a joint has none);
-    ``init_fraction``: where the adaptive
-    estimates started (θ̂(0) = f·θ), which sets the default uncertainty margin.
+    ``r_filtered``: (N, n) the filtered residual whose noise (or calibration window)
+    sets a level, or a function that makes it (called at most once, only if a joint
+    needs it); ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive
+    joints) that the model-uncertainty term scales with, or a function that makes the
+    column of joint i (called only for the joints that need it).
+    ``u``: the commanded torques (for the default floor); ``levels``: per joint the
+    threshold model's h(t) (:func:`profile_threshold` of ``settings.profile``; None where
+    a joint has none); ``init_fraction``: where the adaptive estimates started
+    (θ̂(0) = f·θ), which sets the default uncertainty margin.
     """
-    N, n = r_filtered.shape
+    N, n = t_s.shape[0], len(joints)
+    rf_of = _once(r_filtered)
+
+    def applied_of(i: int) -> FloatArray:
+        return applied(i) if callable(applied) else applied[:, i]
+
     fixed = (
         per_joint(settings.threshold, joints, "threshold")
         if settings.threshold is not None
@@ -226,7 +248,9 @@ def fault_thresholds(
     if settings.floor is not None:
         floor = per_joint(settings.floor, joints, "floor")
     else:
-        floor = _torque_floor(u if u is not None else applied, ~blanked)
+        if u is None:
+            u = np.column_stack([applied_of(i) for i in range(n)])
+        floor = _torque_floor(u, ~blanked)
     if settings.uncertainty is not None:
         eps = float(settings.uncertainty)
     elif scheme == "nominal":
@@ -235,14 +259,16 @@ def fault_thresholds(
         eps = 1.5 * abs(1.0 - float(init_fraction))
     env_window: dict[str, float] | None = None
     if settings.calibrate is not None:
-        env_window = envelope_of(t_s, r_filtered, joints, settings.calibrate, blanked)
-    w = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
+        env_window = envelope_of(t_s, rf_of(), joints, settings.calibrate, blanked)
     # with the slow level followed (``tracked``), the margin for the estimates' start
     # error hands over to the follower: it decays over two of its time constants
     eps_tau = settings.uncertainty_tau_s
     if tracked and settings.baseline_tau_s:
         eps_tau = min(eps_tau, 0.5 * float(settings.baseline_tau_s))
-    w_eps = _decay(t_s, segments, settings.blank_s, eps_tau)
+    # the joints' common factors of h_f(t) below, made when a joint first needs them:
+    # 1 + (β − 1) w(t) and ε w_ε(t), w = exp(−(t − t_b)/τ) after blanking (``_decay``)
+    gain_t: FloatArray | None = None
+    eps_t: FloatArray | None = None
     h = np.empty((N, n))
     info: dict[str, Any] = {}
     for i, joint in enumerate(joints):
@@ -277,7 +303,7 @@ def fault_thresholds(
             base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
             rec.update(source="profile", profile=profile)
         else:
-            sigma, slow = noise_scales(r_filtered[:, i], ~blanked, window_samples)
+            sigma, slow = noise_scales(rf_of()[:, i], ~blanked, window_samples)
             base = max(floor[i], settings.noise_k * sigma, settings.slow_k * slow)
             rec.update(
                 source="noise",
@@ -290,9 +316,16 @@ def fault_thresholds(
         level = base_t if base_t is not None else np.full(N, base)
         if mode == "adaptive":
             # h_f(t) = h_∞ (1 + (β − 1) w(t)) + ε w_ε(t) |ū(t)|, w = exp(−(t − t_b)/τ_a)
-            h[:, i] = level * (1.0 + (settings.adapt_gain - 1.0) * w)
+            if gain_t is None:
+                w = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
+                gain_t = 1.0 + (settings.adapt_gain - 1.0) * w
+                del w
+            np.multiply(level, gain_t, out=h[:, i])
             if eps > 0:
-                h[:, i] += eps * w_eps * np.abs(applied[:, i])
+                if eps_t is None:
+                    eps_t = eps * _decay(t_s, segments, settings.blank_s, eps_tau)
+                margin = np.abs(applied_of(i))
+                h[:, i] += np.multiply(margin, eps_t, out=margin)
             rec.update(
                 adapt_gain=settings.adapt_gain,
                 adapt_tau_s=settings.adapt_tau_s,

@@ -349,8 +349,12 @@ def test_schemes_of_one_log_share_the_threshold_models_signals(
         return original(*args, **kwargs)  # type: ignore[arg-type]
 
     monkeypatch.setattr(core, "threshold_features", counted)
+    analyze_log(log, Settings(scheme=("adaptive",)))
+    per_log = len(calls)  # one call per joint with a model, made one joint at a time
+    assert per_log == 2
+    calls.clear()
     both = analyze_log(log, Settings(scheme=("adaptive", "adapt-detect")))
-    assert len(calls) == 1
+    assert len(calls) == per_log  # not once more for the second scheme
     for o in both.outcomes:
         assert [e.to_dict() for e in o.detection.events] == alone[o.scheme]
         assert alone[o.scheme]  # there are events to compare

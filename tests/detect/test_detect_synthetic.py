@@ -189,6 +189,20 @@ def test_hysteresis_is_the_last_crossing_rule() -> None:
     np.testing.assert_array_equal(hysteresis(wide[:, 0], on, off, blocked), got)
 
 
+def test_hysteresis_release_as_a_fraction_is_the_release_level_made_as_an_array() -> None:
+    """``off`` given as a number f is the level f·on made sample by sample: the same
+    states as the array f·on, on a column view as detection passes it."""
+    rng = np.random.default_rng(21)
+    n = 8000
+    on = np.abs(rng.normal(1.0, 0.3, (n, 2)))[:, 1]  # a strided column
+    a = np.abs(rng.normal(0.0, 1.0, n)).cumsum() % 2.5
+    blocked = rng.random(n) < 0.01
+    for f in (0.3, 0.5, 0.9):
+        got = hysteresis(a, on, f, blocked)
+        np.testing.assert_array_equal(got, hysteresis(a, on, f * on, blocked))
+        assert 0.05 < got.mean() < 0.95  # both states occur
+
+
 def test_hysteresis_keeps_one_event_while_above_release() -> None:
     t = np.arange(2000) * DT
     u = np.zeros((2000, 1))
@@ -525,3 +539,64 @@ def test_filter_signal_restarts_its_two_filters_at_each_segment(
         got = filter_signal(t, x, window_s=0.02, lowpass_tau_s=tau, segments=segs, dts=dts)
         assert np.array_equal(got, want)
         assert np.array_equal(got[300:310], x[300:310])  # between segments: untouched
+    if len(shape) == 2:  # detection filters one joint's column alone: the same numbers
+        for j in range(shape[1]):
+            col = filter_signal(t, x[:, j : j + 1], window_s=0.02, lowpass_tau_s=tau,
+                                segments=segs)  # fmt: skip
+            assert np.array_equal(col[:, 0], got[:, j])
+
+
+@pytest.mark.parametrize(
+    ("settings", "needs"),
+    [
+        # the log's noise sets h_∞; the start error's margin scales with the applied torque
+        (DetectSettings(mode="adaptive", uncertainty=0.2), {"r", "applied"}),
+        (DetectSettings(mode="adaptive", calibrate=(0.2, 1.0), uncertainty=0.0), {"r"}),
+        # a threshold model, no margin: neither is made
+        (
+            DetectSettings(
+                mode="adaptive",
+                uncertainty=0.0,
+                profile={j: {"c0": 0.01, "c_u": 0.1} for j in JOINTS},
+            ),
+            set(),
+        ),
+        (DetectSettings(mode="fixed", threshold=0.03), set()),
+    ],
+)
+def test_thresholds_from_functions_are_those_from_arrays(
+    settings: DetectSettings, needs: set[str]
+) -> None:
+    """``fault_thresholds`` given functions that make r̄ and the applied torque (as
+    detection passes them, to make no (N, n) array it does not use) gives the thresholds
+    it gives from the arrays, and calls them only for what a joint needs: r̄ once, the
+    applied torque once per joint."""
+    from fdi_replay.detect.thresholds import blank_mask, fault_thresholds
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    t = np.arange(n) * DT
+    rf = 0.01 * rng.standard_normal((n, 2))
+    applied = rng.normal(0.3, 0.1, (n, 2))
+    u = rng.normal(0.3, 0.1, (n, 2))
+    segs = [(0, n)]
+    blanked = blank_mask(t, segs, settings.blank_s)
+    levels = [0.01 + 0.1 * np.abs(u[:, j]) for j in range(2)] if settings.profile else None
+    kw = dict(settings=settings, segments=segs, blanked=blanked, u=u, levels=levels,
+              init_fraction=0.9, scheme="adaptive", window_samples=10)  # fmt: skip
+    want, want_info = fault_thresholds(t, rf, applied, JOINTS, **kw)  # type: ignore[arg-type]
+    calls: list[str] = []
+
+    def rf_fn() -> np.ndarray:
+        calls.append("r")
+        return rf
+
+    def applied_fn(i: int) -> np.ndarray:
+        calls.append("applied")
+        return np.ascontiguousarray(applied[:, i])
+
+    got, info = fault_thresholds(t, rf_fn, applied_fn, JOINTS, **kw)  # type: ignore[arg-type]
+    assert np.array_equal(got, want)
+    assert info == want_info
+    assert set(calls) == needs
+    assert calls.count("r") <= 1 and calls.count("applied") in (0, 2)
