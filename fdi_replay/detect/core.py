@@ -13,13 +13,14 @@ from numpy.typing import NDArray
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
-from fdi_replay.detect.numeric import abs_argmax, gradient
+from fdi_replay.detect.numeric import abs_argmax
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
     envelope_of,
     fault_thresholds,
     profile_threshold,
+    threshold_features,
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
@@ -178,50 +179,6 @@ def envelope(
     )
     blanked = blank_mask(t_s, segs, settings.blank_s)
     return envelope_of(t_s, rf, result.joint_names, window, blanked)
-
-
-def threshold_features(
-    t_s: FloatArray,
-    qd: FloatArray,
-    u: FloatArray,
-    window_s: float,
-    segments: Sequence[tuple[int, int]],
-    *,
-    dts: Sequence[float] | None = None,
-) -> list[dict[str, FloatArray]]:
-    """Per joint the signals a threshold model scales with, smoothed like r̄:
-    ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
-    command's mean absolute deviation from its moving average: chatter, which an
-    actuator lag turns into torque error) and ``qdd_h`` (|q̈|·h, h the sample period:
-    a velocity differenced over h is off by about q̈·h/2, which p̂ = M q̇ carries into r
-    — what a slow log adds). ``dts``: each segment's median sampling interval, if known."""
-
-    def smooth(x: FloatArray) -> FloatArray:
-        return filter_signal(
-            t_s, x, window_s=window_s, lowpass_tau_s=0.0, segments=segments, dts=dts
-        )
-
-    qdf = smooth(qd)
-    uf = smooth(u)
-    duf = smooth(np.abs(u - uf))
-    qdd = np.zeros_like(qdf)
-    h = np.zeros(t_s.shape[0])
-    for a, b in segments:
-        if b - a > 2:
-            qdd[a:b] = gradient(np.ascontiguousarray(qdf[a:b]), t_s[a:b])  # np.gradient, compiled
-            h[a + 1 : b] = np.diff(t_s[a:b])
-            h[a] = h[a + 1]
-    h = smooth(h)
-    return [
-        {
-            "qd": qdf[:, i],
-            "qdd": qdd[:, i],
-            "u": uf[:, i],
-            "du": duf[:, i],
-            "qdd_h": np.abs(qdd[:, i]) * h,
-        }
-        for i in range(qd.shape[1])
-    ]
 
 
 def detect(

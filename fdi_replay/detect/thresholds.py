@@ -9,6 +9,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from fdi_replay.detect.filters import filter_signal
+from fdi_replay.detect.numeric import gradient
 from fdi_replay.detect.settings import DetectSettings, per_joint
 from fdi_replay.errors import UsageError
 
@@ -19,6 +21,7 @@ __all__ = [
     "noise_scales",
     "profile_threshold",
     "robust_scale",
+    "threshold_features",
 ]
 
 #: 1/Φ⁻¹(3/4): makes the median absolute deviation a consistent estimate of σ
@@ -164,6 +167,50 @@ def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, f
     m = max(int(window), 1)
     fast = robust_scale((x[m:] - x[:-m]) / np.sqrt(2.0)) if x.shape[0] > m else 0.0
     return fast, robust_scale(x)
+
+
+def threshold_features(
+    t_s: FloatArray,
+    qd: FloatArray,
+    u: FloatArray,
+    window_s: float,
+    segments: Sequence[tuple[int, int]],
+    *,
+    dts: Sequence[float] | None = None,
+) -> list[dict[str, FloatArray]]:
+    """Per joint the signals a threshold model scales with, smoothed like r̄:
+    ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
+    command's mean absolute deviation from its moving average: chatter, which an
+    actuator lag turns into torque error) and ``qdd_h`` (|q̈|·h, h the sample period:
+    a velocity differenced over h is off by about q̈·h/2, which p̂ = M q̇ carries into r
+    — what a slow log adds). ``dts``: each segment's median sampling interval, if known."""
+
+    def smooth(x: FloatArray) -> FloatArray:
+        return filter_signal(
+            t_s, x, window_s=window_s, lowpass_tau_s=0.0, segments=segments, dts=dts
+        )
+
+    qdf = smooth(qd)
+    uf = smooth(u)
+    duf = smooth(np.abs(u - uf))
+    qdd = np.zeros_like(qdf)
+    h = np.zeros(t_s.shape[0])
+    for a, b in segments:
+        if b - a > 2:
+            qdd[a:b] = gradient(np.ascontiguousarray(qdf[a:b]), t_s[a:b])  # np.gradient, compiled
+            h[a + 1 : b] = np.diff(t_s[a:b])
+            h[a] = h[a + 1]
+    h = smooth(h)
+    return [
+        {
+            "qd": qdf[:, i],
+            "qdd": qdd[:, i],
+            "u": uf[:, i],
+            "du": duf[:, i],
+            "qdd_h": np.abs(qdd[:, i]) * h,
+        }
+        for i in range(qd.shape[1])
+    ]
 
 
 def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray]) -> FloatArray:

@@ -42,7 +42,7 @@ filtered torque the model explains. Below 0.5 the profile is written with a warn
 scheme, the same K, velocity method and detection filter) is computed on every
 healthy log; per joint, non-negative least squares fits |r̄| with
 c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu| + c_qddh|q̈|h (the smoothed signals of
-:func:`fdi_replay.detect.core.threshold_features`), and the coefficients are scaled so
+:func:`fdi_replay.detect.thresholds.threshold_features`), and the coefficients are scaled so
 that the fault threshold clears the healthy residual with a margin: ``margin`` ×
 the 99.9th percentile of |r̄|/h over all healthy samples, and at least the largest
 |r̄|/h of any one log (the documented false-alarm target: no healthy sample of any

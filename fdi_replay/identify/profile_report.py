@@ -48,8 +48,7 @@ def _fit_figure(p: Profile, name: str) -> bytes:
 
 
 def _threshold_figure(p: Profile, log: LogData) -> bytes:
-    from fdi_replay.detect.core import threshold_features
-    from fdi_replay.detect.thresholds import profile_threshold
+    from fdi_replay.detect.thresholds import profile_threshold, threshold_features
 
     rf, blanked, ua = healthy_residuals(log, p.model, p.actuator, p.settings)
     feats = threshold_features(log.t_s, log.qd, ua, p.settings.window_s, log.segments)

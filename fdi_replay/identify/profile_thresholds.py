@@ -49,7 +49,7 @@ def threshold_model(
     logs: Sequence[LogData], model: PlanarTwoR, actuator: ActuatorModel, s: ProfileSettings
 ) -> tuple[dict[str, dict[str, float]], dict[str, float]]:
     """Per joint the threshold model's coefficients and its median over the logs."""
-    from fdi_replay.detect.core import threshold_features
+    from fdi_replay.detect.thresholds import threshold_features
 
     feats: list[list[FloatArray]] = [[], []]
     target: list[list[FloatArray]] = [[], []]

@@ -150,8 +150,7 @@ def test_profile_file_loads_and_carries_actuator_and_thresholds() -> None:
 def test_threshold_model_clears_the_healthy_residual_with_its_margin() -> None:
     """The documented target: the healthy residual's 99.9th percentile sits at most at
     1/margin of the fault threshold, and no healthy sample above it."""
-    from fdi_replay.detect.core import threshold_features
-    from fdi_replay.detect.thresholds import profile_threshold
+    from fdi_replay.detect.thresholds import profile_threshold, threshold_features
     from fdi_replay.identify.profile import healthy_residuals
 
     log = make_log(6, disturbance=0.2)
