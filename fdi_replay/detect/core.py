@@ -325,7 +325,8 @@ def detect(
         a_i = np.abs(rf[:, i])  # one joint's |r̄| at a time: (N,), not (N, n)
         # np.mean of the live samples' comparison, as a count: the same number without
         # copying the live samples of |r̄| and h_w
-        beyond.append(np.count_nonzero((a_i > h_w[:, i]) & live_all) / n_live if n_live else 0.0)
+        over = int(np.count_nonzero((a_i > h_w[:, i]) & live_all))
+        beyond.append(over / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
