@@ -15,8 +15,10 @@ excess over an hour) and the kinds are the same
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+import operator
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numba import njit
@@ -115,30 +117,38 @@ def classify_many(
         np.ascontiguousarray(sp),
         bool(actuated), float(K), float(lowpass_tau_s), vals, flags, kinds,
     )  # fmt: skip
-    return [_fit_dict(kinds[k], vals[k], flags[k], actuated) for k in range(n_ev)]
+    # the rows as Python numbers at once (``tolist`` is exact), not one NumPy scalar each
+    rows, flag_rows = vals.tolist(), flags.tolist()
+    out: list[tuple[FaultKind, dict[str, float]]] = []
+    for kind, v, flag in zip(kinds.tolist(), rows, flag_rows, strict=True):
+        names, pick = _fit_keys(actuated, *flag)
+        out.append((_KINDS[kind], dict(zip(names, pick(v), strict=True))))
+    return out
 
 
-def _fit_dict(
-    kind: int, v: FloatArray, flag: IntArray, actuated: bool
-) -> tuple[FaultKind, dict[str, float]]:
-    """One kernel row as the kind and the fit dict, keys in the order classify adds them."""
-    if flag[_SHORT]:
-        return "unknown", {"n": float(v[_F["n"]])}
+@functools.cache
+def _fit_keys(
+    actuated: bool, short: int, scanned: int, sat_at: int, tailed: int
+) -> tuple[tuple[str, ...], Callable[[list[float]], tuple[float, ...]]]:
+    """The names of the values a fit holds, in the order classify adds them, and what
+    picks them from the kernel's row, for one combination of a row's flags."""
+    if short:
+        return ("n",), lambda v: (v[_F["n"]],)
     keys: list[str] = list(_BASE)
     if not actuated:
         keys += ["rms", "r2"]
     else:
         keys.append("mixed")
-        if flag[_SCANNED]:
+        if scanned:
             keys.append("rms_saturation")
-        if flag[_SAT_AT] == 1:
+        if sat_at == 1:
             keys.append("saturation")
-        if flag[_TAILED]:
+        if tailed:
             keys += _TAIL
-        if flag[_SAT_AT] == 2:
+        if sat_at == 2:
             keys.append("saturation")
         keys += ["rms", "r2"]
-    return _KINDS[int(kind)], {k: float(v[_F[k]]) for k in keys}
+    return tuple(keys), operator.itemgetter(*(_F[k] for k in keys))
 
 
 @njit(cache=True)
