@@ -182,13 +182,18 @@ def analyze_log(
     progress_label: str = "replay",
     on_note: Callable[[str], None] | None = None,
     progress: Callable[[float, str], Progress] | None = None,
+    keep_series: bool = True,
 ) -> AnalysisResult:
     """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot).
 
     ``on_note`` receives the reader's notes on how topics were chosen (the command
     line prints them on stderr); they are also ``topic_choice`` quality findings.
     ``progress(total, label)`` makes the meter each stage advances (the command line
-    passes a terminal bar); without it nothing is drawn."""
+    passes a terminal bar); without it nothing is drawn. ``keep_series=False`` lets each
+    scheme's per-sample arrays (r, θ̂, r̄ and the thresholds) go as soon as its events
+    are found, so a run of several schemes holds one scheme's arrays at a time: the
+    result has the events, metrics, mismatch and settings (``events.json``, the
+    summary), not what the HTML or PNG report or an export draws."""
     from fdi_replay.detect import (
         DetectSettings,
         detect,
@@ -338,9 +343,14 @@ def analyze_log(
                 qd=qd,
                 shared=shared,
             )
-            detections[scheme] = det
+            view = DetectionView.from_detection(det, (n, len(joints)), scheme, series=keep_series)
+            kept = result
+            if keep_series:
+                detections[scheme] = det
+            else:  # the events and the mismatch only: the arrays go with det and result
+                kept = dataclasses.replace(result, r=result.r[:0].copy(), theta={}, theta_t_s=None)
+            del det, result
             release_free_memory()  # detection's temporaries, before the next scheme's
-            view = DetectionView.from_detection(det, (n, len(joints)), scheme)
             metrics = (
                 score(
                     view.events,
@@ -351,7 +361,7 @@ def analyze_log(
                 if truth is not None
                 else None
             )
-            outcomes.append(SchemeOutcome(result=result, detection=view, metrics=metrics))
+            outcomes.append(SchemeOutcome(result=kept, detection=view, metrics=metrics))
 
     effective = settings.to_dict()
     effective.pop("stages", None)
@@ -414,13 +424,16 @@ def residuals_in_turn(
     stop = threading.Event()
     meter = _StopAware(bar, stop)
     with ThreadPoolExecutor(1, thread_name_prefix="observers") as pool:
-        futures = [pool.submit(run, scheme, meter) for scheme in schemes]
+        pending = [pool.submit(run, scheme, meter) for scheme in schemes]
         try:
-            for future in futures:
-                yield future.result()
+            while pending:
+                # taken off the list first: a result the caller has let go is not kept
+                result = pending.pop(0).result()
+                yield result
+                del result
         finally:
             stop.set()
-            for future in futures:
+            for future in pending:
                 future.cancel()
 
 

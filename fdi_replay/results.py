@@ -224,12 +224,20 @@ class DetectionView:
 
     @classmethod
     def from_detection(
-        cls, detection: DetectionRecord, shape: tuple[int, int], scheme: str = ""
+        cls,
+        detection: DetectionRecord,
+        shape: tuple[int, int],
+        scheme: str = "",
+        *,
+        series: bool = True,
     ) -> DetectionView:
-        """Copy a detection; arrays broadcast to ``shape``, unnamed events given ``scheme``."""
+        """Copy a detection; arrays broadcast to ``shape``, unnamed events given ``scheme``.
+        ``series=False``: the events and the mismatch only, no arrays."""
         events = [
             e if e.scheme or not scheme else _with_scheme(e, scheme) for e in detection.events
         ]
+        if not series:
+            return cls(events=events, mismatch=list(detection.mismatch))
         return cls(
             events=events,
             threshold_warning=_as_grid(detection.threshold_warning, shape),

@@ -349,12 +349,14 @@ def run(args: argparse.Namespace) -> int:
     def bar(total: float, label: str) -> Progress:
         return Progress(total, label, quiet=settings.quiet)
 
-    result = analyze_log(log, settings, on_note=say_note, progress=bar)
-    for warning in result.warnings:
-        print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     formats = list(settings.formats)
     if settings.report and "html" not in formats:
         formats.insert(0, "html")
+    # the per-sample arrays are kept only for what draws or exports them
+    series = bool(settings.export) or any(f in ("html", "png") for f in formats)
+    result = analyze_log(log, settings, on_note=say_note, progress=bar, keep_series=series)
+    for warning in result.warnings:
+        print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     written: list[Path] = []
     if formats:
         from fdi_replay.report import write_reports

@@ -181,7 +181,8 @@ def _analyse(task: LogTask) -> dict[str, Any]:
     from fdi_replay.report import export_timeseries, write_reports
     from fdi_replay.signals import INFO_KINDS
 
-    result = analyze_log(Path(task.path), task.settings)
+    series = bool(task.export_suffix) or any(f in ("html", "png") for f in task.formats)
+    result = analyze_log(Path(task.path), task.settings, keep_series=series)
     folder = log_folder(task.out, task.name)
     data = result.report_input()
     written: list[Path] = []

@@ -61,6 +61,8 @@ def write_reports(
 ) -> list[Path]:
     """Write the requested report formats into ``out_dir``; return the paths written."""
     fmts = parse_formats(list(formats))
+    if "html" in fmts or "png" in fmts:
+        data.require_series("the " + "/".join(f for f in fmts if f != "json") + " report")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")

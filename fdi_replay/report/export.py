@@ -103,6 +103,7 @@ def timeseries_frame(data: ReportInput) -> pd.DataFrame:
 
 def export_timeseries(data: ReportInput, target: str | Path) -> Path:
     """Write the time series to ``target`` (.csv, .parquet or .mcap), atomically."""
+    data.require_series(f"--export {target}")
     target = Path(target)
     suffix = target.suffix.lower()
     if suffix not in EXPORT_SUFFIXES:

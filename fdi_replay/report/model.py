@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from fdi_replay import naming
+from fdi_replay.errors import UsageError
 from fdi_replay.results import SchemeOutcome, Truth
 from fdi_replay.signals import Signals
 
@@ -51,6 +52,15 @@ class ReportInput:
             if o.scheme == scheme:
                 return o
         return None
+
+    def require_series(self, what: str) -> None:
+        """Raise UsageError when the analysis let its per-sample arrays go
+        (``analyze_log(keep_series=False)``): ``what`` (a report, an export) draws them."""
+        if self.signals.n_samples and any(o.result.r.shape[0] == 0 for o in self.outcomes):
+            raise UsageError(
+                f"{what}: {self.log_path.name} was analysed with keep_series=False, so its "
+                "residuals and thresholds were not kept; analyse it with keep_series=True"
+            )
 
     @property
     def primary(self) -> SchemeOutcome:

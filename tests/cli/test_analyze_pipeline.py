@@ -232,3 +232,60 @@ def test_an_error_in_detection_stops_the_observers_thread(
     # the traceback (kept here) holds the pipeline's frame, yet its thread is gone
     assert info.traceback
     assert not [t for t in threading.enumerate() if t.name.startswith("observers")]
+
+
+def test_without_series_the_same_answers_and_each_schemes_arrays_are_let_go(
+    exp1_ideal: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``keep_series=False`` gives the events, mismatch, metrics and events.json of a full
+    run, and when a scheme is detected no array of the schemes before it is still held
+    (residuals, estimates, filtered residual, thresholds; the observers' thread keeps none
+    either); what draws them says why it cannot."""
+    import gc
+    import weakref
+
+    import fdi_replay.detect as det_mod
+    from fdi_replay.report import export_timeseries, write_reports
+    from fdi_replay.report.events_json import events_document
+
+    detect = det_mod.detect
+    done: list[weakref.ref[np.ndarray]] = []  # the arrays of the schemes detected so far
+    alive: list[int] = []  # how many of them are held when the next scheme's detection starts
+
+    def detected(result: object, *args: object, **kwargs: object) -> object:
+        gc.collect()
+        alive.append(sum(ref() is not None for ref in done))
+        out = detect(result, *args, **kwargs)  # type: ignore[arg-type]
+        res_arrays = [result.r, *result.theta.values()]  # type: ignore[attr-defined]
+        own = [out.r_filtered, out.threshold_fault, out.threshold_warning]
+        done.extend(weakref.ref(x) for x in res_arrays + own)
+        return out
+
+    monkeypatch.setattr(det_mod, "detect", detected)
+    settings = Settings(scheme=SCHEMES, quiet=True)
+    full = analyze_log(exp1_ideal, settings)
+    assert alive[0] == 0 and alive[1] > 0 and alive[2] > alive[1]  # a full result holds them
+    done.clear()
+    alive.clear()
+    lean = analyze_log(exp1_ideal, settings, keep_series=False)
+    assert alive == [0, 0, 0]
+    gc.collect()
+    assert [ref for ref in done if ref() is not None] == []
+    for a, b in zip(lean.outcomes, full.outcomes, strict=True):
+        assert [e.to_dict() for e in a.detection.events] == [
+            e.to_dict() for e in b.detection.events
+        ]
+        assert a.detection.mismatch == b.detection.mismatch
+        assert a.metrics == b.metrics
+        assert a.result.r.shape == (0, 2) and a.detection.threshold_fault is None
+    assert events_document(lean.report_input()) == events_document(full.report_input())
+    assert any(o.detection.events for o in lean.outcomes)
+    write_reports(lean.report_input(), tmp_path, ("json",))
+    assert (tmp_path / f"{exp1_ideal.stem}.events.json").is_file()
+    for draw in (
+        lambda: write_reports(lean.report_input(), tmp_path, ("html", "json")),
+        lambda: export_timeseries(lean.report_input(), tmp_path / "x.csv"),
+    ):
+        with pytest.raises(UsageError, match="keep_series=False"):
+            draw()
+    assert not (tmp_path / f"{exp1_ideal.stem}.html").exists()
