@@ -239,7 +239,7 @@ def replay(exp: Expectation, *, quiet: bool = True) -> list[RunOutcome]:
         merged = {**exp.settings, **run_.settings, "scheme": [run_.scheme], "quiet": quiet}
         settings = settings_from_mapping(merged, source=str(exp.path), base=exp.path.parent)
         try:
-            result = analyze_log(exp.log, settings)
+            result = analyze_log(exp.log, settings, keep_series=False)  # events only
         except FdiReplayError as err:
             outcomes.append(
                 RunOutcome(exp.log.name, run_.scheme, len(run_.events), 0, [], [str(err)], 0)
