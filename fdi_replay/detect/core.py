@@ -224,10 +224,15 @@ def detect(
     # each segment's median sampling interval, once for every filter and window below
     dts = [median_dt(t_s[s0:s1]) for s0, s1 in segs]
     whole_dt = dts[0] if segs == [(0, N)] else median_dt(t_s)
-    rf = filter_signal(
-        t_s, r, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s, segments=segs,
-        dts=dts,
-    )  # fmt: skip
+
+    def detection_filter(x: FloatArray) -> FloatArray:
+        """The detection filter (moving average, low-pass) of ``x`` by columns, per segment."""
+        return filter_signal(
+            t_s, x, window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s,
+            segments=segs, dts=dts,
+        )  # fmt: skip
+
+    rf = detection_filter(r)
 
     def applied(i: int) -> FloatArray:
         """Joint i's applied torque estimate ū − r̄ (r estimates u_f by (5)); a passive
@@ -235,10 +240,7 @@ def detect(
         (each column is filtered on its own): on long logs (N, n) arrays are the peak."""
         if not act[i]:
             return np.zeros(N)
-        uf = filter_signal(
-            t_s, u[:, i : i + 1], window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s,
-            segments=segs, dts=dts,
-        )[:, 0]  # fmt: skip
+        uf = detection_filter(u[:, i : i + 1])[:, 0]
         return np.subtract(uf, rf[:, i], out=uf)
 
     blanked = blank_mask(t_s, segs, settings.blank_s)
@@ -304,11 +306,7 @@ def detect(
         """Joint i's r̄ before the baseline was taken off (for a mismatch's size)."""
         if not tracked:
             return rf[:, i]
-        col = filter_signal(
-            t_s, r[:, i : i + 1], window_s=_win(settings), lowpass_tau_s=settings.lowpass_tau_s,
-            segments=segs, dts=dts,
-        )  # fmt: skip
-        return col[:, 0]
+        return detection_filter(r[:, i : i + 1])[:, 0]
 
     live_all = ~blanked
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -231,20 +232,6 @@ def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray])
     return h
 
 
-def _once(x: FloatArray | Callable[[], FloatArray]) -> Callable[[], FloatArray]:
-    """``x`` as a function: an array returned as it is, a function called once."""
-    if not callable(x):
-        return lambda: x
-    made: list[FloatArray] = []
-
-    def get() -> FloatArray:
-        if not made:
-            made.append(x())
-        return made[0]
-
-    return get
-
-
 def _torque_floor(u: FloatArray, sel: BoolArray) -> list[float]:
     """1 % of each joint's torque scale (RMS of u; the largest joint's if u is 0)."""
     x = u[sel] if sel.any() else u.copy()
@@ -282,7 +269,10 @@ def fault_thresholds(
     (θ̂(0) = f·θ), which sets the default uncertainty margin.
     """
     N, n = t_s.shape[0], len(joints)
-    rf_of = _once(r_filtered)
+    # r̄ as a function: an array as it is, a function called once (only if a joint needs it)
+    rf_of: Callable[[], FloatArray] = (
+        functools.cache(r_filtered) if callable(r_filtered) else lambda: r_filtered
+    )
 
     def applied_of(i: int) -> FloatArray:
         return applied(i) if callable(applied) else applied[:, i]
