@@ -161,7 +161,7 @@ def _savgol(
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _lowpass(
     dt: NDArray[np.float64], x: NDArray[np.float64], wc: float, out: NDArray[np.float64]
 ) -> None:  # pragma: no cover - compiled

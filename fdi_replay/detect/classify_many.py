@@ -151,7 +151,7 @@ def _fit_keys(
     return tuple(keys), operator.itemgetter(*(_F[k] for k in keys))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _classify_events(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     t_all: FloatArray,
     r: FloatArray,
@@ -171,7 +171,7 @@ def _classify_events(  # noqa: PLR0917 - a compiled loop takes its arrays positi
         )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _classify_one(  # noqa: PLR0917 - classify, step for step
     t_all: FloatArray,
     r: FloatArray,
@@ -364,7 +364,7 @@ def _classify_one(  # noqa: PLR0917 - classify, step for step
     return kind
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _levels(uu: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """The saturation levels tried: quantiles of |u| in the window and fractions of its
     smallest value, those above 0."""
@@ -384,7 +384,7 @@ def _levels(uu: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     return levels[:k]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tail_fit(  # noqa: PLR0917
     t_all: FloatArray,
     r: FloatArray,

@@ -57,7 +57,7 @@ def moving_average(x: FloatArray, m: int) -> FloatArray:
     return out.reshape(x.shape)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _moving_average_columns(
     x: FloatArray, m: int, out: FloatArray
 ) -> None:  # pragma: no cover - compiled
@@ -114,13 +114,13 @@ def lowpass_with(a: FloatArray, x: FloatArray) -> FloatArray:
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lowpass_loop(a: FloatArray, y: FloatArray) -> None:  # pragma: no cover - compiled
     for k in range(1, y.shape[0]):
         y[k] = y[k - 1] + a[k - 1] * (y[k] - y[k - 1])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lowpass_columns(a: FloatArray, y: FloatArray) -> None:  # pragma: no cover - compiled
     """The loop of :func:`lowpass` over the columns of a 2-D ``y`` (row-major)."""
     for k in range(1, y.shape[0]):

@@ -157,13 +157,13 @@ def tail_rms(
     return float(out[0]), float(out[1]), int(n_tail)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _beyond(x: float, s: float) -> float:  # pragma: no cover - compiled
     """``x − clip(x, ±s)``: the part of a command beyond the saturation level ``s``."""
     return x - min(max(x, -s), s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _smoothed(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     x: FloatArray, a_lp: FloatArray, use_lp: bool, m: int, skip: int, col: FloatArray
 ) -> None:  # pragma: no cover - compiled
@@ -179,7 +179,7 @@ def _smoothed(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     col[:] = x[skip:]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _smoothed_lag(  # noqa: PLR0917
     f: FloatArray,
     a_lag: FloatArray,
@@ -198,7 +198,7 @@ def _smoothed_lag(  # noqa: PLR0917
     _smoothed(work[1:], a_lp, use_lp, m, skip, col)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _onset_scan(  # noqa: PLR0917
     a_lag: FloatArray,
     a_lp: FloatArray,
@@ -236,7 +236,7 @@ def _onset_scan(  # noqa: PLR0917
         out[g] = _fit_one(A, y, M, b, perm, c, coef)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _saturation_scan(  # noqa: PLR0917
     a_lag: FloatArray,
     a_lp: FloatArray,
@@ -278,7 +278,7 @@ def _saturation_scan(  # noqa: PLR0917
         out[g] = math.sqrt(ss / ny)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tail_scan(  # noqa: PLR0917
     a_lag: FloatArray,
     a_lp: FloatArray,
@@ -331,7 +331,7 @@ def _tail_scan(  # noqa: PLR0917
     return int(count)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lstsq_qr(
     A: FloatArray, Y: FloatArray, coef: FloatArray, rms: FloatArray
 ) -> None:  # pragma: no cover - compiled
@@ -345,7 +345,7 @@ def _lstsq_qr(
         rms[g] = _fit_one(A[g], Y[g], M, b, perm, c, coef[g])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fit_one(  # noqa: PLR0917
     A: FloatArray,
     y: FloatArray,

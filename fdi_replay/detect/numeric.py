@@ -36,7 +36,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gains(t: FloatArray, lead: bool, tau: float) -> FloatArray:  # pragma: no cover
     """``lowpass_gains`` 1 − e^{−Δt/τ} of ``t`` (with ``t[0]`` repeated in front when
     ``lead``: the lag of :class:`~fdi_replay.detect.fits.WindowFilter`)."""
@@ -54,7 +54,7 @@ def gains(t: FloatArray, lead: bool, tau: float) -> FloatArray:  # pragma: no co
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def decay(t: FloatArray, K: float) -> FloatArray:  # pragma: no cover - compiled
     """e^{−K(t − t₀)}: the lag's free response from its state at ``t[0]``."""
     out = np.empty(t.shape[0])
@@ -63,7 +63,7 @@ def decay(t: FloatArray, K: float) -> FloatArray:  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def search_right(a: FloatArray, lo: int, hi: int, x: float) -> int:  # pragma: no cover
     """``lo + np.searchsorted(a[lo:hi], x, side="right")`` for a sorted ``a``."""
     while lo < hi:
@@ -75,7 +75,7 @@ def search_right(a: FloatArray, lo: int, hi: int, x: float) -> int:  # pragma: n
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def argmin(x: FloatArray) -> int:  # pragma: no cover - compiled
     """``np.argmin``: the first minimum (the first NaN, if any)."""
     best = 0
@@ -109,7 +109,7 @@ def abs_argmax(x: FloatArray, starts: IntArray, stops: IntArray) -> IntArray:  #
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dot(x: FloatArray, y: FloatArray) -> float:  # pragma: no cover - compiled
     s = 0.0
     for i in range(x.shape[0]):
@@ -117,7 +117,7 @@ def dot(x: FloatArray, y: FloatArray) -> float:  # pragma: no cover - compiled
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """NumPy's pairwise sum of at most 128 values: 8 running sums, then the rest."""
     if n < 8:
@@ -138,7 +138,7 @@ def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compi
     return float(res)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def pairwise_sum(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """Sum of ``a[lo:lo + n]`` in NumPy's pairwise order (blocks of at most 128 values,
     halves above), so a mean here is bit-identical to :func:`numpy.mean`. The halving
@@ -171,12 +171,12 @@ def pairwise_sum(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover -
     return float(ret)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mean(x: FloatArray) -> float:  # pragma: no cover - compiled
     return float(pairwise_sum(x, 0, x.shape[0]) / x.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def median(x: FloatArray) -> float:  # pragma: no cover - compiled
     s = np.sort(x)
     n = s.shape[0]
@@ -184,7 +184,7 @@ def median(x: FloatArray) -> float:  # pragma: no cover - compiled
     return float(s[k]) if n % 2 else float((s[k - 1] + s[k]) / 2.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def quantiles(x: FloatArray, q: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """``np.quantile(x, q)`` (linear method, finite ``x``), as classify's ``_quantiles``."""
     s = np.sort(x)
@@ -202,7 +202,7 @@ def quantiles(x: FloatArray, q: FloatArray) -> FloatArray:  # pragma: no cover -
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def gradient(f: FloatArray, x: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """``numpy.gradient(f, x, axis=0)`` of a 2-D ``f`` (at least 2 rows): central
     differences inside, one-sided at the ends (``edge_order=1``), with NumPy's

@@ -84,7 +84,7 @@ def _decay(
     return w
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _track(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     t: FloatArray,
     x: FloatArray,

@@ -61,17 +61,17 @@ class _Finding:
 
 
 def _hold(
-    stream: Stream, t: NDArray[np.int64], max_gap_ns: int
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
-    """Zero-order hold of ``stream`` at ``t``: (values, before-first, stale) masks."""
-    idx = np.searchsorted(stream.t, t, side="right") - 1
+    stream_t: NDArray[np.int64], t: NDArray[np.int64], max_gap_ns: int
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Zero-order hold of a stream with times ``stream_t`` (non-empty, sorted) at ``t``:
+    (index of the held sample, before-first mask, stale mask)."""
+    idx = np.searchsorted(stream_t, t, side="right") - 1
     before = idx < 0
-    if stream.t.shape[0] > 2:  # a slow command stream is not stale between its own samples
-        max_gap_ns = max(max_gap_ns, int(2 * np.median(np.diff(stream.t))))
-    idx_c = np.clip(idx, 0, max(stream.t.shape[0] - 1, 0))
-    vals = stream.v[idx_c] if stream.t.shape[0] else np.full(t.shape, np.nan)
-    stale = ~before & ((t - stream.t[idx_c]) > max_gap_ns) if stream.t.shape[0] else ~before
-    return vals, before, stale
+    if stream_t.shape[0] > 2:  # a slow command stream is not stale between its own samples
+        max_gap_ns = max(max_gap_ns, int(2 * np.median(np.diff(stream_t))))
+    np.clip(idx, 0, stream_t.shape[0] - 1, out=idx)
+    stale = ~before & ((t - stream_t[idx]) > max_gap_ns)
+    return idx, before, stale
 
 
 def _rel(t: int, t0: int) -> float:
@@ -241,13 +241,16 @@ def align(
     u = np.empty((t.shape[0], len(joints)))
     drop_before = np.zeros(t.shape, bool)
     drop_stale = np.zeros(t.shape, bool)
+    held: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]
+    held = (np.empty(0, np.int64), np.empty(0, np.int64), drop_before, drop_stale)
     for j, s in enumerate(commands):
         if s.t.shape[0] == 0:
             raise SignalError(f"no finite commands for joint {joints[j]!r}")
-        vals, before, stale = _hold(s, t, max_gap_ns)
-        u[:, j] = vals
-        drop_before |= before
-        drop_stale |= stale
+        if s.t is not held[0]:  # joints of one command message share their times: held once
+            held = (s.t, *_hold(s.t, t, max_gap_ns))
+            drop_before |= held[2]
+            drop_stale |= held[3]
+        u[:, j] = s.v[held[1]]
     if drop_before.any():
         findings.append(
             _Finding(

@@ -69,6 +69,12 @@ class Stream:
     v: NDArray[np.float64]
 
 
+def _stream(t: NDArray[np.int64], v: NDArray[np.float64], ok: NDArray[np.bool_]) -> Stream:
+    """The samples of one joint where ``ok``; with every sample there, ``t`` itself (the
+    joints of one message then share their times, which alignment holds once)."""
+    return Stream(t, v) if ok.all() else Stream(t[ok], v[ok])
+
+
 def _pick_times(
     log_ns: NDArray[np.int64],
     header_ns: NDArray[np.int64],
@@ -188,7 +194,7 @@ def message_streams(
                     f"{cmd_t}: joint {joints[j]!r} never carries an effort command; "
                     "commands must be in JointState.effort (or use --command-topic TOPIC.FIELD)"
                 )
-            streams.append(Stream(t_c[ok], c.values["effort"][ok, col]))
+            streams.append(_stream(t_c, c.values["effort"][:, col], ok))
     else:
         fa = reader.load_field(cmd_t, choice.command_field)
         if fa.n_undecodable:
@@ -235,7 +241,7 @@ def message_streams(
                     f"{cmd_t}.{choice.command_field} has at most {int(fa.lengths.max())} entries; "
                     f"joint {jname!r} needs entry {k + 1}"
                 )
-            streams.append(Stream(t_c[ok], fa.values[ok, k]))
+            streams.append(_stream(t_c, fa.values[:, k], ok))
     if cmd_on_log and t_p is pos.header_ns and pos.n:
         # commands carry only log time: keep positions on header stamps only if both clocks agree
         offset = float(np.median(pos.header_ns - pos.log_ns)) * 1e-9

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -183,33 +184,76 @@ def _compiled_run(
     held = 0  # samples before `held` have their θ̂ written
     adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
     coupled = layout.coupled
-    for s0, s1 in segs:
-        if store and held < s0:
-            th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
-        for a in range(s0, s1, block_size):
-            b = min(a + block_size, s1)
-            if adapt_p:
-                j = lag_index(t, T, s0, a, b)
-                j0 = int(j.min())
-                Yp_ext, Ya_ext = regressors(model, q[j0:b], qd[j0:b])
-                Yp, Ya = Yp_ext[a - j0 :], Ya_ext[a - j0 :]
-                D = finite_difference(t, Yp, Yp_ext[j - j0], a, j)
-            else:  # D only feeds θ̂_p (12)/(15), which stays put when Γ_p = 0
-                Yp, Ya = regressors(model, q[a:b], qd[a:b])
-                D = Yp
-            observer_kernel(
-                t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
-                layout.a_ptr, layout.a_col, layout.a_par,
-                layout.p_ptr, layout.p_col, layout.p_par,
-                layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
-                r_out[a:b], th_out, store, a, stride,
-            )  # fmt: skip
-            if progress is not None:
-                progress.update(float(b - a))
-        held = s1
+
+    def inputs(s0: int, a: int, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Y_p, Y_α and D of samples a..b−1 (of the segment starting at s0)."""
+        if adapt_p:
+            j = lag_index(t, T, s0, a, b)
+            j0 = int(j.min())
+            Yp_ext, Ya_ext = regressors(model, q[j0:b], qd[j0:b])
+            Yp, Ya = Yp_ext[a - j0 :], Ya_ext[a - j0 :]
+            return Yp, Ya, finite_difference(t, Yp, Yp_ext[j - j0], a, j)
+        # D only feeds θ̂_p (12)/(15), which stays put when Γ_p = 0
+        Yp, Ya = regressors(model, q[a:b], qd[a:b])
+        return Yp, Ya, Yp
+
+    blocks = [(s0, a, min(a + block_size, s1)) for s0, s1 in segs
+              for a in range(s0, s1, block_size)]  # fmt: skip
+    with _Ahead(inputs, blocks) as ahead:  # block k+1's inputs made beside block k's loop
+        for s0, s1 in segs:
+            if store and held < s0:
+                th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
+            for a in range(s0, s1, block_size):
+                b = min(a + block_size, s1)
+                Yp, Ya, D = ahead.next()
+                observer_kernel(
+                    t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
+                    layout.a_ptr, layout.a_col, layout.a_par,
+                    layout.p_ptr, layout.p_col, layout.p_par,
+                    layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
+                    r_out[a:b], th_out, store, a, stride,
+                )  # fmt: skip
+                if progress is not None:
+                    progress.update(float(b - a))
+            held = s1
     if store and held < N:
         th_out[:, -(-held // stride) :] = theta[:, None]
     return r_out, th_out
+
+
+class _Ahead:
+    """``fn(*blocks[k])`` for k = 0, 1, …, in order, each computed one step ahead in a
+    helper thread while the caller works on the previous one (the regressors of the
+    next block beside the observer loop of this one: both release the GIL for most of
+    their time). One block: no thread. Leaving the ``with`` waits for the pending one."""
+
+    def __init__(self, fn: Callable[..., Any], blocks: Sequence[tuple[int, ...]]) -> None:
+        self.fn, self.blocks, self.k = fn, blocks, 0
+        self.pool: ThreadPoolExecutor | None = None
+        self.pending: Future[Any] | None = None
+
+    def __enter__(self) -> _Ahead:
+        if len(self.blocks) > 1:
+            self.pool = ThreadPoolExecutor(1, thread_name_prefix="regressors")
+            self.pending = self.pool.submit(self.fn, *self.blocks[0])
+        return self
+
+    def next(self) -> Any:
+        """The next block's result (raises what ``fn`` raised)."""
+        k = self.k
+        self.k += 1
+        if self.pool is None:
+            return self.fn(*self.blocks[k])
+        assert self.pending is not None
+        result = self.pending.result()
+        self.pending = (
+            self.pool.submit(self.fn, *self.blocks[k + 1]) if k + 1 < len(self.blocks) else None
+        )
+        return result
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def lag_index(t: FloatArray, T: float, s0: int, a: int, b: int) -> IntArray:

@@ -8,10 +8,67 @@ order, so spikes and envelopes look exactly as they would undecimated.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["column_stats", "minmax_decimate", "minmax_indices"]
+__all__ = [
+    "column_stats",
+    "finite_range",
+    "minmax_decimate",
+    "minmax_indices",
+    "minmax_indices_numpy",
+]
+
+
+@njit(cache=True, nogil=True)
+def _bin_extrema(y: NDArray[np.float64], per_bin: int) -> NDArray[np.intp]:  # pragma: no cover
+    """Per bin of ``per_bin`` samples (the last may be shorter), the indices of its first
+    minimum and first maximum (a NaN counts as +∞ for the minimum and −∞ for the
+    maximum, as ``numpy.argmin``/``argmax`` of :func:`minmax_indices_numpy` see it),
+    in increasing order, each once: one strided pass, no copy of ``y``."""
+    n = y.shape[0]
+    out = np.empty(2 * (-(-n // per_bin)), np.intp)
+    m = 0
+    for a in range(0, n, per_bin):
+        b = min(a + per_bin, n)
+        lo = hi = a
+        vlo = vhi = y[a]
+        if math.isnan(vlo):
+            vlo, vhi = math.inf, -math.inf
+        for k in range(a + 1, b):
+            v = y[k]  # a NaN compares false: never a new minimum or maximum
+            if v < vlo:
+                vlo, lo = v, k
+            if v > vhi:
+                vhi, hi = v, k
+        first, second = min(lo, hi), max(lo, hi)
+        out[m] = first
+        m += 1
+        if second != first:
+            out[m] = second
+            m += 1
+    return out[:m]
+
+
+@njit(cache=True, nogil=True)
+def _finite_range(y: NDArray[np.float64]) -> tuple[float, float, int]:  # pragma: no cover
+    lo, hi, m = math.inf, -math.inf, 0
+    for v in y:
+        if math.isfinite(v):
+            m += 1
+            lo = min(lo, v)
+            hi = max(hi, v)
+    return lo, hi, m
+
+
+def finite_range(y: NDArray[np.float64]) -> tuple[float, float] | None:
+    """(min, max) of the finite values of ``y`` (None if there are none): one compiled
+    pass, no filtered copy."""
+    lo, hi, m = _finite_range(np.asarray(y, dtype=np.float64))
+    return (lo, hi) if m else None
 
 
 def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
@@ -19,8 +76,18 @@ def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
 
     Returns all indices when ``N <= 2·width``; otherwise, per bin, the indices of
     its minimum and maximum in increasing order. NaNs are kept where a bin holds
-    only NaNs (so gaps stay gaps).
+    only NaNs (so gaps stay gaps). Compiled; the same indices as
+    :func:`minmax_indices_numpy`.
     """
+    n = int(y.shape[0])
+    width = max(int(width), 1)
+    if n <= 2 * width:
+        return np.arange(n, dtype=np.intp)
+    return _bin_extrema(y, -(-n // width))
+
+
+def minmax_indices_numpy(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
+    """:func:`minmax_indices` in NumPy (the reference the compiled one is held to)."""
     n = int(y.shape[0])
     width = max(int(width), 1)
     if n <= 2 * width:

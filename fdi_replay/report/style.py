@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from fdi_replay.report.decimate import finite_range
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import Event, SchemeOutcome
 
@@ -100,16 +101,14 @@ def focus_limit(
     """A close-up's y half-range: 1.25 × the larger of the thresholded residual
     ``shown`` and the fault threshold ``h`` over the samples shown (None: nothing to
     scale to), and a note when the raw residual ``raw`` goes beyond it."""
-    finite = shown[np.isfinite(shown)]
-    top = float(np.max(np.abs(finite))) if finite.size else 0.0
-    if h is not None:
-        hj = h[np.isfinite(h)]
-        if hj.size:
-            top = max(top, float(np.max(hj)))
+    span = finite_range(shown)
+    top = max(abs(span[0]), abs(span[1])) if span is not None else 0.0
+    if h is not None and (hspan := finite_range(h)) is not None:
+        top = max(top, hspan[1])
     if top <= 0:
         return None, ""
     lim = 1.25 * top
-    rr = raw[np.isfinite(raw)] if raw is not None else raw
-    if rr is not None and rr.size and (rr.min() < -lim or rr.max() > lim):
-        return lim, f"raw r beyond the axes: {rr.min():+.3g} … {rr.max():+.3g} N·m"
+    rspan = finite_range(raw) if raw is not None else None
+    if rspan is not None and (rspan[0] < -lim or rspan[1] > lim):
+        return lim, f"raw r beyond the axes: {rspan[0]:+.3g} … {rspan[1]:+.3g} N·m"
     return lim, ""

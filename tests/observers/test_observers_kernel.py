@@ -315,3 +315,57 @@ def test_compiled_matches_reference_on_the_sample_logs(log: str, scheme: Scheme)
     fast = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, **kw)  # type: ignore[arg-type]
     ref = run_observer(pendubot(), sig.t_s, sig.q, sig.qd, sig.u, backend="reference", **kw)  # type: ignore[arg-type]
     _assert_same(fast, ref, 1e-9)
+
+
+class _FailingRegressors:
+    """A model whose regressors raise on the ``fail_at``-th block (0-based)."""
+
+    def __init__(self, model: PlanarTwoR, fail_at: int) -> None:
+        self._model, self.calls, self.fail_at = model, 0, fail_at
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._model, name)
+
+    def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k, self.calls = self.calls, self.calls + 1
+        if k == self.fail_at:
+            raise ModelError(f"block {k} cannot be evaluated")
+        return self._model.Y_p(q, qd), self._model.Y_alpha(q, qd)
+
+
+def _helper_threads() -> list[str]:
+    import threading
+
+    return [t.name for t in threading.enumerate() if t.name.startswith("regressors")]
+
+
+@pytest.mark.parametrize("fail_at", [0, 1, 5])
+def test_an_error_in_a_blocks_regressors_surfaces_and_leaves_no_thread(fail_at: int) -> None:
+    """The next block's regressors are made in a helper thread beside this block's loop:
+    what they raise reaches the caller unchanged, later blocks are not evaluated, and the
+    helper thread is gone when run_observer returns."""
+    t, q, qd, u = _synthetic(1000, seed=4)
+    model = _FailingRegressors(GEARED, fail_at)
+    with pytest.raises(ModelError, match=f"block {fail_at} cannot"):
+        run_observer(model, t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
+    assert model.calls <= fail_at + 2  # at most one block evaluated ahead of the failure
+    assert _helper_threads() == []
+
+
+def test_a_caller_stopping_the_observer_leaves_no_thread() -> None:
+    class Stop(Exception):
+        pass
+
+    class Meter:
+        def __init__(self) -> None:
+            self.n = 0.0
+
+        def update(self, advance: float = 1.0) -> None:
+            self.n += advance
+            if self.n >= 300:
+                raise Stop
+
+    t, q, qd, u = _synthetic(1000, seed=4)
+    with pytest.raises(Stop):
+        run_observer(GEARED, t, q, qd, u, scheme="adaptive", block_size=100, progress=Meter())
+    assert _helper_threads() == []

@@ -7,7 +7,12 @@ import functools
 import numpy as np
 import pytest
 
-from fdi_replay.report.decimate import minmax_decimate, minmax_indices
+from fdi_replay.report.decimate import (
+    finite_range,
+    minmax_decimate,
+    minmax_indices,
+    minmax_indices_numpy,
+)
 from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
 from fdi_replay.report.render import render_figures
 from fdi_replay.report.scheme_figures import fig_event_zooms, fig_parameters, fig_residuals
@@ -62,6 +67,42 @@ def test_each_bin_keeps_its_min_and_max(k: int) -> None:
             chunk = y[start : start + per_bin]
             inside = y[idx[(idx >= start) & (idx < start + per_bin)]]
             assert inside.max() == chunk.max() and inside.min() == chunk.min()
+
+
+@pytest.mark.parametrize("k", range(len(_minmax_cases())))
+def test_compiled_decimation_picks_numpys_indices(k: int) -> None:
+    y, width = _minmax_cases()[k]
+    assert np.array_equal(minmax_indices(y, width), minmax_indices_numpy(y, width))
+
+
+def test_compiled_decimation_with_nan_inf_and_strided_columns() -> None:
+    """NaN counts as +∞ for a bin's minimum and −∞ for its maximum (all-NaN bins keep one
+    index, so gaps stay gaps); ±∞ and ties take the first; a column of a 2-D array (a
+    strided view) gives what its contiguous copy gives."""
+    rng = np.random.default_rng(7)
+    special = np.array([np.nan, np.inf, -np.inf, 0.0, 1.0, -1.0])
+    for trial in range(200):
+        n, width = int(rng.integers(3, 400)), int(rng.integers(1, 60))
+        y = rng.choice(special, n) if trial % 2 else rng.standard_normal(n)
+        y[rng.random(n) < 0.3] = np.nan
+        if trial % 5 == 0:
+            y[: n // 2] = np.nan  # whole bins of NaN
+        table = np.column_stack([rng.standard_normal(n), y, rng.standard_normal(n)])
+        expect = minmax_indices_numpy(y.copy(), width)
+        assert np.array_equal(minmax_indices(y, width), expect), (trial, n, width)
+        assert np.array_equal(minmax_indices(table[:, 1], width), expect), (trial, n, width)
+
+
+def test_finite_range_ignores_nan_and_inf() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        y = rng.standard_normal(int(rng.integers(1, 50)))
+        y[rng.random(y.size) < 0.4] = rng.choice([np.nan, np.inf, -np.inf])
+        fin = y[np.isfinite(y)]
+        expect = (fin.min(), fin.max()) if fin.size else None
+        assert finite_range(y) == expect
+        assert finite_range(np.column_stack([y, y])[:, 1]) == expect  # a strided column
+    assert finite_range(np.empty(0)) is None
 
 
 def _points(fig) -> int:  # type: ignore[no-untyped-def]
