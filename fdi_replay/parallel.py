@@ -7,6 +7,10 @@ a fork is unsafe or useless: not Linux, one core, a process with other Python th
 copies only the calling thread; pytest-xdist, Dask and the batch's threads have
 them), a daemonic process (it may not have children), a nested call, or
 ``FDI_REPLAY_WORKERS=1`` in the environment (a number caps the workers).
+
+:func:`thread_map` is the same map in threads, for tasks that run in compiled kernels
+that release the GIL (the event classification): no fork, so it also runs beside
+other threads.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
-__all__ = ["default_workers", "fork_map"]
+__all__ = ["default_workers", "fork_map", "thread_map"]
 
 T = TypeVar("T")
 
@@ -85,3 +89,37 @@ def fork_map(
     for k, value in zip(idx, got, strict=True):
         out[k] = value
     return out
+
+
+def thread_map(
+    fn: Callable[[int], T],
+    n: int,
+    *,
+    workers: int | None = None,
+    order: Sequence[int] | None = None,
+) -> list[T]:
+    """``[fn(0), …, fn(n − 1)]``, computed by up to ``workers`` threads: for tasks that
+    spend their time in compiled kernels that release the GIL. Unlike :func:`fork_map`
+    it needs no fork, so it runs beside other threads (the observers', a batch's) and
+    copies nothing. ``workers=None``: one per core up to 4 (``FDI_REPLAY_WORKERS`` caps
+    it); ``order`` as for :func:`fork_map`; the results are in index order."""
+    if workers is None:
+        workers = _MAX_WORKERS
+        given = os.environ.get("FDI_REPLAY_WORKERS", "").strip()
+        if given.isdigit():
+            workers = max(1, int(given))
+        workers = min(workers, len(os.sched_getaffinity(0)))
+    w = max(1, min(workers, n))
+    if w == 1:
+        return [fn(k) for k in range(n)]
+    from concurrent.futures import ThreadPoolExecutor
+
+    idx = list(range(n)) if order is None else list(order)
+    with ThreadPoolExecutor(w, thread_name_prefix="fdi-replay") as pool:
+        futures = {k: pool.submit(fn, k) for k in idx}
+        try:
+            return [futures[k].result() for k in range(n)]
+        except BaseException:
+            for f in futures.values():
+                f.cancel()
+            raise

@@ -1,9 +1,10 @@
-"""fork_map: forked workers give the serial results in index order; detection with
-its events classified side by side gives the same events as one process."""
+"""fork_map and thread_map: workers give the serial results in index order; detection
+with its events classified side by side gives the same events as one thread."""
 
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ import pytest
 
 import fdi_replay.detect.core as detect_core
 from fdi_replay.config import Settings
-from fdi_replay.parallel import fork_map
+from fdi_replay.parallel import fork_map, thread_map
 from fdi_replay.pipeline import analyze_log
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
@@ -57,17 +58,43 @@ def test_events_classified_side_by_side_are_the_serial_ones(
     log: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     settings = Settings(scheme=("nominal", "adapt-detect"), quiet=True)
+
+    threads: set[str] = set()
+
+    def side_by_side(fn: Any, n: int, **kw: Any) -> list[Any]:
+        def task(k: int) -> Any:
+            threads.add(threading.current_thread().name)
+            return fn(k)
+
+        return thread_map(task, n, **{**kw, "workers": 2})
+
+    monkeypatch.setenv("FDI_REPLAY_WORKERS", "1")  # the serial run: one thread
     serial = analyze_log(SAMPLES / log, settings)
-
-    def forked(fn: Any, n: int, **kw: Any) -> list[Any]:
-        return fork_map(fn, n, **{**kw, "workers": 2})
-
+    monkeypatch.delenv("FDI_REPLAY_WORKERS")
     monkeypatch.setattr(detect_core, "_PARALLEL_EVENTS", 1)
     monkeypatch.setattr(detect_core, "_CHUNK_EVENTS", 3)  # several chunks per joint
-    monkeypatch.setattr(detect_core, "fork_map", forked)
+    monkeypatch.setattr(detect_core, "thread_map", side_by_side)
     side = analyze_log(SAMPLES / log, settings)
+    assert len(threads) == 2  # the chunks really were shared out
     for a, b in zip(serial.outcomes, side.outcomes, strict=True):
         assert a.detection.events, a.scheme  # the comparison has events to compare
         assert [e.to_dict() for e in a.detection.events] == [
             e.to_dict() for e in b.detection.events
         ]
+
+
+def test_thread_map_keeps_index_order_and_raises_a_tasks_error() -> None:
+    got = thread_map(lambda k: (k, threading.current_thread().name), 30, workers=2,
+                     order=list(range(29, -1, -1)))  # fmt: skip
+    assert [k for k, _ in got] == list(range(30))
+    assert all(name.startswith("fdi-replay") for _, name in got)
+    here = thread_map(lambda k: threading.current_thread().name, 5, workers=1)
+    assert set(here) == {threading.current_thread().name}
+
+    def task(k: int) -> int:
+        if k == 7:
+            raise ValueError("task 7 failed")
+        return k
+
+    with pytest.raises(ValueError, match="task 7 failed"):
+        thread_map(task, 12, workers=2)

@@ -24,11 +24,11 @@ from fdi_replay.detect.thresholds import (
     track_baseline,
 )
 from fdi_replay.errors import SignalError, UsageError
-from fdi_replay.parallel import fork_map
+from fdi_replay.parallel import thread_map
 from fdi_replay.results import Event, FaultKind, JointMismatch, ResidualResult, gains_per_joint
 
-#: events from which classifying them in forked workers pays for the fork, and the
-#: events per compiled call (a worker's share)
+#: events from which classifying them in several threads pays (the compiled fit releases
+#: the GIL), and the events per compiled call (a thread's share)
 _PARALLEL_EVENTS = 1024
 _CHUNK_EVENTS = 256
 
@@ -368,8 +368,8 @@ def detect(
             r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
         per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
     del base
-    # each joint's events in compiled chunks; side by side where that pays for the fork,
-    # the costliest chunks (most samples) first so no worker is left with a long one
+    # each joint's events in compiled chunks; in threads side by side where there are
+    # enough, the costliest chunks (most samples) first so no thread is left with a long one
     chunks = [
         (i, lo, min(lo + _CHUNK_EVENTS, len(found)))
         for i, (found, _, _) in enumerate(per_joint)
@@ -386,7 +386,7 @@ def detect(
         return sum(f.stop - f.start for f in per_joint[i][0][lo:hi])
 
     n_events = sum(len(found) for found, _, _ in per_joint)
-    parts = fork_map(
+    parts = thread_map(
         fit_chunk,
         len(chunks),
         workers=None if n_events >= _PARALLEL_EVENTS else 1,

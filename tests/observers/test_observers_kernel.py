@@ -353,7 +353,7 @@ def test_an_error_in_a_blocks_regressors_surfaces_and_leaves_no_thread(fail_at: 
 
 
 def test_a_caller_stopping_the_observer_leaves_no_thread() -> None:
-    class Stop(Exception):
+    class StopError(Exception):
         pass
 
     class Meter:
@@ -363,9 +363,9 @@ def test_a_caller_stopping_the_observer_leaves_no_thread() -> None:
         def update(self, advance: float = 1.0) -> None:
             self.n += advance
             if self.n >= 300:
-                raise Stop
+                raise StopError
 
     t, q, qd, u = _synthetic(1000, seed=4)
-    with pytest.raises(Stop):
+    with pytest.raises(StopError):
         run_observer(GEARED, t, q, qd, u, scheme="adaptive", block_size=100, progress=Meter())
     assert _helper_threads() == []
