@@ -14,6 +14,7 @@ from fdi_replay.detect.filters import filter_signal
 from fdi_replay.detect.numeric import gradient
 from fdi_replay.detect.settings import DetectSettings, per_joint
 from fdi_replay.errors import UsageError
+from fdi_replay.parallel import thread_map
 
 __all__ = [
     "blank_mask",
@@ -308,13 +309,39 @@ def fault_thresholds(
     eps_t: FloatArray | None = None
     h = np.empty((N, n))
     info: dict[str, Any] = {}
+
+    def envelope_for(joint: str) -> float | None:
+        if settings.envelope is not None and joint in settings.envelope:
+            return float(settings.envelope[joint])
+        return env_window[joint] if env_window is not None else None
+
+    def has_profile(i: int, joint: str) -> bool:
+        return (
+            settings.profile is not None
+            and joint in settings.profile
+            and levels is not None
+            and levels[i] is not None
+        )
+
+    # the joints whose level is the log's noise (the last in the precedence below): their
+    # noise scales side by side, in threads (medians of the whole log, GIL released)
+    noisy = [
+        i for i, joint in enumerate(joints)
+        if (envelope_for(joint) is None or settings.mode_of(joint) == "fixed")
+        and fixed is None and not has_profile(i, joint)
+    ]  # fmt: skip
+    scales: dict[int, tuple[float, float]] = {}
+    if noisy:
+        rf, live = rf_of(), ~blanked  # made here, once: not by each thread
+
+        def scale(k: int) -> tuple[float, float]:
+            return noise_scales(rf[:, noisy[k]], live, window_samples)
+
+        scales = dict(zip(noisy, thread_map(scale, len(noisy)), strict=True))
+        del rf, live
     for i, joint in enumerate(joints):
         mode = settings.mode_of(joint)
-        env: float | None = None
-        if settings.envelope is not None and joint in settings.envelope:
-            env = float(settings.envelope[joint])
-        elif env_window is not None:
-            env = env_window[joint]
+        env = envelope_for(joint)
         if mode == "calibrated" and env is None:
             raise UsageError(
                 f"detection: joint {joint} uses calibrated thresholds but no calibration "
@@ -340,7 +367,7 @@ def fault_thresholds(
             base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
             rec.update(source="profile", profile=profile)
         else:
-            sigma, slow = noise_scales(rf_of()[:, i], ~blanked, window_samples)
+            sigma, slow = scales[i]
             base = max(floor[i], settings.noise_k * sigma, settings.slow_k * slow)
             rec.update(
                 source="noise",
