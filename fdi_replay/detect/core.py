@@ -319,12 +319,13 @@ def detect(
     #: per joint, the fraction of the analysed time |r̄| is beyond the warning level
     beyond: list[float] = []
     n_live = int(np.count_nonzero(live_all))
-    for i in range(len(joints)):
+
+    def scan(i: int) -> tuple[float, tuple[list[Found], dict[int, int], JointFit]]:
+        """Joint i's threshold intervals (not yet classified) and its share beyond h_w."""
         a_i = np.abs(rf[:, i])  # one joint's |r̄| at a time: (N,), not (N, n)
         # np.mean of the live samples' comparison, as a count: the same number without
         # copying the live samples of |r̄| and h_w
         over = int(np.count_nonzero((a_i > h_w[:, i]) & live_all))
-        beyond.append(over / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
@@ -366,8 +367,14 @@ def detect(
             r_i = r_i - base[:, i]
         if found:
             r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
-        per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
-    del base
+        frac = over / n_live if n_live else 0.0
+        return frac, (found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings))
+
+    # the joints side by side in threads (the hysteresis and NumPy release the GIL)
+    for frac, entry in thread_map(scan, len(joints)):
+        beyond.append(frac)
+        per_joint.append(entry)
+    base = None  # each joint's r − b is in its fit; the (N, n) baseline goes
     # each joint's events in compiled chunks; in threads side by side where there are
     # enough, the costliest chunks (most samples) first so no thread is left with a long one
     chunks = [

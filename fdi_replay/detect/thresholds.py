@@ -133,11 +133,15 @@ def track_baseline(
     thresholding r̄ − b instead of r̄ measures that level rather than bounding it.
     """
     out = np.zeros_like(rf)
-    for i in range(rf.shape[1]):
+    blocked = np.ascontiguousarray(blocked)
+
+    def column(i: int) -> None:  # the joints side by side in threads (_track releases the GIL)
         col = np.zeros(rf.shape[0])
         _track(t_s, np.ascontiguousarray(rf[:, i]), np.ascontiguousarray(h_w[:, i]),
-               np.ascontiguousarray(blocked), float(tau_s), float(release), col)  # fmt: skip
+               blocked, float(tau_s), float(release), col)  # fmt: skip
         out[:, i] = col
+
+    thread_map(column, rf.shape[1])
     return out
 
 
