@@ -10,6 +10,7 @@ one line on stderr and a non-zero exit; Ctrl-C exits 130.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import signal
 import sys
@@ -156,4 +157,8 @@ def _clean(text: str) -> str:
 
 def console_main() -> None:
     """Console-script entry point."""
-    sys.exit(main())
+    code = main()
+    # the process ends here, every output written: leave its objects to the OS instead of
+    # a last collection and the finalizers of numba's compiled code (about 0.3 s at exit)
+    gc.freeze()
+    sys.exit(code)
