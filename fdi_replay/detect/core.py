@@ -370,8 +370,10 @@ def detect(
         frac = over / n_live if n_live else 0.0
         return frac, (found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings))
 
-    # the joints side by side in threads (the hysteresis and NumPy release the GIL)
-    for frac, entry in thread_map(scan, len(joints)):
+    # one joint at a time: side by side, each joint's |r̄| and interval temporaries would
+    # be held at once (+80 MB at the peak of an hour's 2-joint run) for no time gained
+    for i in range(len(joints)):
+        frac, entry = scan(i)
         beyond.append(frac)
         per_joint.append(entry)
     base = None  # each joint's r − b is in its fit; the (N, n) baseline goes

@@ -135,11 +135,10 @@ def track_baseline(
     out = np.zeros_like(rf)
     blocked = np.ascontiguousarray(blocked)
 
-    def column(i: int) -> None:  # the joints side by side in threads (_track releases the GIL)
-        col = np.zeros(rf.shape[0])
-        _track(t_s, np.ascontiguousarray(rf[:, i]), np.ascontiguousarray(h_w[:, i]),
-               blocked, float(tau_s), float(release), col)  # fmt: skip
-        out[:, i] = col
+    def column(i: int) -> None:
+        # the columns as they are (strided views, no copies), each joint in its own
+        # thread beside the others (_track releases the GIL)
+        _track(t_s, rf[:, i], h_w[:, i], blocked, float(tau_s), float(release), out[:, i])
 
     thread_map(column, rf.shape[1])
     return out
