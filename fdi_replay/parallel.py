@@ -23,7 +23,7 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
-__all__ = ["default_workers", "fork_map", "thread_map"]
+__all__ = ["core_cap", "default_workers", "fork_map", "thread_map"]
 
 T = TypeVar("T")
 
@@ -47,17 +47,23 @@ def _can_fork() -> bool:
     return sys.platform.startswith("linux") and not _JOB
 
 
+def core_cap() -> int:
+    """Threads or processes one analysis may keep busy: the cores it may run on, up to 4,
+    capped by ``FDI_REPLAY_WORKERS`` (1: everything in the calling thread)."""
+    cap = _MAX_WORKERS
+    given = os.environ.get("FDI_REPLAY_WORKERS", "").strip()
+    if given.isdigit():
+        cap = max(1, int(given))
+    return max(1, min(len(os.sched_getaffinity(0)), cap))
+
+
 def default_workers(n_tasks: int) -> int:
     """Worker processes for ``n_tasks``: one per core up to 4; 1 where a fork is unsafe."""
     if n_tasks < 2 or not _can_fork() or threading.active_count() > 1:
         return 1
     if multiprocessing.current_process().daemon:
         return 1
-    cap = _MAX_WORKERS
-    given = os.environ.get("FDI_REPLAY_WORKERS", "").strip()
-    if given.isdigit():
-        cap = max(1, int(given))
-    return max(1, min(len(os.sched_getaffinity(0)), cap, n_tasks))
+    return min(core_cap(), n_tasks)
 
 
 def fork_map(
@@ -103,13 +109,7 @@ def thread_map(
     it needs no fork, so it runs beside other threads (the observers', a batch's) and
     copies nothing. ``workers=None``: one per core up to 4 (``FDI_REPLAY_WORKERS`` caps
     it); ``order`` as for :func:`fork_map`; the results are in index order."""
-    if workers is None:
-        workers = _MAX_WORKERS
-        given = os.environ.get("FDI_REPLAY_WORKERS", "").strip()
-        if given.isdigit():
-            workers = max(1, int(given))
-        workers = min(workers, len(os.sched_getaffinity(0)))
-    w = max(1, min(workers, n))
+    w = max(1, min(core_cap() if workers is None else workers, n))
     if w == 1:
         return [fn(k) for k in range(n)]
     from concurrent.futures import ThreadPoolExecutor

@@ -14,6 +14,7 @@ from fdi_replay.errors import ModelError, SignalError, UsageError
 from fdi_replay.observers._kernel import observer_kernel
 from fdi_replay.observers.layout import IntArray, Layout, build_layout
 from fdi_replay.observers.settings import ObserverSettings
+from fdi_replay.parallel import core_cap
 from fdi_replay.results import SCHEMES, ResidualResult, Scheme
 from fdi_replay.robots.base import FloatArray, RobotModel, regressors
 
@@ -225,7 +226,8 @@ class _Ahead:
     """``fn(*blocks[k])`` for k = 0, 1, …, in order, each computed one step ahead in a
     helper thread while the caller works on the previous one (the regressors of the
     next block beside the observer loop of this one: both release the GIL for most of
-    their time). One block: no thread. Leaving the ``with`` waits for the pending one."""
+    their time). One block, or one core (:func:`fdi_replay.parallel.core_cap`): no
+    thread. Leaving the ``with`` waits for the pending one."""
 
     def __init__(self, fn: Callable[..., Any], blocks: Sequence[tuple[int, ...]]) -> None:
         self.fn, self.blocks, self.k = fn, blocks, 0
@@ -233,7 +235,7 @@ class _Ahead:
         self.pending: Future[Any] | None = None
 
     def __enter__(self) -> _Ahead:
-        if len(self.blocks) > 1:
+        if len(self.blocks) > 1 and core_cap() > 1:
             self.pool = ThreadPoolExecutor(1, thread_name_prefix="regressors")
             self.pending = self.pool.submit(self.fn, *self.blocks[0])
         return self

@@ -369,3 +369,29 @@ def test_a_caller_stopping_the_observer_leaves_no_thread() -> None:
     with pytest.raises(StopError):
         run_observer(GEARED, t, q, qd, u, scheme="adaptive", block_size=100, progress=Meter())
     assert _helper_threads() == []
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_the_look_ahead_thread_follows_the_worker_cap(
+    workers: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With two cores allowed, every block's regressors after the first are made in the
+    helper thread; ``FDI_REPLAY_WORKERS=1`` makes them all in the caller's thread."""
+    import os
+    import threading
+
+    if workers == "2" and len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: no helper thread to see")
+    monkeypatch.setenv("FDI_REPLAY_WORKERS", workers)
+    seen: list[str] = []
+
+    class Recording(_FailingRegressors):
+        def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            seen.append(threading.current_thread().name)
+            return super().regressors(q, qd)
+
+    t, q, qd, u = _synthetic(1000, seed=4)
+    run_observer(Recording(GEARED, -1), t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
+    assert len(seen) == 10
+    helper = [name.startswith("regressors") for name in seen]
+    assert helper == ([False] * 10 if workers == "1" else [True] * 10)
