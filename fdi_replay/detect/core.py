@@ -319,13 +319,14 @@ def detect(
     #: per joint, the fraction of the analysed time |r̄| is beyond the warning level
     beyond: list[float] = []
     n_live = int(np.count_nonzero(live_all))
-
-    def scan(i: int) -> tuple[float, tuple[list[Found], dict[int, int], JointFit]]:
-        """Joint i's threshold intervals (not yet classified) and its share beyond h_w."""
+    # one joint at a time: side by side, each joint's |r̄| and interval temporaries would
+    # be held at once (+80 MB at the peak of an hour's 2-joint run) for no time gained
+    for i in range(len(joints)):
         a_i = np.abs(rf[:, i])  # one joint's |r̄| at a time: (N,), not (N, n)
         # np.mean of the live samples' comparison, as a count: the same number without
         # copying the live samples of |r̄| and h_w
         over = int(np.count_nonzero((a_i > h_w[:, i]) & live_all))
+        beyond.append(over / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
         # filter (m samples) and the residual (3/K after r(0) = 0, beyond the blanking)
@@ -367,16 +368,8 @@ def detect(
             r_i = r_i - base[:, i]
         if found:
             r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
-        frac = over / n_live if n_live else 0.0
-        return frac, (found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings))
-
-    # one joint at a time: side by side, each joint's |r̄| and interval temporaries would
-    # be held at once (+80 MB at the peak of an hour's 2-joint run) for no time gained
-    for i in range(len(joints)):
-        frac, entry = scan(i)
-        beyond.append(frac)
-        per_joint.append(entry)
-    base = None  # each joint's r − b is in its fit; the (N, n) baseline goes
+        per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
+    del base
     # each joint's events in compiled chunks; in threads side by side where there are
     # enough, the costliest chunks (most samples) first so no thread is left with a long one
     chunks = [

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numba import njit
@@ -318,21 +318,26 @@ def fault_thresholds(
             return float(settings.envelope[joint])
         return env_window[joint] if env_window is not None else None
 
-    def has_profile(i: int, joint: str) -> bool:
-        return (
-            settings.profile is not None
-            and joint in settings.profile
-            and levels is not None
-            and levels[i] is not None
-        )
+    def model_of(i: int, joint: str) -> tuple[dict[str, float], FloatArray] | None:
+        """Joint i's threshold model and its h(t), where it has both."""
+        if settings.profile is None or joint not in settings.profile or levels is None:
+            return None
+        model_h = levels[i]
+        return None if model_h is None else (dict(settings.profile[joint]), model_h)
 
-    # the joints whose level is the log's noise (the last in the precedence below): their
-    # noise scales side by side, in threads (medians of the whole log, GIL released)
-    noisy = [
-        i for i, joint in enumerate(joints)
-        if (envelope_for(joint) is None or settings.mode_of(joint) == "fixed")
-        and fixed is None and not has_profile(i, joint)
-    ]  # fmt: skip
+    def source_of(i: int, joint: str) -> str:
+        """Where joint i's level comes from, in this precedence: a calibration source >
+        --threshold > the threshold model > the log's noise."""
+        if envelope_for(joint) is not None and settings.mode_of(joint) != "fixed":
+            return "calibrated"
+        if fixed is not None:
+            return "fixed"
+        return "profile" if model_of(i, joint) is not None else "noise"
+
+    sources = [source_of(i, joint) for i, joint in enumerate(joints)]
+    # the joints whose level is the log's noise: their noise scales side by side, in
+    # threads (medians of the whole log, GIL released)
+    noisy = [i for i, source in enumerate(sources) if source == "noise"]
     scales: dict[int, tuple[float, float]] = {}
     if noisy:
         rf, live = rf_of(), ~blanked  # made here, once: not by each thread
@@ -350,30 +355,25 @@ def fault_thresholds(
                 f"detection: joint {joint} uses calibrated thresholds but no calibration "
                 "window (--calibrate START:END) or fault-free envelope was given"
             )
-        profile = (
-            dict(settings.profile[joint])
-            if settings.profile is not None and joint in settings.profile
-            else None
-        )
         rec: dict[str, Any] = {"mode": mode}
         base_t: FloatArray | None = None
-        model_h = None if levels is None else levels[i]
-        # precedence: calibration source > --threshold > threshold model > the log's noise
-        if env is not None and mode != "fixed":
-            base = max(floor[i], settings.margin * env)
-            rec.update(envelope=env, source="calibrated")
-        elif fixed is not None:
-            base = fixed[i]
-            rec["source"] = "fixed"
-        elif profile is not None and model_h is not None:
+        source = sources[i]
+        if source == "calibrated":
+            base = max(floor[i], settings.margin * cast(float, env))
+            rec.update(envelope=env, source=source)
+        elif source == "fixed":
+            base = cast(list[float], fixed)[i]
+            rec["source"] = source
+        elif source == "profile":
+            profile, model_h = cast(tuple[dict[str, float], FloatArray], model_of(i, joint))
             base_t = np.maximum(model_h, floor[i])
             base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
-            rec.update(source="profile", profile=profile)
+            rec.update(source=source, profile=profile)
         else:
             sigma, slow = scales[i]
             base = max(floor[i], settings.noise_k * sigma, settings.slow_k * slow)
             rec.update(
-                source="noise",
+                source=source,
                 sigma=sigma,
                 sigma_slow=slow,
                 noise_k=settings.noise_k,

@@ -201,22 +201,20 @@ def _compiled_run(
     blocks = [(s0, a, min(a + block_size, s1)) for s0, s1 in segs
               for a in range(s0, s1, block_size)]  # fmt: skip
     with _Ahead(inputs, blocks) as ahead:  # block k+1's inputs made beside block k's loop
-        for s0, s1 in segs:
-            if store and held < s0:
+        for s0, a, b in blocks:
+            if a == s0 and store and held < s0:  # θ̂ held over the gap before a segment
                 th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]
-            for a in range(s0, s1, block_size):
-                b = min(a + block_size, s1)
-                Yp, Ya, D = ahead.next()
-                observer_kernel(
-                    t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
-                    layout.a_ptr, layout.a_col, layout.a_par,
-                    layout.p_ptr, layout.p_col, layout.p_par,
-                    layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
-                    r_out[a:b], th_out, store, a, stride,
-                )  # fmt: skip
-                if progress is not None:
-                    progress.update(float(b - a))
-            held = s1
+            Yp, Ya, D = ahead.next()
+            observer_kernel(
+                t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
+                layout.a_ptr, layout.a_col, layout.a_par,
+                layout.p_ptr, layout.p_col, layout.p_par,
+                layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
+                r_out[a:b], th_out, store, a, stride,
+            )  # fmt: skip
+            if progress is not None:
+                progress.update(float(b - a))
+            held = b
     if store and held < N:
         th_out[:, -(-held // stride) :] = theta[:, None]
     return r_out, th_out
