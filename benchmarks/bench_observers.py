@@ -83,8 +83,8 @@ def split_timing(
         observer_kernel(
             t[a:b], u[a:b], Ya, Yp, D, K, lay.gamma, lay.lo, lay.hi,
             lay.a_ptr, lay.a_col, lay.a_par, lay.p_ptr, lay.p_col, lay.p_par,
-            True, lay.coupled, a == 0, integ, r, g, theta, tprev, r_out[a:b], th_out, True, a,
-            1,
+            True, True, lay.coupled, a == 0, integ, r, g, theta, tprev, r_out[a:b], th_out,
+            True, a, 1,
         )  # fmt: skip
         c2 = time.thread_time()
         t_reg += c1 - c0

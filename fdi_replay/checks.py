@@ -27,8 +27,10 @@ __all__ = ["TORQUE_SCALE_FACTOR", "check_joints", "check_rate", "check_span", "r
 #: a commanded torque this many times off the model's own torque scale (either way)
 #: says the robot model is not this log's robot
 TORQUE_SCALE_FACTOR = 10.0
-#: samples the torque-scale check compares at most (evenly spaced over the log)
-_SCALE_SAMPLES = 1 << 14
+#: samples the torque-scale check compares at most (evenly spaced over the log): an RMS
+#: to within a few per cent, for a factor of 10, without a 7-joint arm's g(q) costing
+#: half a second (about 30 µs a sample)
+_SCALE_SAMPLES = 1 << 12
 
 
 def _min_gain(K: Gain) -> float:
@@ -133,7 +135,8 @@ def robot_fit_warnings(
             )
     u = np.asarray(signals.u, dtype=np.float64)
     act_idx = [i for i, a in enumerate(actuated) if a and i < u.shape[1]]
-    if act_idx and u.size and np.all(u[:, act_idx] == 0):
+    # column by column: u[:, act_idx] would copy the whole log's commands
+    if act_idx and u.size and not any(np.any(u[:, i]) for i in act_idx):
         which = ", ".join(joints[i] for i in act_idx)
         out.append(
             f"the commanded torques of {which} are zero throughout the log: a residual can"
@@ -143,7 +146,7 @@ def robot_fit_warnings(
 
     if isinstance(model, DynamicsModel) and act_idx and u.size:
         # a scale: evenly spaced samples, at most _SCALE_SAMPLES of them, tell it as well
-        # as every sample (g(q) of a 7-joint arm costs about 30 µs a sample)
+        # as every sample
         step = max(1, -(-u.shape[0] // _SCALE_SAMPLES))
         us = u[::step]
         try:

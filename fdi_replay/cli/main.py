@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -157,6 +158,10 @@ def _clean(text: str) -> str:
 
 def console_main() -> None:
     """Console-script entry point."""
+    # the analysis runs threads of its own (reader, observers, classification) on every
+    # core; OpenBLAS's workers would spin beside them after each matrix product. One BLAS
+    # thread, unless the user set it (read when NumPy loads, which is after this line)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     code = main()
     # the process ends here, every output written: leave its objects to the OS instead of
     # a last collection and the finalizers of numba's compiled code (about 0.3 s at exit)

@@ -59,6 +59,7 @@ def observer_kernel(  # noqa: PLR0917
     p_col: np.ndarray,
     p_par: np.ndarray,
     adapt: bool,
+    adapt_p: bool,
     coupled: bool,
     restart: bool,
     integ: np.ndarray,
@@ -77,6 +78,8 @@ def observer_kernel(  # noqa: PLR0917
     State: ``integ`` (n,) the integral I, ``r`` (n,) residual, ``g`` (n,) = u − ½ α̂ at the
     previous sample with the current θ̂, ``theta`` (P,), ``tprev`` (1,) last time.
     ``restart`` starts a segment at sample 0: r = 0 and integ = p̂ = Y_p θ̂_p.
+    ``adapt_p``: some Γ_p entry is non-zero; when none is, θ̂_p stays put and its update
+    (12)/(15) is skipped (on a 7-joint arm about a sixth of each sample's work).
     ``coupled``: some θ̂_α entry is in two joints' rows (:attr:`Layout.coupled`); when not,
     the coupled step's matrix is diagonal and each joint's r_k is solved on its own.
     ``th_out`` (P, ⌈N/stride⌉) gets θ̂ at every global sample index ``k0 + k`` that is
@@ -183,10 +186,10 @@ def observer_kernel(  # noqa: PLR0917
                 for m in range(a_ptr[i], a_ptr[i + 1]):
                     j = a_par[m]
                     theta[j] += gamma[j] * Ya[k, i, a_col[m]] * w
-                # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
-                for m in range(p_ptr[i], p_ptr[i + 1]):
-                    j = p_par[m]
-                    theta[j] += gamma[j] * D[k, i, p_col[m]] * w
+                if adapt_p:  # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
+                    for m in range(p_ptr[i], p_ptr[i + 1]):
+                        j = p_par[m]
+                        theta[j] += gamma[j] * D[k, i, p_col[m]] * w
             for j in range(P):  # projection onto [lo, hi]
                 if theta[j] < lo[j]:
                     theta[j] = lo[j]

@@ -209,7 +209,7 @@ def _compiled_run(
                 t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
                 layout.a_ptr, layout.a_col, layout.a_par,
                 layout.p_ptr, layout.p_col, layout.p_par,
-                layout.adapt, coupled, a == s0, integ, r, g, theta, tprev,
+                layout.adapt, adapt_p, coupled, a == s0, integ, r, g, theta, tprev,
                 r_out[a:b], th_out, store, a, stride,
             )  # fmt: skip
             if progress is not None:

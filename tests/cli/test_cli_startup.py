@@ -98,3 +98,35 @@ def test_argparse_and_print_live_only_in_the_cli_package() -> None:
     offenders = {k: v for k, v in offenders.items() if v}
     assert offenders == {}
     assert _uses(package / "cli" / "main.py") == {"argparse", "print"}  # the check can fail
+
+
+_BLAS_PROBE = """
+import os, sys
+from fdi_replay.cli import console_main
+numpy_before = "numpy" in sys.modules  # OpenBLAS reads its variable when NumPy loads
+sys.argv = ["fdi-replay", "--version"]
+try:
+    console_main()
+except SystemExit:
+    pass
+print(numpy_before, os.environ.get("OPENBLAS_NUM_THREADS"))
+"""
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "1"), ("3", "3")])
+def test_the_console_entry_keeps_openblas_to_one_thread_unless_told(
+    given: str | None, expected: str
+) -> None:
+    """The tool's own threads use the cores; OpenBLAS's idle workers would spin beside
+    them. The entry point asks for one BLAS thread before NumPy is loaded, and leaves a
+    value the user gave alone."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    done = subprocess.run(
+        [sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True, check=True,
+        timeout=60, env=env,
+    )  # fmt: skip
+    assert done.stdout.split()[-2:] == ["False", expected]

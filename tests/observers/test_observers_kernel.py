@@ -72,6 +72,12 @@ CASES = {
         None,
     ),
     "strong-adaptation": ({"gamma_alpha": 5.0, "gamma_p": 2.0, "bounds": (0.7, 1.2)}, 0.0, None),
+    # Γ_p = 0: the kernel skips θ̂_p's update (12)/(15) altogether
+    "theta_p-held": (
+        {"gamma_alpha": 5.0, "gamma_p": 0.0, "init_fraction": 0.5, "bounds": (0.7, 1.2)},
+        0.0,
+        [(0, 900), (950, 2000)],
+    ),
 }
 
 
@@ -95,6 +101,21 @@ def test_compiled_matches_reference_on_synthetic(scheme: Scheme, case: str, mode
     )
     _assert_same(fast, ref, 1e-9)
     assert np.nanmax(np.abs(fast.r)) > 1e-4  # something actually happened
+
+
+@pytest.mark.parametrize("scheme", ["adaptive", "adapt-detect"])
+def test_theta_p_stays_at_its_start_when_gamma_p_is_zero(scheme: Scheme) -> None:
+    """Γ_p = 0 in (12)/(15): θ̂_p is θ̂_p(0) at every sample while θ̂_α moves."""
+    t, q, qd, u = _synthetic(3000, seed=5, jitter=0.2)
+    s = ObserverSettings(gamma_alpha=5.0, gamma_p=0.0, init_fraction=0.8)
+    res = run_observer(GEARED, t, q, qd, u, scheme=scheme, settings=s, theta_stride=1)
+    layout = build_layout(GEARED, scheme, s)
+    p_names = {layout.names[j] for j in layout.p_par.tolist()}
+    a_names = {layout.names[j] for j in layout.a_par.tolist()} - p_names
+    assert p_names and a_names
+    for name in p_names:
+        np.testing.assert_array_equal(res.theta[name], res.theta0[name], err_msg=name)
+    assert all(np.ptp(res.theta[name]) > 0 for name in a_names)
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
