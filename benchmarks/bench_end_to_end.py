@@ -23,6 +23,11 @@ each timed around its call, after a warm-up on a short log so compiled kernels a
 loaded), and the whole command as the user runs it (a subprocess, start-up included),
 each with its ratio to the baseline. Peak RSS of the command comes from
 ``/usr/bin/time -v`` when present, else from ``getrusage`` of the children.
+
+A second table (``--only`` any, skipped with ``--no-short``) times what a short log
+costs: ``fdi-replay --help`` as a whole command (the median and the slowest of seven
+runs) and the HTML report of each sample log in process (what ``batch`` writes per log,
+after a warm-up), against the issue's 0.3 s for each.
 """
 
 from __future__ import annotations
@@ -406,6 +411,37 @@ def bench(
     return rows
 
 
+def short_rows(out: Path) -> list[str]:
+    """``--help`` as a whole command, and the HTML report of each Pendubot sample log."""
+    from fdi_replay.config import Settings
+    from fdi_replay.pipeline import analyze_log
+    from fdi_replay.report import write_reports
+
+    helps = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        subprocess.run([*FDI, "--help"], stdout=subprocess.DEVNULL, check=True)
+        helps.append(time.perf_counter() - t0)
+    logs = sorted(p for p in SAMPLE.parent.glob("*.mcap") if not p.name.startswith("panda"))
+    reports = []
+    for log in logs:
+        result = analyze_log(log, Settings(quiet=True))
+        best = math.inf
+        for k in range(3):  # the fastest of three: one log's report is a fraction of a second
+            t0 = time.perf_counter()
+            write_reports(result.report_input(), out / "short" / str(k), ("html",))
+            best = min(best, time.perf_counter() - t0)
+        reports.append(best)
+    return [
+        "| what | median [s] | slowest [s] | target [s] |",
+        "|---|---|---|---|",
+        f"| `fdi-replay --help` (whole command, 7 runs) | {np.median(helps):.3f} | "
+        f"{max(helps):.3f} | 0.3 |",
+        f"| HTML report of one sample log, in process ({len(logs)} logs, the batch default) "
+        f"| {np.median(reports):.3f} | {max(reports):.3f} | 0.3 |",
+    ]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -420,6 +456,7 @@ def main() -> int:
         "--first-run-only", action="store_true",
         help="time only the first command of each case (a quick check of the script)",
     )  # fmt: skip
+    ap.add_argument("--no-short", action="store_true", help="skip the short-log table")
     args = ap.parse_args()
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in CASES]
@@ -448,8 +485,9 @@ def main() -> int:
                                       scheme=("nominal", "adaptive", "adapt-detect")))  # fmt: skip
             write_reports(warm_result.report_input(), out / "warm", ("html", "json"))
             rows += bench(case, args.cache, args.minutes, out, args.first_run_only)
+        short = [] if args.no_short else ["", *short_rows(out)]
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs")
-    print("\n".join(rows))
+    print("\n".join(rows + short))
     return 0
 
 
