@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_K",
+    "EVENT_FIELDS",
     "FAULT_KINDS",
     "SCHEMES",
     "DetectionRecord",
@@ -167,14 +168,14 @@ class Event:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (the ``events.json`` entry)."""
-        d = {name: getattr(self, name) for name in _EVENT_FIELDS}  # asdict deep-copies
+        d = {name: getattr(self, name) for name in EVENT_FIELDS}  # asdict deep-copies
         d["fit"] = dict(self.fit)
         d["type"] = d.pop("kind")
         return d
 
 
 #: the fields of :class:`Event` in order (``dataclasses.fields`` is slow per event)
-_EVENT_FIELDS = tuple(f.name for f in fields(Event))
+EVENT_FIELDS = tuple(f.name for f in fields(Event))
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ import numpy as np
 
 from fdi_replay.jsontext import pretty_json
 from fdi_replay.report.model import ReportInput
-from fdi_replay.results import SchemeOutcome
+from fdi_replay.results import EVENT_FIELDS, SchemeOutcome
 
 __all__ = ["events_document", "jsonable"]
 
@@ -74,12 +74,28 @@ def _plain_dict(value: Mapping[Any, Any]) -> dict[str, Any]:
     return out
 
 
-def _event_dicts(outcome: SchemeOutcome) -> list[dict[str, Any]]:
+#: an event's keys in ``Event.to_dict``'s order, and the attribute each is read from
+_EVENT_KEYS = (*((n, n) for n in EVENT_FIELDS if n != "kind"), ("type", "kind"))
+
+
+def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
+    """``jsonable(e.to_dict())`` of each event, its scheme filled in, in one pass (not a
+    dict made and then walked again: a long log has tens of thousands of events)."""
     out = []
+    fallback = outcome.scheme
     for e in outcome.detection.events:
-        d = e.to_dict()
-        if not d.get("scheme"):
-            d["scheme"] = outcome.scheme
+        d: dict[str, Any] = {}
+        for key, attr in _EVENT_KEYS:
+            v = getattr(e, attr)
+            t = type(v)
+            if t is float:
+                d[key] = v if math.isfinite(v) else None
+            elif t is str or t is int or t is bool or v is None:
+                d[key] = v
+            else:  # the fit, or a value of another type
+                d[key] = jsonable(v)
+        if not d["scheme"]:
+            d["scheme"] = fallback
         out.append(d)
     return out
 
@@ -92,11 +108,16 @@ def events_document(data: ReportInput) -> dict[str, Any]:
     """The JSON document for ``data`` (see module docstring)."""
     # each event made plain once: the same dict is listed in "events" and in its scheme's
     # "by_scheme" entry (and written once, see dumps)
-    raw = {o.scheme: _event_dicts(o) for o in data.outcomes}
-    plain = {scheme: [jsonable(d) for d in ds] for scheme, ds in raw.items()}
+    by_scheme = {o.scheme: o for o in data.outcomes}
+    plain = {scheme: _plain_events(o) for scheme, o in by_scheme.items()}
+    # by the event's own time and joint
     order = sorted(
-        ((d, p) for scheme in raw for d, p in zip(raw[scheme], plain[scheme], strict=True)),
-        key=lambda pair: (pair[0]["start_s"], pair[0]["joint"]),
+        (
+            (e.start_s, e.joint, p)
+            for scheme, o in by_scheme.items()
+            for e, p in zip(o.detection.events, plain[scheme], strict=True)
+        ),
+        key=lambda item: (item[0], item[1]),
     )
     single = len(data.outcomes) == 1
     meta = {k: v for k, v in data.signals.meta.items() if k != "raw"}
@@ -122,7 +143,7 @@ def events_document(data: ReportInput) -> dict[str, Any]:
         },
     }
     result: dict[str, Any] = jsonable(doc)
-    result["events"] = [p for _, p in order]
+    result["events"] = [p for _, _, p in order]
     for scheme, entry in result["by_scheme"].items():
         entry["events"] = plain[scheme]
     return result

@@ -112,6 +112,31 @@ def test_an_event_is_the_same_line_in_events_and_by_scheme(tmp_path: Path) -> No
     assert text.count(line) == 2
 
 
+def test_each_event_is_its_to_dict_made_plain(tmp_path: Path) -> None:
+    """The events are made plain in one pass: the same dicts as ``jsonable`` of
+    ``Event.to_dict()`` (keys in its order, ``type`` last), NaN and ±inf null, NumPy
+    numbers plain, an empty scheme filled in with the outcome's."""
+    from fdi_replay.report.events_json import jsonable
+
+    data = synthetic_input()
+    events = data.outcomes[0].detection.events
+    events[0] = replace(events[0], peak=float("inf"), scheme="", start_ns=np.int64(5))
+    events[0].fit.update(rms_tail=float("nan"), n=np.float64(3.0), flag=np.bool_(True))
+    doc = events_document(data)
+    scheme = data.outcomes[0].scheme
+    expected = []
+    for e in events:
+        d = jsonable(e.to_dict())
+        d["scheme"] = d["scheme"] or scheme
+        expected.append(d)
+    got = doc["by_scheme"][scheme]["events"]
+    assert got == expected
+    assert [list(d) for d in got] == [list(d) for d in expected]
+    assert got[0]["peak"] is None and got[0]["fit"]["rms_tail"] is None
+    assert type(got[0]["start_ns"]) is int and got[0]["fit"]["flag"] is True
+    assert list(got[0])[-1] == "type" and got[0]["scheme"] == scheme
+
+
 def test_csv_and_parquet_columns(tmp_path: Path) -> None:
     data = synthetic_input(duration_s=1.0)
     for name in ("ts.csv", "ts.parquet"):
