@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -34,6 +34,8 @@ __all__ = [
 Backend = Literal["numba", "reference"]
 #: samples per block: one block's regressors (~2 MB) stay in cache for the loop
 DEFAULT_BLOCK = 1 << 13
+#: blocks whose regressors may be made ahead of the one the observer loop is on
+_AHEAD = 2
 #: with ``theta_stride=None``, θ̂ is stored every k-th sample so that the stored
 #: estimates hold at most this many values (64 MB, about what the residuals of an hour
 #: of the Pendubot take): every sample for the Pendubot up to 10 minutes at 1 kHz, every
@@ -221,39 +223,94 @@ def _compiled_run(
 
 
 class _Ahead:
-    """``fn(*blocks[k])`` for k = 0, 1, …, in order, each computed one step ahead in a
-    helper thread while the caller works on the previous one (the regressors of the
-    next block beside the observer loop of this one: both release the GIL for most of
-    their time). One block, or one core (:func:`fdi_replay.parallel.core_cap`): no
-    thread. Leaving the ``with`` waits for the pending one."""
+    """``fn(*blocks[k])`` for k = 0, 1, …, handed to the caller in order, made by a
+    helper thread and the caller side by side (the regressors of later blocks beside the
+    observer loop of this one: both release the GIL for most of their time).
+
+    The helper takes the blocks in order, at most :data:`_AHEAD` past the one the caller
+    is on; a caller whose next block is still being made takes the next free block
+    itself instead of waiting, so neither thread idles when one kind of work is slower.
+    A block's error reaches the caller when it gets to that block. One block, or one
+    core (:func:`fdi_replay.parallel.core_cap`): no thread. Leaving the ``with`` waits
+    for the helper's current block."""
 
     def __init__(self, fn: Callable[..., Any], blocks: Sequence[tuple[int, ...]]) -> None:
         self.fn, self.blocks, self.k = fn, blocks, 0
-        self.pool: ThreadPoolExecutor | None = None
-        self.pending: Future[Any] | None = None
+        self.thread: threading.Thread | None = None
+        self.cond = threading.Condition()
+        self.done: dict[int, tuple[bool, Any]] = {}  # block → (ok, result or error)
+        self.taken = 0  # blocks before it have been claimed by one of the two
+        self.stop = False
 
     def __enter__(self) -> _Ahead:
         if len(self.blocks) > 1 and core_cap() > 1:
-            self.pool = ThreadPoolExecutor(1, thread_name_prefix="regressors")
-            self.pending = self.pool.submit(self.fn, *self.blocks[0])
+            self.thread = threading.Thread(target=self._helper, name="regressors", daemon=True)
+            self.thread.start()
         return self
 
+    def _make(self, j: int, catch: type[BaseException] = Exception) -> None:
+        """Make block ``j`` (claimed by the calling thread) and file its outcome. The
+        caller lets Ctrl-C through at once; the helper files anything (else the caller
+        would wait for block ``j`` for ever)."""
+        try:
+            out: tuple[bool, Any] = (True, self.fn(*self.blocks[j]))
+        except catch as err:  # handed to the caller when it reaches block j
+            out = (False, err)
+        with self.cond:
+            self.done[j] = out
+            self.cond.notify_all()
+
+    def _claim(self, limit: int) -> int:
+        """The next free block below ``limit`` claimed (the lock held), or −1."""
+        j = self.taken
+        if j >= min(limit, len(self.blocks)):
+            return -1
+        self.taken = j + 1
+        return j
+
+    def _helper(self) -> None:
+        while True:
+            with self.cond:
+                j = -1 if self.stop else self._claim(self.k + _AHEAD)
+                while j < 0 and not self.stop and self.taken < len(self.blocks):
+                    self.cond.wait()
+                    j = -1 if self.stop else self._claim(self.k + _AHEAD)
+                if j < 0:
+                    return
+            self._make(j, BaseException)
+
     def next(self) -> Any:
-        """The next block's result (raises what ``fn`` raised)."""
+        """The next block's result (raises what ``fn`` raised for it)."""
         k = self.k
-        self.k += 1
-        if self.pool is None:
+        if self.thread is None:
+            self.k += 1
             return self.fn(*self.blocks[k])
-        assert self.pending is not None
-        result = self.pending.result()
-        self.pending = (
-            self.pool.submit(self.fn, *self.blocks[k + 1]) if k + 1 < len(self.blocks) else None
-        )
-        return result
+        while True:
+            with self.cond:
+                if k in self.done:
+                    ok, value = self.done.pop(k)
+                    if ok:
+                        self.k = k + 1  # the helper may go one block further
+                    else:
+                        self.stop = True  # nothing after a failed block is made
+                    self.cond.notify_all()
+                    break
+                j = self._claim(k + _AHEAD)
+                if j < 0:  # k is being made and nothing else is free: wait for it
+                    self.cond.wait()
+                    continue
+            self._make(j)  # k itself, or a later block while k is being made
+        if not ok:
+            raise value
+        return value
 
     def __exit__(self, *exc: object) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+        if self.thread is not None:
+            with self.cond:
+                self.stop = True
+                self.cond.notify_all()
+            self.thread.join()
+            self.done.clear()
 
 
 def lag_index(t: FloatArray, T: float, s0: int, a: int, b: int) -> IntArray:

@@ -339,18 +339,30 @@ def test_compiled_matches_reference_on_the_sample_logs(log: str, scheme: Scheme)
 
 
 class _FailingRegressors:
-    """A model whose regressors raise on the ``fail_at``-th block (0-based)."""
+    """A model whose regressors raise for the ``fail_at``-th block of 100 samples; the
+    blocks met are recorded (from either thread: under a lock) by their index, from
+    their last sample (the first may be a few samples early: the lag of (12))."""
 
-    def __init__(self, model: PlanarTwoR, fail_at: int) -> None:
-        self._model, self.calls, self.fail_at = model, 0, fail_at
+    def __init__(self, model: PlanarTwoR, fail_at: int, q_all: np.ndarray) -> None:
+        import threading
+
+        self._model, self.fail_at, self.q_all = model, fail_at, q_all
+        self.blocks: list[int] = []
+        self.threads: list[str] = []
+        self.lock = threading.Lock()
 
     def __getattr__(self, name: str) -> object:
         return getattr(self._model, name)
 
     def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        k, self.calls = self.calls, self.calls + 1
-        if k == self.fail_at:
-            raise ModelError(f"block {k} cannot be evaluated")
+        import threading
+
+        last = int(np.flatnonzero((self.q_all == q[-1]).all(axis=1))[0])
+        with self.lock:
+            self.blocks.append(last // 100)
+            self.threads.append(threading.current_thread().name)
+        if last // 100 == self.fail_at:
+            raise ModelError(f"block {self.fail_at} cannot be evaluated")
         return self._model.Y_p(q, qd), self._model.Y_alpha(q, qd)
 
 
@@ -366,10 +378,12 @@ def test_an_error_in_a_blocks_regressors_surfaces_and_leaves_no_thread(fail_at: 
     what they raise reaches the caller unchanged, later blocks are not evaluated, and the
     helper thread is gone when run_observer returns."""
     t, q, qd, u = _synthetic(1000, seed=4)
-    model = _FailingRegressors(GEARED, fail_at)
+    model = _FailingRegressors(GEARED, fail_at, q)
     with pytest.raises(ModelError, match=f"block {fail_at} cannot"):
         run_observer(model, t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
-    assert model.calls <= fail_at + 2  # at most one block evaluated ahead of the failure
+    # blocks are made in order, at most one past the one the loop is on
+    assert sorted(model.blocks) == list(range(len(model.blocks)))
+    assert max(model.blocks) <= fail_at + 1
     assert _helper_threads() == []
 
 
@@ -396,23 +410,87 @@ def test_a_caller_stopping_the_observer_leaves_no_thread() -> None:
 def test_the_look_ahead_thread_follows_the_worker_cap(
     workers: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """With two cores allowed, every block's regressors after the first are made in the
-    helper thread; ``FDI_REPLAY_WORKERS=1`` makes them all in the caller's thread."""
+    """With two cores allowed, a helper thread makes regressors ahead of the loop (the
+    caller makes one itself only when its next one is still being made); with
+    ``FDI_REPLAY_WORKERS=1`` the caller's thread makes them all. Each block once."""
     import os
-    import threading
 
     if workers == "2" and len(os.sched_getaffinity(0)) < 2:
         pytest.skip("one core: no helper thread to see")
     monkeypatch.setenv("FDI_REPLAY_WORKERS", workers)
-    seen: list[str] = []
+    t, q, qd, u = _synthetic(1000, seed=4)
+    model = _FailingRegressors(GEARED, -1, q)
+    run_observer(model, t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
+    assert sorted(model.blocks) == list(range(10))
+    helper = [name.startswith("regressors") for name in model.threads]
+    if workers == "1":
+        assert not any(helper)
+    else:
+        assert any(helper)
 
-    class Recording(_FailingRegressors):
+
+def test_slow_regressors_are_made_by_both_threads_with_the_same_result(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Regressors slower than the loop (a 7-joint arm's): the caller, its next block still
+    being made, makes a later one itself, so both threads work; the residuals and
+    estimates are those of a run in one thread, to the bit."""
+    import os
+    import time
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: no helper thread")
+
+    class Slow(_FailingRegressors):
         def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            seen.append(threading.current_thread().name)
+            time.sleep(0.02)
             return super().regressors(q, qd)
 
-    t, q, qd, u = _synthetic(1000, seed=4)
-    run_observer(Recording(GEARED, -1), t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
-    assert len(seen) == 10
-    helper = [name.startswith("regressors") for name in seen]
-    assert helper == ([False] * 10 if workers == "1" else [True] * 10)
+    t, q, qd, u = _synthetic(2000, seed=4)
+    monkeypatch.setenv("FDI_REPLAY_WORKERS", "2")
+    slow = Slow(GEARED, -1, q)
+    both = run_observer(slow, t, q, qd, u, scheme="adapt-detect", block_size=100)  # type: ignore[arg-type]
+    assert sorted(slow.blocks) == list(range(20))
+    assert {name.startswith("regressors") for name in slow.threads} == {True, False}
+    monkeypatch.setenv("FDI_REPLAY_WORKERS", "1")
+    one = run_observer(GEARED, t, q, qd, u, scheme="adapt-detect", block_size=100)
+    np.testing.assert_array_equal(both.r, one.r)
+    for name in one.theta:
+        np.testing.assert_array_equal(both.theta[name], one.theta[name])
+
+
+def test_ctrl_c_in_a_block_the_caller_makes_stops_at_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Ctrl-C while the caller's thread makes a block itself is not kept for that block's
+    turn: it stops the run there, and the helper thread is gone."""
+    import os
+    import threading
+    import time
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: no helper thread")
+
+    pressed: list[bool] = []
+    after: list[float] = []  # blocks the loop went on with after Ctrl-C
+
+    class Interrupted(_FailingRegressors):
+        def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if threading.current_thread() is threading.main_thread():
+                pressed.append(True)
+                raise KeyboardInterrupt
+            time.sleep(0.02)  # the helper is slow: the caller takes blocks too
+            return super().regressors(q, qd)
+
+    class Meter:
+        def update(self, advance: float = 1.0) -> None:
+            if pressed:
+                after.append(advance)
+
+    monkeypatch.setenv("FDI_REPLAY_WORKERS", "2")
+    t, q, qd, u = _synthetic(2000, seed=4)
+    model = Interrupted(GEARED, -1, q)
+    with pytest.raises(KeyboardInterrupt):
+        run_observer(model, t, q, qd, u, scheme="adapt-detect", block_size=100, progress=Meter())  # type: ignore[arg-type]
+    assert pressed and after == []
+    assert _helper_threads() == []
