@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,14 +33,15 @@ def test_results_come_back_in_index_order_whatever_the_order_handed_out() -> Non
     assert {pid for *_, pid in alone} == {os.getpid()}
 
 
-def test_a_failing_task_raises_in_the_caller() -> None:
+@pytest.mark.parametrize("map_", [fork_map, thread_map], ids=["fork_map", "thread_map"])
+def test_a_failing_task_raises_in_the_caller(map_: Callable[..., list[int]]) -> None:
     def task(k: int) -> int:
         if k == 5:
             raise ValueError("task 5 failed")
         return k
 
     with pytest.raises(ValueError, match="task 5 failed"):
-        fork_map(task, 8, workers=2)
+        map_(task, 8, workers=2)
 
 
 def test_a_nested_call_runs_in_its_worker() -> None:
@@ -83,18 +85,10 @@ def test_events_classified_side_by_side_are_the_serial_ones(
         ]
 
 
-def test_thread_map_keeps_index_order_and_raises_a_tasks_error() -> None:
+def test_thread_map_keeps_index_order() -> None:
     got = thread_map(lambda k: (k, threading.current_thread().name), 30, workers=2,
                      order=list(range(29, -1, -1)))  # fmt: skip
     assert [k for k, _ in got] == list(range(30))
     assert all(name.startswith("fdi-replay") for _, name in got)
     here = thread_map(lambda k: threading.current_thread().name, 5, workers=1)
     assert set(here) == {threading.current_thread().name}
-
-    def task(k: int) -> int:
-        if k == 7:
-            raise ValueError("task 7 failed")
-        return k
-
-    with pytest.raises(ValueError, match="task 7 failed"):
-        thread_map(task, 12, workers=2)

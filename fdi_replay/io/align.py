@@ -241,16 +241,17 @@ def align(
     u = np.empty((t.shape[0], len(joints)))
     drop_before = np.zeros(t.shape, bool)
     drop_stale = np.zeros(t.shape, bool)
-    held: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]
-    held = (np.empty(0, np.int64), np.empty(0, np.int64), drop_before, drop_stale)
+    held_t: NDArray[np.int64] | None = None  # the times `idx` holds (None: none yet)
+    idx = np.empty(0, np.int64)
     for j, s in enumerate(commands):
         if s.t.shape[0] == 0:
             raise SignalError(f"no finite commands for joint {joints[j]!r}")
-        if s.t is not held[0]:  # joints of one command message share their times: held once
-            held = (s.t, *_hold(s.t, t, max_gap_ns))
-            drop_before |= held[2]
-            drop_stale |= held[3]
-        u[:, j] = s.v[held[1]]
+        if s.t is not held_t:  # joints of one command message share their times: held once
+            held_t = s.t
+            idx, before, stale = _hold(s.t, t, max_gap_ns)
+            drop_before |= before
+            drop_stale |= stale
+        u[:, j] = s.v[idx]
     if drop_before.any():
         findings.append(
             _Finding(

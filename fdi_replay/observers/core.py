@@ -202,7 +202,7 @@ def _compiled_run(
 
     blocks = [(s0, a, min(a + block_size, s1)) for s0, s1 in segs
               for a in range(s0, s1, block_size)]  # fmt: skip
-    with _Ahead(inputs, blocks) as ahead:  # block k+1's inputs made beside block k's loop
+    with _Ahead(inputs, blocks) as ahead:  # later blocks' inputs made beside this one's loop
         for s0, a, b in blocks:
             if a == s0 and store and held < s0:  # θ̂ held over the gap before a segment
                 th_out[:, -(-held // stride) : -(-s0 // stride)] = theta[:, None]

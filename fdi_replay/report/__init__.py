@@ -25,6 +25,7 @@ __all__ = [
     "EXPORT_SUFFIXES",
     "FORMATS",
     "ReportInput",
+    "draws_series",
     "export_timeseries",
     "parse_formats",
     "timeseries_frame",
@@ -51,6 +52,12 @@ def parse_formats(text: str | Iterable[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
+def draws_series(formats: Iterable[str]) -> bool:
+    """Whether any of ``formats`` draws the per-sample series (r, r̄, the thresholds):
+    the HTML and PNG reports do, ``events.json`` does not."""
+    return any(f in ("html", "png") for f in formats)
+
+
 def write_reports(
     data: ReportInput,
     out_dir: str | Path,
@@ -61,7 +68,7 @@ def write_reports(
 ) -> list[Path]:
     """Write the requested report formats into ``out_dir``; return the paths written."""
     fmts = parse_formats(list(formats))
-    if "html" in fmts or "png" in fmts:
+    if draws_series(fmts):
         data.require_series("the " + "/".join(f for f in fmts if f != "json") + " report")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

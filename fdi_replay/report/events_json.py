@@ -20,7 +20,8 @@ to read with ``grep``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import operator
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict
 from typing import Any
 
@@ -59,10 +60,15 @@ def jsonable(value: Any) -> Any:
 
 
 def _plain_dict(value: Mapping[Any, Any]) -> dict[str, Any]:
-    """:func:`jsonable` of a mapping, its plain scalars taken in the loop (an event's
-    dozens of numbers without a call each)."""
+    """:func:`jsonable` of a mapping."""
+    return _plain_items(value.items())
+
+
+def _plain_items(items: Iterable[tuple[Any, Any]]) -> dict[str, Any]:
+    """:func:`jsonable` of the mapping of ``items``, its plain scalars taken in the loop
+    (an event's dozens of numbers without a call each)."""
     out: dict[str, Any] = {}
-    for k, v in value.items():
+    for k, v in items:
         key = k if type(k) is str else str(k)
         t = type(v)
         if t is float:
@@ -74,8 +80,9 @@ def _plain_dict(value: Mapping[Any, Any]) -> dict[str, Any]:
     return out
 
 
-#: an event's keys in ``Event.to_dict``'s order, and the attribute each is read from
-_EVENT_KEYS = (*((n, n) for n in EVENT_FIELDS if n != "kind"), ("type", "kind"))
+#: an event's keys in ``Event.to_dict``'s order, and what reads their values at once
+_EVENT_KEYS = (*(n for n in EVENT_FIELDS if n != "kind"), "type")
+_event_values = operator.attrgetter(*(n for n in EVENT_FIELDS if n != "kind"), "kind")
 
 
 def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
@@ -84,16 +91,7 @@ def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
     out = []
     fallback = outcome.scheme
     for e in outcome.detection.events:
-        d: dict[str, Any] = {}
-        for key, attr in _EVENT_KEYS:
-            v = getattr(e, attr)
-            t = type(v)
-            if t is float:
-                d[key] = v if math.isfinite(v) else None
-            elif t is str or t is int or t is bool or v is None:
-                d[key] = v
-            else:  # the fit, or a value of another type
-                d[key] = jsonable(v)
+        d = _plain_items(zip(_EVENT_KEYS, _event_values(e), strict=True))
         if not d["scheme"]:
             d["scheme"] = fallback
         out.append(d)
