@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import threading
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from fdi_replay.config import Settings, to_toml
 from fdi_replay.errors import ConfigError, SignalError, UsageError
 from fdi_replay.heap import release_free_memory
 from fdi_replay.progress import Progress
-from fdi_replay.report.model import ReportInput
+from fdi_replay.report.model import ReportInput, SchemeDrawing
 from fdi_replay.results import DetectionView, Event, Scheme, SchemeOutcome, Truth, load_truth
 from fdi_replay.signals import Signals
 
@@ -63,6 +64,8 @@ class AnalysisResult:
     truth_path: Path | None = None
     robot: str = ""
     detections: dict[str, Detection] = field(default_factory=dict)
+    #: per scheme, the HTML's drawing of the series let go (``draw_html=True``)
+    drawn: dict[str, SchemeDrawing] = field(default_factory=dict)
     #: the analysis as a whole may be meaningless (e.g. the robot does not fit the log)
     warnings: list[str] = field(default_factory=list)
 
@@ -88,6 +91,7 @@ class AnalysisResult:
             truth_path=self.truth_path,
             robot=self.robot,
             warnings=list(self.warnings),
+            drawn=dict(self.drawn),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -183,6 +187,7 @@ def analyze_log(
     on_note: Callable[[str], None] | None = None,
     progress: Callable[[float, str], Progress] | None = None,
     keep_series: bool = True,
+    draw_html: bool = False,
 ) -> AnalysisResult:
     """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot).
 
@@ -193,7 +198,10 @@ def analyze_log(
     scheme's per-sample arrays (r, θ̂, r̄ and the thresholds) go as soon as its events
     are found, so a run of several schemes holds one scheme's arrays at a time: the
     result has the events, metrics, mismatch and settings (``events.json``, the
-    summary), not what the HTML or PNG report or an export draws."""
+    summary), not what the HTML or PNG report or an export draws. With ``draw_html`` as
+    well, each scheme's part of the HTML page (:func:`fdi_replay.report.html.draw_scheme`)
+    is drawn from its arrays before they go, so the HTML report can still be written
+    (the PNG figures and the exports cannot)."""
     from fdi_replay.detect import (
         DetectSettings,
         detect,
@@ -297,6 +305,9 @@ def analyze_log(
 
     outcomes: list[SchemeOutcome] = []
     detections: dict[str, Detection] = {}
+    drawn: dict[str, SchemeDrawing] = {}
+    if draw_html and not keep_series:
+        from fdi_replay.report.html import draw_scheme
     n = signals.n_samples
     total = float(n * len(settings.scheme))
     qd = signals.qd
@@ -343,14 +354,13 @@ def analyze_log(
                 qd=qd,
                 shared=shared,
             )
-            view = DetectionView.from_detection(det, (n, len(joints)), scheme, series=keep_series)
-            kept = result
+            drawing = draw_html and not keep_series
+            view = DetectionView.from_detection(
+                det, (n, len(joints)), scheme, series=keep_series or drawing
+            )
             if keep_series:
                 detections[scheme] = det
-            else:  # the events and the mismatch only: the arrays go with det and result
-                kept = dataclasses.replace(result, r=result.r[:0].copy(), theta={}, theta_t_s=None)
-            del det, result
-            release_free_memory()  # detection's temporaries, before the next scheme's
+            del det
             metrics = (
                 score(
                     view.events,
@@ -361,7 +371,24 @@ def analyze_log(
                 if truth is not None
                 else None
             )
-            outcomes.append(SchemeOutcome(result=kept, detection=view, metrics=metrics))
+            outcome = SchemeOutcome(result=result, detection=view, metrics=metrics)
+            if drawing:
+                drawn[scheme] = draw_scheme(
+                    ReportInput(log_path, signals, [outcome], truth=truth, truth_path=truth_path),
+                    outcome,
+                )
+            if not keep_series:  # the events and the mismatch only: the arrays go
+                outcome = SchemeOutcome(
+                    result=dataclasses.replace(
+                        result, r=result.r[:0].copy(), theta={}, theta_t_s=None
+                    ),
+                    detection=DetectionView(events=view.events, mismatch=view.mismatch),
+                    metrics=metrics,
+                )
+            del result, view
+            release_free_memory()  # detection's temporaries, before the next scheme's
+            outcomes.append(outcome)
+            del outcome
 
     effective = settings.to_dict()
     effective.pop("stages", None)
@@ -385,6 +412,7 @@ def analyze_log(
         truth_path=truth_path,
         robot=model.name,
         detections=detections,
+        drawn=drawn,
         warnings=robot_fit_warnings(model, signals, settings.robot, joint_map),
     )
 
@@ -414,8 +442,10 @@ def residuals_in_turn(
     """``run(scheme, bar)`` for each scheme, in order. With several schemes the
     observers run one after the other in a worker thread (the compiled kernel releases
     the GIL), so the caller detects on one scheme while the next one's residuals are
-    computed; only the worker advances ``bar``. When the caller stops (an error, an
-    interrupt, or it leaves the loop), the worker stops at its next block."""
+    computed, and no further: at most two schemes' residuals are held at once (the one
+    the caller has and the next). Only the worker advances ``bar``. When the caller
+    stops (an error, an interrupt, or it leaves the loop), the worker stops at its next
+    block."""
     if len(schemes) == 1:
         yield run(schemes[0], bar)
         return
@@ -424,11 +454,16 @@ def residuals_in_turn(
     stop = threading.Event()
     meter = _StopAware(bar, stop)
     with ThreadPoolExecutor(1, thread_name_prefix="observers") as pool:
-        pending = [pool.submit(run, scheme, meter) for scheme in schemes]
+        later = iter(schemes)
+        pending = [pool.submit(run, next(later), meter)]
         try:
             while pending:
                 # taken off the list first: a result the caller has let go is not kept
                 result = pending.pop(0).result()
+                # the next scheme is computed while the caller detects on this one
+                pending.extend(
+                    pool.submit(run, scheme, meter) for scheme in itertools.islice(later, 1)
+                )
                 yield result
                 del result
         finally:

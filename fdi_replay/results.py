@@ -203,9 +203,12 @@ class DetectionRecord(Protocol):
 
     events: list[Event]
     r_filtered: FloatArray
-    threshold_warning: FloatArray
     threshold_fault: FloatArray
     mismatch: list[JointMismatch]
+
+    @property
+    def threshold_warning(self) -> FloatArray:
+        """The warning level (N, n)."""
 
 
 @dataclass

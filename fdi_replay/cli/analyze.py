@@ -352,11 +352,13 @@ def run(args: argparse.Namespace) -> int:
     formats = list(settings.formats)
     if settings.report and "html" not in formats:
         formats.insert(0, "html")
-    from fdi_replay.report import draws_series
+    from fdi_replay.report import series_options
 
     # the per-sample arrays are kept only for what draws or exports them
-    series = bool(settings.export) or draws_series(formats)
-    result = analyze_log(log, settings, on_note=say_note, progress=bar, keep_series=series)
+    keep, draw = series_options(formats, export=bool(settings.export))
+    result = analyze_log(
+        log, settings, on_note=say_note, progress=bar, keep_series=keep, draw_html=draw
+    )
     for warning in result.warnings:
         print(f"fdi-replay: warning: {warning}", file=sys.stderr)
     written: list[Path] = []

@@ -45,8 +45,9 @@ FloatArray = NDArray[np.float64]
 class Detection:
     """What :func:`detect` found on one residual result.
 
-    ``r_filtered``, ``threshold_warning``, ``threshold_fault``: (N, n), always
-    time-varying arrays (constant columns for fixed thresholds); ``blanked``: (N,)
+    ``r_filtered``, ``threshold_fault``: (N, n), always time-varying arrays (constant
+    columns for fixed thresholds); ``threshold_warning`` is ``warning_fraction`` times
+    ``threshold_fault``, made when asked for (not held beside it); ``blanked``: (N,)
     True where no event may start (start-up blanking, outside segments).
     ``settings``: the effective settings (JSON-ready), with per-joint threshold
     records under ``"thresholds"`` and the filter lag under ``"filter"``.
@@ -54,14 +55,19 @@ class Detection:
 
     events: list[Event]
     r_filtered: FloatArray
-    threshold_warning: FloatArray
     threshold_fault: FloatArray
+    warning_fraction: float
     settings: dict[str, Any]
     joint_names: tuple[str, ...] = ()
     scheme: str = ""
     blanked: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: joints whose residual is off from the first sample (model mismatch, not a fault)
     mismatch: list[JointMismatch] = field(default_factory=list)
+
+    @property
+    def threshold_warning(self) -> FloatArray:
+        """h_w = warning_fraction · h_f, (N, n)."""
+        return self.warning_fraction * self.threshold_fault
 
     def events_of(self, joint: str) -> list[Event]:
         """Events of one joint, by name."""
@@ -296,10 +302,14 @@ def detect(
         tracked=tracked,
     )
     del levels
-    h_w = settings.warning_fraction * h_f
+    # the warning level h_w = warning_fraction · h_f is made per joint where it is used
+    # (as the whole (N, n) array only for the baseline follower), not held beside h_f
+    wf = settings.warning_fraction
     base: FloatArray | None = None
     if tracked:
-        base = track_baseline(t_s, rf, h_w, blanked, tau_s=tau_b, release=settings.release_fraction)
+        base = track_baseline(
+            t_s, rf, wf * h_f, blanked, tau_s=tau_b, release=settings.release_fraction
+        )
         rf -= base  # r̄ − b, in place (its column of r̄ is filtered again if ever needed)
 
     def raw_filtered(i: int) -> FloatArray:
@@ -322,10 +332,11 @@ def detect(
     # one joint at a time: side by side, each joint's |r̄| and interval temporaries would
     # be held at once (+80 MB at the peak of an hour's 2-joint run) for no time gained
     for i in range(len(joints)):
-        a_i = np.abs(rf[:, i])  # one joint's |r̄| at a time: (N,), not (N, n)
+        a_i = np.abs(rf[:, i])  # one joint's |r̄| and h_w at a time: (N,), not (N, n)
+        h_w = wf * h_f[:, i]
         # np.mean of the live samples' comparison, as a count: the same number without
         # copying the live samples of |r̄| and h_w
-        over = int(np.count_nonzero((a_i > h_w[:, i]) & live_all))
+        over = int(np.count_nonzero((a_i > h_w) & live_all))
         beyond.append(over / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
@@ -345,7 +356,7 @@ def detect(
             for iv in intervals(
                 ts,
                 a_i[s0:s1],
-                h_w[s0:s1, i],
+                h_w[s0:s1],
                 h_f[s0:s1, i],
                 blanked[s0:s1],
                 release_fraction=settings.release_fraction,
@@ -359,7 +370,7 @@ def detect(
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
-        del a_i
+        del a_i, h_w
         # the columns made contiguous once, not by each compiled chunk of events (and not
         # at all when there is nothing to classify); the fit sees the fault measured from
         # the level before it, r − b
@@ -467,8 +478,8 @@ def detect(
     return Detection(
         events=events,
         r_filtered=rf,
-        threshold_warning=h_w,
         threshold_fault=h_f,
+        warning_fraction=wf,
         settings=eff,
         joint_names=joints,
         scheme=result.scheme,

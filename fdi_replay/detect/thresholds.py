@@ -367,7 +367,11 @@ def fault_thresholds(
         elif source == "profile":
             profile, model_h = cast(tuple[dict[str, float], FloatArray], model_of(i, joint))
             base_t = np.maximum(model_h, floor[i])
-            base = float(np.median(base_t[~blanked])) if (~blanked).any() else float(base_t[0])
+            live_t = base_t[~blanked]  # a copy already: the median may sort it in place
+            base = (
+                float(np.median(live_t, overwrite_input=True)) if live_t.size else float(base_t[0])
+            )
+            del live_t
             rec.update(source=source, profile=profile)
         else:
             sigma, slow = scales[i]

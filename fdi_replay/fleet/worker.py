@@ -178,11 +178,11 @@ def task_key(task: LogTask) -> str | None:
 
 def _analyse(task: LogTask) -> dict[str, Any]:
     from fdi_replay.pipeline import analyze_log
-    from fdi_replay.report import draws_series, export_timeseries, write_reports
+    from fdi_replay.report import export_timeseries, series_options, write_reports
     from fdi_replay.signals import INFO_KINDS
 
-    series = bool(task.export_suffix) or draws_series(task.formats)
-    result = analyze_log(Path(task.path), task.settings, keep_series=series)
+    keep, draw = series_options(task.formats, export=bool(task.export_suffix))
+    result = analyze_log(Path(task.path), task.settings, keep_series=keep, draw_html=draw)
     folder = log_folder(task.out, task.name)
     data = result.report_input()
     written: list[Path] = []

@@ -25,9 +25,9 @@ __all__ = [
     "EXPORT_SUFFIXES",
     "FORMATS",
     "ReportInput",
-    "draws_series",
     "export_timeseries",
     "parse_formats",
+    "series_options",
     "timeseries_frame",
     "write_reports",
 ]
@@ -52,10 +52,15 @@ def parse_formats(text: str | Iterable[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def draws_series(formats: Iterable[str]) -> bool:
-    """Whether any of ``formats`` draws the per-sample series (r, r̄, the thresholds):
-    the HTML and PNG reports do, ``events.json`` does not."""
-    return any(f in ("html", "png") for f in formats)
+def series_options(formats: Iterable[str], *, export: bool = False) -> tuple[bool, bool]:
+    """``analyze_log``'s ``(keep_series, draw_html)`` for writing ``formats`` (and
+    an export when ``export``): the PNG figures and the exports draw the whole per-sample
+    series (r, r̄, the thresholds, θ̂), so they are kept; the HTML page needs only its
+    drawing of them, made per scheme as soon as its events are found; ``events.json``
+    needs neither."""
+    fmts = set(formats)
+    keep = export or "png" in fmts
+    return keep, not keep and "html" in fmts
 
 
 def write_reports(
@@ -68,8 +73,10 @@ def write_reports(
 ) -> list[Path]:
     """Write the requested report formats into ``out_dir``; return the paths written."""
     fmts = parse_formats(list(formats))
-    if draws_series(fmts):
+    if "png" in fmts:
         data.require_series("the " + "/".join(f for f in fmts if f != "json") + " report")
+    elif "html" in fmts:  # a drawing made during the analysis stands in for the series
+        data.require_series("the html report", drawn=True)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")

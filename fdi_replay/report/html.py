@@ -28,10 +28,10 @@ from fdi_replay.report.html_log import (
     truth_section,
     warnings_section,
 )
-from fdi_replay.report.model import ReportInput
+from fdi_replay.report.model import ReportInput, SchemeDrawing
 from fdi_replay.results import SchemeOutcome
 
-__all__ = ["esc", "render_html"]
+__all__ = ["draw_scheme", "esc", "render_html"]
 
 #: the policy without scripts; :func:`csp` adds the scripts' hashes
 CSP = (
@@ -238,7 +238,11 @@ def _figures(data: ReportInput, interactive: bool) -> str:
             "figure as PNG.</p></noscript>"
             "<div id='fdi-charts'></div>"
         )
-    closeups = [(o.scheme, svg_closeups(data, o)) for o in data.outcomes]
+    drawn = data.drawn  # schemes whose series the analysis drew and let go
+    closeups = [
+        (o.scheme, drawn[o.scheme].closeups if o.scheme in drawn else svg_closeups(data, o))
+        for o in data.outcomes
+    ]
     if any(svg for _, svg in closeups):
         parts.append("<h3>Close-ups of the events</h3>")
         for scheme, svg in closeups:
@@ -296,6 +300,23 @@ def _settings_section(data: ReportInput, settings_toml: str, command: str) -> st
         "them as <code>SETTINGS.toml</code> and run</p>"
         + (f"<pre class='cmd'>{esc(command)}</pre>" if command else "")
         + f"<pre class='toml'>{esc(snippet)}</pre></details></section>"
+    )
+
+
+def draw_scheme(data: ReportInput, outcome: SchemeOutcome) -> SchemeDrawing:
+    """What the page draws of ``outcome``'s per-sample series (its residual and
+    parameter charts, its close-ups, which joints have a finite residual): the same
+    parts :func:`render_html` would draw from them, made while the analysis still holds
+    them (``data`` gives the signals and the truth)."""
+    from fdi_replay.report import interactive as ia
+    from fdi_replay.report.svg_figures import svg_closeups
+    from fdi_replay.report.verdict import finite_residual
+
+    return SchemeDrawing(
+        residuals=ia.residual_group(data, outcome),
+        parameters=ia.parameter_group(data, outcome),
+        closeups=svg_closeups(data, outcome),
+        finite=frozenset(j for j in data.joint_names if finite_residual(outcome, j)),
     )
 
 

@@ -197,7 +197,8 @@ def _segments(data: ReportInput, n: int) -> list[tuple[int, int]]:
     return segs or [(0, n)]
 
 
-def _residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
+def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
+    """The charts of one scheme's residuals: r, r̄ and ±h per joint."""
     res = o.result
     det = o.detection
     t = res.t_s
@@ -267,7 +268,8 @@ def _signal_group(
     return {"title": title, "charts": charts}
 
 
-def _parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | None:
+def parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | None:
+    """The charts of one scheme's estimates θ̂(t)/θ̂(0) (None without estimates)."""
     res = o.result
     if not res.theta:
         return None
@@ -301,7 +303,11 @@ def _parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | No
 
 def chart_data(data: ReportInput) -> dict[str, Any]:
     """The JSON document the page's charts draw: groups of charts, one per joint."""
-    groups: list[dict[str, Any]] = [_residual_group(data, o) for o in data.outcomes]
+    drawn = data.drawn  # schemes whose series the analysis drew and let go
+    groups: list[dict[str, Any]] = [
+        drawn[o.scheme].residuals if o.scheme in drawn else residual_group(data, o)
+        for o in data.outcomes
+    ]
     s = data.signals
     for values, title, symbol, unit in (
         (s.q, "Joint positions", "q", "rad"),
@@ -312,7 +318,7 @@ def chart_data(data: ReportInput) -> dict[str, Any]:
         if g is not None:
             groups.append(g)
     for o in data.outcomes:
-        g = _parameter_group(data, o)
+        g = drawn[o.scheme].parameters if o.scheme in drawn else parameter_group(data, o)
         if g is not None:
             groups.append(g)
     lo, hi = time_range(data)

@@ -18,7 +18,23 @@ from fdi_replay.errors import UsageError
 from fdi_replay.results import SchemeOutcome, Truth
 from fdi_replay.signals import Signals
 
-__all__ = ["ReportInput"]
+__all__ = ["ReportInput", "SchemeDrawing"]
+
+
+@dataclass(frozen=True)
+class SchemeDrawing:
+    """What the HTML page draws of one scheme's per-sample series, made while they are
+    in memory so that they can go before the report is written
+    (``analyze_log(draw_html=True)``): plain lists and text, a few kB per chart."""
+
+    #: the chart group of r, r̄ and ±h (:func:`fdi_replay.report.interactive.residual_group`)
+    residuals: dict[str, Any]
+    #: the chart group of θ̂(t)/θ̂(0), None for a scheme without estimates
+    parameters: dict[str, Any] | None
+    #: the SVG close-ups of the first fault events, None when there are none
+    closeups: str | None
+    #: the joints whose residual has a finite sample (the others are "not analysed")
+    finite: frozenset[str]
 
 
 @dataclass
@@ -35,6 +51,8 @@ class ReportInput:
     #: warnings about the analysis as a whole, e.g. a robot model that does not fit
     #: the log's joints (names, count or torque scale); shown at the top of the report
     warnings: list[str] = field(default_factory=list)
+    #: per scheme, the HTML's drawing of series the analysis has already let go
+    drawn: Mapping[str, SchemeDrawing] = field(default_factory=dict)
 
     @property
     def stem(self) -> str:
@@ -53,10 +71,14 @@ class ReportInput:
                 return o
         return None
 
-    def require_series(self, what: str) -> None:
+    def require_series(self, what: str, *, drawn: bool = False) -> None:
         """Raise UsageError when the analysis let its per-sample arrays go
-        (``analyze_log(keep_series=False)``): ``what`` (a report, an export) draws them."""
-        if self.signals.n_samples and any(o.result.r.shape[0] == 0 for o in self.outcomes):
+        (``analyze_log(keep_series=False)``): ``what`` (a report, an export) draws them.
+        ``drawn``: a scheme's :class:`SchemeDrawing` stands in for its arrays (the HTML)."""
+        if self.signals.n_samples and any(
+            o.result.r.shape[0] == 0 and not (drawn and o.scheme in self.drawn)
+            for o in self.outcomes
+        ):
             raise UsageError(
                 f"{what}: {self.log_path.name} was analysed with keep_series=False, so its "
                 "residuals and thresholds were not kept; analyse it with keep_series=True"

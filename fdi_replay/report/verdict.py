@@ -22,7 +22,7 @@ import numpy as np
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import Event, JointMismatch, SchemeOutcome
 
-__all__ = ["VERDICTS", "JointVerdict", "evidence", "joint_verdicts"]
+__all__ = ["VERDICTS", "JointVerdict", "evidence", "finite_residual", "joint_verdicts"]
 
 #: verdict names, in the order of severity the report sorts by
 VERDICTS = ("fault", "model mismatch", "not analysed", "healthy")
@@ -43,7 +43,8 @@ class JointVerdict:
     others: dict[str, Event | None] = field(default_factory=dict)
 
 
-def _finite_residual(outcome: SchemeOutcome, joint: str) -> bool:
+def finite_residual(outcome: SchemeOutcome, joint: str) -> bool:
+    """Whether ``joint``'s residual in ``outcome`` has a finite sample."""
     names = list(outcome.result.joint_names)
     if joint not in names:
         return False
@@ -85,7 +86,12 @@ def joint_verdicts(data: ReportInput) -> list[JointVerdict]:
             verdict = "model mismatch"
         elif faults:
             verdict = "fault"
-        elif not any(_finite_residual(o, joint) for o in data.outcomes):
+        elif not any(
+            joint in data.drawn[o.scheme].finite
+            if o.scheme in data.drawn
+            else finite_residual(o, joint)
+            for o in data.outcomes
+        ):
             verdict = "not analysed"
         else:
             verdict = "healthy"

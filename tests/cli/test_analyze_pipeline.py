@@ -204,6 +204,22 @@ def test_a_caller_that_stops_stops_the_observers_at_their_next_block() -> None:
     assert bar.done < 5 + 2000
 
 
+def test_the_observers_run_one_scheme_ahead_of_the_caller_and_no_further() -> None:
+    started: list[str] = []
+
+    def run(scheme: str, bar: ProgressLike) -> str:
+        started.append(scheme)
+        return scheme
+
+    turns = residuals_in_turn(run, SCHEMES, _Meter())  # type: ignore[arg-type]
+    assert next(turns) == SCHEMES[0]
+    time.sleep(0.2)  # the worker has long finished the second scheme by now
+    assert started == list(SCHEMES[:2])  # the third waits for the caller to take the second
+    assert next(turns) == SCHEMES[1]
+    assert list(turns) == [SCHEMES[2]]
+    assert started == list(SCHEMES)
+
+
 def test_an_observer_error_is_raised_at_its_schemes_turn() -> None:
     def run(scheme: str, bar: ProgressLike) -> str:
         if scheme == SCHEMES[1]:
@@ -289,3 +305,74 @@ def test_without_series_the_same_answers_and_each_schemes_arrays_are_let_go(
         with pytest.raises(UsageError, match="keep_series=False"):
             draw()
     assert not (tmp_path / f"{exp1_ideal.stem}.html").exists()
+
+
+def test_the_html_drawn_during_the_analysis_is_the_page_of_a_full_run(
+    exp1_ideal: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``draw_html=True`` (what the CLI and the batch pass for an HTML report): each
+    scheme's arrays go once its part of the page is drawn, and the page is the same, byte
+    for byte, as the one drawn from a full result; the PNG figures and the exports, which
+    need the arrays themselves, say why they cannot be made."""
+    import gc
+    import weakref
+
+    import fdi_replay.detect as det_mod
+    from fdi_replay.report import export_timeseries, write_reports
+
+    detect = det_mod.detect
+    done: list[weakref.ref[np.ndarray]] = []
+    alive: list[int] = []
+
+    def detected(result: object, *args: object, **kwargs: object) -> object:
+        gc.collect()
+        alive.append(sum(ref() is not None for ref in done))
+        out = detect(result, *args, **kwargs)  # type: ignore[arg-type]
+        arrays = [result.r, *result.theta.values(), out.r_filtered, out.threshold_fault]  # type: ignore[attr-defined]
+        done.extend(weakref.ref(x) for x in arrays)
+        return out
+
+    settings = Settings(scheme=SCHEMES, quiet=True)
+    full = analyze_log(exp1_ideal, settings)
+    monkeypatch.setattr(det_mod, "detect", detected)
+    drawn = analyze_log(exp1_ideal, settings, keep_series=False, draw_html=True)
+    assert alive == [0, 0, 0]
+    gc.collect()
+    assert [ref for ref in done if ref() is not None] == []
+    assert sorted(drawn.drawn) == sorted(SCHEMES)
+    assert all(o.result.r.shape == (0, 2) for o in drawn.outcomes)
+    pages = []
+    for result, folder in ((full, tmp_path / "full"), (drawn, tmp_path / "drawn")):
+        write_reports(result.report_input(), folder, ("html", "json"), command="x")
+        pages.append(
+            [(folder / f"{exp1_ideal.stem}{ext}").read_bytes() for ext in (".html", ".events.json")]
+        )
+    assert pages[0] == pages[1]
+    assert b"fig-closeups-adapt-detect" in pages[1][0]  # the drawings are on the page
+    for draw in (
+        lambda: write_reports(drawn.report_input(), tmp_path / "png", ("html", "png")),
+        lambda: export_timeseries(drawn.report_input(), tmp_path / "x.csv"),
+    ):
+        with pytest.raises(UsageError, match="keep_series=False"):
+            draw()
+    assert not (tmp_path / "png").exists()
+
+
+@pytest.mark.parametrize(
+    ("formats", "export", "expected"),
+    [
+        (("json",), False, (False, False)),
+        (("html",), False, (False, True)),
+        (("html", "json"), False, (False, True)),
+        (("html", "png"), False, (True, False)),
+        (("png",), False, (True, False)),
+        (("json",), True, (True, False)),
+        ((), False, (False, False)),
+    ],
+)
+def test_series_are_kept_only_for_what_draws_them_whole(
+    formats: tuple[str, ...], export: bool, expected: tuple[bool, bool]
+) -> None:
+    from fdi_replay.report import series_options
+
+    assert series_options(formats, export=export) == expected
