@@ -237,8 +237,9 @@ def decode_baseline(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-#: the stages the pipeline's own thread runs one after the other (they add up)
-MAIN_THREAD = ("read", "differentiate", "wait", "detect")
+#: the stages the pipeline's own thread runs one after the other (they add up; "report"
+#: is, within the pipeline, the HTML's drawing of each scheme as its events are found)
+MAIN_THREAD = ("read", "differentiate", "wait", "detect", "report")
 STAGE_LABEL = {
     "observers": "observers (a worker thread, beside detect)",
     "wait": "waiting for the observers",
@@ -264,6 +265,7 @@ class Stages:
         import fdi_replay.io as fio
         import fdi_replay.observers as obs
         import fdi_replay.pipeline as pipe
+        import fdi_replay.report.html as html
 
         targets = [
             (fio, "load_signals", "read"),
@@ -271,6 +273,8 @@ class Stages:
             (obs, "run_observer", "observers"),
             (det, "detect", "detect"),
             (det, "score", "detect"),
+            # the HTML's drawing of each scheme, made in the pipeline as the CLI asks
+            (html, "draw_scheme", "report"),
         ]
         saved: list[tuple[Any, str, Any]] = []
         for mod, attr, stage in targets:
@@ -327,20 +331,22 @@ def run_stages(
     """The pipeline in this process, each stage timed, then the report."""
     from fdi_replay.config import Settings
     from fdi_replay.pipeline import analyze_log
-    from fdi_replay.report import write_reports
+    from fdi_replay.report import series_options, write_reports
 
     st = Stages()
     settings = Settings(robot=robot, scheme=schemes, quiet=True)
+    keep, draw = series_options(formats)  # what the command keeps and draws in the pipeline
     t0 = time.perf_counter()
     with st.timing():
-        result = analyze_log(path, settings)
+        result = analyze_log(path, settings, keep_series=keep, draw_html=draw)
     total = time.perf_counter() - t0
     # settings, checks, warnings: what the pipeline's own thread did besides the stages
     st.seconds["setup"] = total - sum(st.seconds.get(k, 0.0) for k in MAIN_THREAD)
     t0 = time.perf_counter()
     write_reports(result.report_input(), out, formats, settings_toml=result.settings_toml())
-    st.seconds["report"] = time.perf_counter() - t0
-    st.total = total + st.seconds["report"]
+    written = time.perf_counter() - t0
+    st.seconds["report"] = st.seconds.get("report", 0.0) + written
+    st.total = total + written
     return st
 
 

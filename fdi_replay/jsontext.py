@@ -11,7 +11,17 @@ from __future__ import annotations
 import json
 from typing import Any
 
-__all__ = ["pretty_json"]
+__all__ = ["RawJSON", "pretty_json", "record_encoder"]
+
+
+class RawJSON(str):
+    """A record already encoded as one line of JSON: :func:`pretty_json` writes it as
+    it is (what the caller encoded with :func:`record_encoder`)."""
+
+
+def record_encoder(*, allow_nan: bool = False, ensure_ascii: bool = False) -> json.JSONEncoder:
+    """The C encoder :func:`pretty_json` writes each one-line record with."""
+    return json.JSONEncoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii, separators=(", ", ": "))
 
 
 def _expanded(value: Any) -> bool:
@@ -20,7 +30,7 @@ def _expanded(value: Any) -> bool:
     (Exact type checks: the document is plain lists and dicts.)"""
     kind = type(value)
     if kind is list:
-        return any(type(v) is dict or type(v) is list for v in value)
+        return any(type(v) is dict or type(v) is list or type(v) is RawJSON for v in value)
     if kind is dict:
         for v in value.values():
             if type(v) is list or (type(v) is dict and _expanded(v)):
@@ -32,7 +42,11 @@ def _pretty(
     value: Any, depth: int, out: list[str], memo: dict[int, str], one: json.JSONEncoder
 ) -> None:
     """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
-    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id)."""
+    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id;
+    a :class:`RawJSON` record as it is)."""
+    if type(value) is RawJSON:
+        out.append(value)
+        return
     text = memo.get(id(value))
     if text is not None:  # a one-line dict met before
         out.append(text)
@@ -59,7 +73,7 @@ def pretty_json(value: Any, *, allow_nan: bool = False, ensure_ascii: bool = Fal
 
     ``allow_nan=False`` refuses NaN and infinities (strict JSON) as :func:`json.dumps`
     does; ``ensure_ascii`` escapes every non-ASCII character."""
-    one = json.JSONEncoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii, separators=(", ", ": "))
+    one = record_encoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii)
     out: list[str] = []
     _pretty(value, 0, out, {}, one)  # the caller's value is alive while the memo's ids are
     return "".join(out)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from fdi_replay.jsontext import pretty_json
+from fdi_replay.jsontext import RawJSON, pretty_json
 
 
 def test_records_one_per_line_and_the_value_round_trips() -> None:
@@ -63,3 +63,11 @@ def test_jsonable_makes_plain_json_types_at_every_depth() -> None:
     assert type(plain["np"][1]) is int and type(plain["np"][0]) is float
     assert type(plain["np"][2]) is bool
     json.dumps(plain, allow_nan=False)  # strict JSON
+
+
+def test_a_raw_record_is_written_as_it_is_on_its_own_line() -> None:
+    record = RawJSON('{"joint": "j1", "peak": 0.5}')
+    doc = {"events": [record, record], "n": 2}
+    text = pretty_json(doc)
+    assert text.count("\n    " + record) == 2  # each record on a line of its own
+    assert json.loads(text) == {"events": [{"joint": "j1", "peak": 0.5}] * 2, "n": 2}

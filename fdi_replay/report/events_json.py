@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 
-from fdi_replay.jsontext import pretty_json
+from fdi_replay.jsontext import RawJSON, pretty_json, record_encoder
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import EVENT_FIELDS, SchemeOutcome
 
@@ -98,16 +98,52 @@ def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
     return out
 
 
+#: the C encoder of an event's line as it is, NaN and ±∞ written as tokens (so a record
+#: holding one is seen and made plain instead), and the strict one of pretty_json
+_AS_IS = record_encoder(allow_nan=True).encode
+_STRICT = record_encoder().encode
+
+
+def _event_lines(outcome: SchemeOutcome) -> list[RawJSON]:
+    """Each event's line of ``events.json``: the JSON text of its
+    :func:`_plain_events` dict. Encoded from its values as they are, with no pass that
+    makes them plain first, when that gives the same text: every value a plain str,
+    int or finite float (a NaN or ±∞ would be written as a token, a NumPy integer
+    refused); any other event is made plain first."""
+    out = []
+    fallback = outcome.scheme
+    for e in outcome.detection.events:
+        d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
+        if not d["scheme"]:
+            d["scheme"] = fallback
+        try:
+            text = _AS_IS(d)
+        except TypeError:  # a value the encoder does not know (e.g. a NumPy integer)
+            text = ""
+        if not text or "NaN" in text or "Infinity" in text:  # (also in a string: as safe)
+            text = _STRICT(_plain_items(d.items()))
+        out.append(RawJSON(text))
+    return out
+
+
 def _metrics(outcome: SchemeOutcome) -> dict[str, Any]:
     return outcome.metrics.to_dict() if outcome.metrics is not None else {}
 
 
 def events_document(data: ReportInput) -> dict[str, Any]:
     """The JSON document for ``data`` (see module docstring)."""
-    # each event made plain once: the same dict is listed in "events" and in its scheme's
+    return _document(data, _plain_events)
+
+
+def _document(
+    data: ReportInput, records: Callable[[SchemeOutcome], Sequence[Any]]
+) -> dict[str, Any]:
+    """The document with ``records(outcome)`` standing for each scheme's events: their
+    plain dicts, or their lines of text (:func:`dumps`)."""
+    # each event made once: the same record is listed in "events" and in its scheme's
     # "by_scheme" entry (and written once, see dumps)
     by_scheme = {o.scheme: o for o in data.outcomes}
-    plain = {scheme: _plain_events(o) for scheme, o in by_scheme.items()}
+    plain = {scheme: records(o) for scheme, o in by_scheme.items()}
     # by the event's own time and joint
     order = sorted(
         (
@@ -143,10 +179,11 @@ def events_document(data: ReportInput) -> dict[str, Any]:
     result: dict[str, Any] = jsonable(doc)
     result["events"] = [p for _, _, p in order]
     for scheme, entry in result["by_scheme"].items():
-        entry["events"] = plain[scheme]
+        entry["events"] = list(plain[scheme])
     return result
 
 
 def dumps(data: ReportInput) -> str:
-    """The document as indented strict JSON text (see module docstring)."""
-    return pretty_json(events_document(data)) + "\n"
+    """The document as indented strict JSON text (see module docstring): the text of
+    ``pretty_json(events_document(data))``, each event's line encoded straight from it."""
+    return pretty_json(_document(data, _event_lines)) + "\n"

@@ -137,6 +137,39 @@ def test_each_event_is_its_to_dict_made_plain(tmp_path: Path) -> None:
     assert list(got[0])[-1] == "type" and got[0]["scheme"] == scheme
 
 
+@pytest.mark.parametrize(
+    "odd",
+    ["plain", "nan", "inf", "numpy-int", "numpy-float", "joint named NaN", "empty scheme"],
+)
+def test_events_json_text_is_the_document_written_out(odd: str) -> None:
+    """``dumps`` encodes each plain event's line straight from its values: the text is
+    exactly that of the document ``events_document`` makes, also for an event that has
+    to be made plain first (a NaN, ±inf, a NumPy number) or whose text merely holds
+    "NaN" (a joint of that name)."""
+    from fdi_replay.jsontext import pretty_json
+    from fdi_replay.report.events_json import dumps
+
+    data = synthetic_input()
+    events = data.outcomes[0].detection.events
+    change: dict[str, object] = {
+        "plain": {},
+        "nan": {"mean": float("nan")},
+        "inf": {"peak": -float("inf")},
+        "numpy-int": {"start_ns": np.int64(5)},
+        "numpy-float": {"peak": np.float64(0.125)},
+        "joint named NaN": {"joint": "NaN-Infinity"},
+        "empty scheme": {"scheme": ""},
+    }[odd]
+    events[0] = replace(events[0], **change)  # type: ignore[arg-type]
+    text = dumps(data)
+    assert text == pretty_json(events_document(data)) + "\n"
+
+    def refuse(token: str) -> None:
+        raise AssertionError(f"{token} in events.json")
+
+    json.loads(text, parse_constant=refuse)  # strict JSON: no NaN or Infinity token
+
+
 def test_csv_and_parquet_columns(tmp_path: Path) -> None:
     data = synthetic_input(duration_s=1.0)
     for name in ("ts.csv", "ts.parquet"):
