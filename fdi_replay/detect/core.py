@@ -300,6 +300,7 @@ def detect(
         scheme=result.scheme,
         window_samples=samples_for(_win(settings), whole_dt),
         tracked=tracked,
+        memo=shared,
     )
     del levels
     # the warning level h_w = warning_fraction · h_f is made per joint where it is used

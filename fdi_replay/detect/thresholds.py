@@ -259,6 +259,7 @@ def fault_thresholds(
     scheme: str = "",
     window_samples: int = 1,
     tracked: bool = False,
+    memo: dict[tuple[Any, ...], Any] | None = None,
 ) -> tuple[FloatArray, dict[str, Any]]:
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
@@ -270,8 +271,12 @@ def fault_thresholds(
     ``u``: the commanded torques (for the default floor); ``levels``: per joint the
     threshold model's h(t) (:func:`profile_threshold` of ``settings.profile``; None where
     a joint has none); ``init_fraction``: where the adaptive estimates started
-    (θ̂(0) = f·θ), which sets the default uncertainty margin.
+    (θ̂(0) = f·θ), which sets the default uncertainty margin. ``memo``: a dict kept
+    across the schemes of one log (the same ``u``, stamps and ``levels``), where the
+    numbers that do not depend on the residual (the torque floor, a threshold model's
+    median level) are kept for the next scheme.
     """
+    segs_key = (float(settings.blank_s), tuple((int(a), int(b)) for a, b in segments))
     N, n = t_s.shape[0], len(joints)
     # r̄ as a function: an array as it is, a function called once (only if a joint needs it)
     rf_of: Callable[[], FloatArray] = (
@@ -289,9 +294,16 @@ def fault_thresholds(
     if settings.floor is not None:
         floor = per_joint(settings.floor, joints, "floor")
     else:
-        if u is None:
-            u = np.column_stack([applied_of(i) for i in range(n)])
-        floor = _torque_floor(u, ~blanked)
+        # of the log's commands (when given): the same for every scheme of the log
+        key = ("floor", *segs_key)
+        if u is not None and memo is not None and key in memo:
+            floor = memo[key]
+        else:
+            cmd = u if u is not None else np.column_stack([applied_of(i) for i in range(n)])
+            floor = _torque_floor(cmd, ~blanked)
+            if u is not None and memo is not None:
+                memo[key] = floor
+            del cmd
     if settings.uncertainty is not None:
         eps = float(settings.uncertainty)
     elif scheme == "nominal":
@@ -367,11 +379,21 @@ def fault_thresholds(
         elif source == "profile":
             profile, model_h = cast(tuple[dict[str, float], FloatArray], model_of(i, joint))
             base_t = np.maximum(model_h, floor[i])
-            live_t = base_t[~blanked]  # a copy already: the median may sort it in place
-            base = (
-                float(np.median(live_t, overwrite_input=True)) if live_t.size else float(base_t[0])
-            )
-            del live_t
+            # its median of the model's h(t), the same for every scheme (``levels`` is
+            # one list, kept across them with ``memo``)
+            h_key = ("h_inf", id(model_h), floor[i], *segs_key)
+            if memo is not None and h_key in memo:
+                base = memo[h_key]
+            else:
+                live_t = base_t[~blanked]  # a copy already: the median may sort it in place
+                base = (
+                    float(np.median(live_t, overwrite_input=True))
+                    if live_t.size
+                    else float(base_t[0])
+                )
+                del live_t
+                if memo is not None:
+                    memo[h_key] = base
             rec.update(source=source, profile=profile)
         else:
             sigma, slow = scales[i]

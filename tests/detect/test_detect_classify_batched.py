@@ -358,3 +358,31 @@ def test_schemes_of_one_log_share_the_threshold_models_signals(
     for o in both.outcomes:
         assert [e.to_dict() for e in o.detection.events] == alone[o.scheme]
         assert alone[o.scheme]  # there are events to compare
+
+
+def test_schemes_of_one_log_share_the_torque_floor_and_the_models_median_level(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The torque floor (1 % of the commands' RMS) and a threshold model's median level
+    h_∞ depend on the log alone: computed for the first scheme, reused by the next, and
+    each scheme's thresholds (h_f and their records) are those it gets analysed alone."""
+    from fdi_replay.detect import thresholds
+
+    log = SAMPLES / "experiment1.mcap"
+    schemes = ("nominal", "adaptive", "adapt-detect")
+    alone = {s: analyze_log(log, Settings(scheme=(s,))).detections[s] for s in schemes}
+    floors: list[int] = []
+    original = thresholds._torque_floor
+
+    def counted(*args: object, **kwargs: object) -> object:
+        floors.append(1)
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(thresholds, "_torque_floor", counted)
+    together = analyze_log(log, Settings(scheme=schemes))
+    assert len(floors) == 1
+    for s in schemes:
+        got, ref = together.detections[s], alone[s]
+        np.testing.assert_array_equal(got.threshold_fault, ref.threshold_fault)
+        assert got.settings["thresholds"] == ref.settings["thresholds"]
+        assert {r["source"] for r in ref.settings["thresholds"].values()} == {"profile"}
