@@ -355,8 +355,9 @@ def analyze_log(
                 shared=shared,
             )
             drawing = draw_html and not keep_series
+            # drawn: h_w as its fraction of h_f, made per joint by the drawing
             view = DetectionView.from_detection(
-                det, (n, len(joints)), scheme, series=keep_series or drawing
+                det, (n, len(joints)), scheme, series=keep_series or drawing, warning=keep_series
             )
             if keep_series:
                 detections[scheme] = det

@@ -217,7 +217,9 @@ class DetectionView:
 
     ``threshold_warning``/``threshold_fault`` are per joint and may vary in time
     (thresholds that tighten as adaptation converges); ``r_filtered`` is the
-    residual the thresholds were applied to, when detection filtered it.
+    residual the thresholds were applied to, when detection filtered it. A view that
+    does not hold ``threshold_warning`` may hold ``warning_fraction`` instead: h_w =
+    warning_fraction · h_f, made one joint at a time by :meth:`warning_of`.
     """
 
     events: list[Event]
@@ -225,6 +227,15 @@ class DetectionView:
     threshold_fault: FloatArray | None = None
     r_filtered: FloatArray | None = None
     mismatch: list[JointMismatch] = field(default_factory=list)
+    warning_fraction: float | None = None
+
+    def warning_of(self, j: int) -> FloatArray | None:
+        """Joint ``j``'s warning level h_w (N,), held or made from h_f (None without)."""
+        if self.threshold_warning is not None:
+            return self.threshold_warning[:, j]
+        if self.warning_fraction is None or self.threshold_fault is None:
+            return None
+        return self.warning_fraction * self.threshold_fault[:, j]
 
     @classmethod
     def from_detection(
@@ -234,17 +245,24 @@ class DetectionView:
         scheme: str = "",
         *,
         series: bool = True,
+        warning: bool = True,
     ) -> DetectionView:
         """Copy a detection; arrays broadcast to ``shape``, unnamed events given ``scheme``.
-        ``series=False``: the events and the mismatch only, no arrays."""
+        ``series=False``: the events and the mismatch only, no arrays. ``warning=False``:
+        the warning level as its fraction of h_f (a :class:`fdi_replay.detect.Detection`
+        has one), not as an array of its own."""
         events = [
             e if e.scheme or not scheme else _with_scheme(e, scheme) for e in detection.events
         ]
         if not series:
             return cls(events=events, mismatch=list(detection.mismatch))
+        fraction = None if warning else getattr(detection, "warning_fraction", None)
         return cls(
             events=events,
-            threshold_warning=_as_grid(detection.threshold_warning, shape),
+            threshold_warning=None
+            if fraction is not None
+            else _as_grid(detection.threshold_warning, shape),
+            warning_fraction=None if fraction is None else float(fraction),
             threshold_fault=_as_grid(detection.threshold_fault, shape),
             r_filtered=_as_grid(detection.r_filtered, shape),
             mismatch=list(detection.mismatch),

@@ -52,6 +52,27 @@ def test_detection_view_copies_a_detection_and_names_the_scheme() -> None:
     assert [m.joint for m in view.mismatch] == ["joint2"]
 
 
+def test_a_view_may_hold_the_warning_level_as_its_fraction_of_the_fault_level() -> None:
+    class Found:
+        def __init__(self) -> None:
+            self.events: list[Event] = []
+            self.r_filtered = np.zeros((4, 2))
+            self.threshold_fault = np.array([[1.0, 2.0], [3.0, 4.0], [0.1, 0.2], [5.0, 6.0]])
+            self.warning_fraction = 0.3
+            self.threshold_warning = self.warning_fraction * self.threshold_fault
+            self.mismatch: list[JointMismatch] = []
+
+    found = Found()
+    held = DetectionView.from_detection(found, (4, 2))
+    lean = DetectionView.from_detection(found, (4, 2), warning=False)
+    assert lean.threshold_warning is None and lean.warning_fraction == 0.3
+    assert held.threshold_warning is not None and held.warning_fraction is None
+    for j in range(2):  # the same numbers: 0.3·h_f, made for one joint
+        np.testing.assert_array_equal(lean.warning_of(j), found.threshold_warning[:, j])
+        np.testing.assert_array_equal(held.warning_of(j), found.threshold_warning[:, j])
+    assert DetectionView(events=[]).warning_of(0) is None
+
+
 @pytest.mark.parametrize(
     ("error", "builtin"),
     [

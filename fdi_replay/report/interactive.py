@@ -209,24 +209,24 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
         series: list[tuple[str, FloatArray, dict[str, Any]]] = []
         key = [r]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
+        h_f = det.threshold_fault[:, j] if det.threshold_fault is not None else None
         y_range = None
         if rf is not None and not same_series(rf, r):
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf, r]
-            hf = det.threshold_fault[:, j] if det.threshold_fault is not None else None
-            lim, _ = focus_limit(rf, hf)
+            lim, _ = focus_limit(rf, h_f)
             y_range = None if lim is None else (-lim, lim)
         else:
             series.append(("r", r, {"color": SIGNAL_COLOR, "width": 1.4}))
         for h, label, color, dash in (
-            (det.threshold_fault, "fault threshold", FAULT_COLOR, [6, 4]),
-            (det.threshold_warning, "warning threshold", WARN_COLOR, [2, 3]),
+            (h_f, "fault threshold", FAULT_COLOR, [6, 4]),
+            (det.warning_of(j), "warning threshold", WARN_COLOR, [2, 3]),
         ):
             if h is not None:
                 # drawn at ±h: the page mirrors it (half the data)
                 style = {"color": color, "dash": dash, "width": 1, "mirror": True}
-                series.append((f"±{label}", h[:, j], style))
+                series.append((f"±{label}", h, style))
         spans = _truth_spans(data, name) + _event_spans(o, name)
         charts.append(
             _chart(
