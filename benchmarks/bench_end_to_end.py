@@ -265,7 +265,7 @@ class Stages:
         import fdi_replay.io as fio
         import fdi_replay.observers as obs
         import fdi_replay.pipeline as pipe
-        import fdi_replay.report.html as html
+        from fdi_replay.report import html
 
         targets = [
             (fio, "load_signals", "read"),
