@@ -303,13 +303,13 @@ def detect(
         memo=shared,
     )
     del levels
-    # the warning level h_w = warning_fraction · h_f is made per joint where it is used
-    # (as the whole (N, n) array only for the baseline follower), not held beside h_f
+    # the warning level h_w = warning_fraction · h_f is made where it is used (per joint
+    # below, per sample in the baseline follower), not held beside h_f
     wf = settings.warning_fraction
     base: FloatArray | None = None
     if tracked:
         base = track_baseline(
-            t_s, rf, wf * h_f, blanked, tau_s=tau_b, release=settings.release_fraction
+            t_s, rf, h_f, blanked, tau_s=tau_b, release=settings.release_fraction, fraction=wf
         )
         rf -= base  # r̄ − b, in place (its column of r̄ is filtered again if ever needed)
 

@@ -89,7 +89,8 @@ def _decay(
 def _track(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     t: FloatArray,
     x: FloatArray,
-    h_w: FloatArray,
+    h: FloatArray,
+    fraction: float,
     blocked: BoolArray,
     tau: float,
     release: float,
@@ -104,10 +105,11 @@ def _track(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
             out[k] = 0.0
             continue
         d = x[k] - b
+        h_w = fraction * h[k]  # the warning level, made here: no (N,) array of it
         if alarm:
-            if abs(d) < release * h_w[k]:
+            if abs(d) < release * h_w:
                 alarm = False
-        elif abs(d) > h_w[k]:
+        elif abs(d) > h_w:
             alarm = True
         if not alarm and k > 0:
             b += (1.0 - np.exp(-(t[k] - t[k - 1]) / tau)) * (x[k] - b)
@@ -122,6 +124,7 @@ def track_baseline(
     *,
     tau_s: float,
     release: float,
+    fraction: float = 1.0,
 ) -> FloatArray:
     """The residual's slow baseline b(t), per joint: a first-order follower of r̄ with
     time constant ``tau_s`` that starts at 0 after each blanking and holds while
@@ -131,6 +134,8 @@ def track_baseline(
     Under adaptation the fault-free residual sits at −(Y_α θ̃_α + Ẏ_p θ̃_p) (8), a level
     that moves only as slowly as θ̂ converges and the robot's configuration changes;
     thresholding r̄ − b instead of r̄ measures that level rather than bounding it.
+    ``fraction``: the warning level is ``fraction``·``h_w`` (pass h_f and the warning
+    fraction: the level is made sample by sample, not as an array).
     """
     out = np.zeros_like(rf)
     blocked = np.ascontiguousarray(blocked)
@@ -138,7 +143,10 @@ def track_baseline(
     def column(i: int) -> None:
         # the columns as they are (strided views, no copies), each joint in its own
         # thread beside the others (_track releases the GIL)
-        _track(t_s, rf[:, i], h_w[:, i], blocked, float(tau_s), float(release), out[:, i])
+        _track(
+            t_s, rf[:, i], h_w[:, i], float(fraction), blocked, float(tau_s), float(release),
+            out[:, i],
+        )  # fmt: skip
 
     thread_map(column, rf.shape[1])
     return out

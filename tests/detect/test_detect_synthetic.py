@@ -600,3 +600,29 @@ def test_thresholds_from_functions_are_those_from_arrays(
     assert info == want_info
     assert set(calls) == needs
     assert calls.count("r") <= 1 and calls.count("applied") in (0, 2)
+
+
+def test_baseline_follower_holds_during_an_offset_and_takes_the_warning_level_as_a_fraction() -> (
+    None
+):
+    """The slow baseline b follows a slow level, holds while |r̄ − b| is beyond the warning
+    level (a step of 0.1 N·m against h_w = 0.5·0.04), and given h_f with the fraction
+    it is the same as given h_w = fraction·h_f."""
+    from fdi_replay.detect.thresholds import track_baseline
+
+    t = np.arange(20_000) * DT
+    level = 0.005 * np.sin(2 * np.pi * 0.05 * t)  # slow, well inside the warning level
+    step = np.where((t >= 10.0) & (t < 12.0), 0.1, 0.0)
+    rf = np.column_stack([level + step, level])
+    h_f = np.full_like(rf, 0.04)
+    blocked = np.zeros(t.shape[0], dtype=bool)
+    blocked[:100] = True
+    kw = {"tau_s": 0.5, "release": 0.5}
+    given_h_w = track_baseline(t, rf, 0.5 * h_f, blocked, **kw)
+    given_h_f = track_baseline(t, rf, h_f, blocked, fraction=0.5, **kw)
+    np.testing.assert_array_equal(given_h_f, given_h_w)
+    during = (t > 10.1) & (t < 11.9)
+    # held through the step: its level stays what it was before it (no fault absorbed)
+    assert np.max(np.abs(given_h_w[during, 0] - given_h_w[np.searchsorted(t, 10.0) - 1, 0])) < 1e-3
+    assert np.max(np.abs(given_h_w[5000:, 1] - level[5000:])) < 0.002  # follows the slow level
+    assert np.all(given_h_w[:100] == 0.0)  # 0 while blanked
