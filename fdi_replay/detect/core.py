@@ -323,10 +323,10 @@ def detect(
 
     events: list[Event] = []
     mismatch: list[JointMismatch] = []
-    # the events of every joint first, then all of them classified at once (side by
-    # side where that is safe: each fit reads only its joint's r and u), then each
-    # joint's events merged, screened and recorded
-    per_joint: list[tuple[list[Found], dict[int, int], JointFit]] = []
+    # the events of every joint first, then joint by joint: its events classified (in
+    # chunks side by side where there are enough: each fit reads only its joint's r and
+    # u), merged, screened and recorded
+    per_joint: list[tuple[list[Found], dict[int, int]]] = []
     #: per joint, the fraction of the analysed time |r̄| is beyond the warning level
     beyond: list[float] = []
     n_live = int(np.count_nonzero(live_all))
@@ -372,47 +372,24 @@ def detect(
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
         del a_i, h_w
-        # the columns made contiguous once, not by each compiled chunk of events (and not
-        # at all when there is nothing to classify); the fit sees the fault measured from
-        # the level before it, r − b
-        r_i, u_i = r[:, i], u[:, i]
-        if base is not None:
-            r_i = r_i - base[:, i]
-        if found:
-            r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
-        per_joint.append((found, first_idx, JointFit(t_s, r_i, u_i, act[i], gains[i], settings)))
-    del base
-    # each joint's events in compiled chunks; in threads side by side where there are
-    # enough, the costliest chunks (most samples) first so no thread is left with a long one
-    chunks = [
-        (i, lo, min(lo + _CHUNK_EVENTS, len(found)))
-        for i, (found, _, _) in enumerate(per_joint)
-        for lo in range(0, len(found), _CHUNK_EVENTS)
-    ]
-
-    def fit_chunk(k: int) -> list[tuple[FaultKind, dict[str, float]]]:
-        i, lo, hi = chunks[k]
-        found, _, ctx = per_joint[i]
-        return ctx.classify_all(found[lo:hi])
-
-    def samples(k: int) -> int:
-        i, lo, hi = chunks[k]
-        return sum(f.stop - f.start for f in per_joint[i][0][lo:hi])
-
-    n_events = sum(len(found) for found, _, _ in per_joint)
-    parts = thread_map(
-        fit_chunk,
-        len(chunks),
-        workers=None if n_events >= _PARALLEL_EVENTS else 1,
-        order=sorted(range(len(chunks)), key=lambda k: -samples(k)),
-    )
-    fitted = [fit for part in parts for fit in part]
-    done = 0
+        per_joint.append((found, first_idx))
+    n_events = sum(len(found) for found, _ in per_joint)
+    workers = None if n_events >= _PARALLEL_EVENTS else 1
     for i, joint in enumerate(joints):
-        found, first_idx, ctx = per_joint[i]
-        fits = fitted[done : done + len(found)]
-        done += len(found)
+        found, first_idx = per_joint[i]
+        # the joint's columns made contiguous once, not by each compiled chunk of events,
+        # and for one joint at a time (on a 7-joint hour each pair is 58 MB); not at all
+        # when there is nothing to classify. The fit sees the fault measured from the
+        # level before it, r − b
+        r_i, u_i = r[:, i], u[:, i]
+        if found:
+            if base is not None:
+                r_i = r_i - base[:, i]
+            r_i, u_i = np.ascontiguousarray(r_i), np.ascontiguousarray(u_i)
+        ctx = JointFit(t_s, r_i, u_i, act[i], gains[i], settings)
+        fits = _classified(found, ctx, workers)
         found, fits = merge_fragments(found, fits, ctx)
+        del ctx, r_i, u_i
         frac = beyond[i]
         # an event that is already on at the first analysed sample has no onset
         from_start = [k for k, f in enumerate(found) if f.start <= first_idx.get(f.seg_start, -1)]
@@ -469,6 +446,7 @@ def detect(
                     candidate=candidate(fit) if kind == "unknown" else "",
                 )
             )
+    del base
     events.sort(key=lambda e: (e.start_s, joints.index(e.joint)))
 
     eff = settings.to_dict()
@@ -487,6 +465,33 @@ def detect(
         blanked=blanked,
         mismatch=mismatch,
     )
+
+
+def _classified(
+    found: Sequence[Found], ctx: JointFit, workers: int | None
+) -> list[tuple[FaultKind, dict[str, float]]]:
+    """Type and fit of each of one joint's events, in compiled chunks of
+    ``_CHUNK_EVENTS``; in ``workers`` threads side by side, the costliest chunks (most
+    samples) first so no thread is left with a long one."""
+    chunks = [
+        (lo, min(lo + _CHUNK_EVENTS, len(found))) for lo in range(0, len(found), _CHUNK_EVENTS)
+    ]
+
+    def fit_chunk(k: int) -> list[tuple[FaultKind, dict[str, float]]]:
+        lo, hi = chunks[k]
+        return ctx.classify_all(found[lo:hi])
+
+    def samples(k: int) -> int:
+        lo, hi = chunks[k]
+        return sum(f.stop - f.start for f in found[lo:hi])
+
+    parts = thread_map(
+        fit_chunk,
+        len(chunks),
+        workers=workers,
+        order=sorted(range(len(chunks)), key=lambda k: -samples(k)),
+    )
+    return [fit for part in parts for fit in part]
 
 
 def _init_fraction(result: ResidualResult) -> float:
