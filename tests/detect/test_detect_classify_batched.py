@@ -386,3 +386,36 @@ def test_schemes_of_one_log_share_the_torque_floor_and_the_models_median_level(
         np.testing.assert_array_equal(got.threshold_fault, ref.threshold_fault)
         assert got.settings["thresholds"] == ref.settings["thresholds"]
         assert {r["source"] for r in ref.settings["thresholds"].values()} == {"profile"}
+
+
+def test_one_joints_columns_are_held_at_a_time_while_its_events_are_classified(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Each joint's contiguous r − b and u (what its fits read) are made when its events
+    are classified and let go before the next joint's are made; every faulty joint of the
+    Panda sample log still has its fault events."""
+    import gc
+    import weakref
+
+    from fdi_replay.detect import core
+
+    made: list[weakref.ref[np.ndarray]] = []
+    alive_when_made: list[int] = []
+    original = core.JointFit
+
+    def counted(t_s: np.ndarray, r: np.ndarray, u: np.ndarray, *args: object) -> object:
+        if r.flags.owndata:  # a joint with events: its own contiguous copies
+            gc.collect()
+            alive_when_made.append(sum(ref() is not None for ref in made))
+            made.extend((weakref.ref(r), weakref.ref(u)))
+        return original(t_s, r, u, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(core, "JointFit", counted)
+    log = SAMPLES / "panda_faults.mcap"
+    result = analyze_log(log, Settings(robot="panda", scheme=("adapt-detect",)))
+    assert len(alive_when_made) >= 2  # events on several joints
+    assert alive_when_made == [0] * len(alive_when_made)
+    from fdi_replay.results import load_truth
+
+    truth = load_truth(log.with_suffix(".truth.json"))
+    assert {e.joint for e in result.events if e.level == "fault"} >= {f.joint for f in truth.faults}
