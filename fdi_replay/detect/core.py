@@ -301,6 +301,7 @@ def detect(
         window_samples=samples_for(_win(settings), whole_dt),
         tracked=tracked,
         memo=shared,
+        drop_levels=shared is None,  # kept for the next scheme only when there is one
     )
     del levels
     # the warning level h_w = warning_fraction · h_f is made where it is used (per joint

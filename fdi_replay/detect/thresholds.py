@@ -262,12 +262,13 @@ def fault_thresholds(
     segments: Sequence[tuple[int, int]],
     blanked: BoolArray,
     u: FloatArray | None = None,
-    levels: Sequence[FloatArray | None] | None = None,
+    levels: list[FloatArray | None] | None = None,
     init_fraction: float = 1.0,
     scheme: str = "",
     window_samples: int = 1,
     tracked: bool = False,
     memo: dict[tuple[Any, ...], Any] | None = None,
+    drop_levels: bool = False,
 ) -> tuple[FloatArray, dict[str, Any]]:
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
@@ -282,7 +283,9 @@ def fault_thresholds(
     (θ̂(0) = f·θ), which sets the default uncertainty margin. ``memo``: a dict kept
     across the schemes of one log (the same ``u``, stamps and ``levels``), where the
     numbers that do not depend on the residual (the torque floor, a threshold model's
-    median level) are kept for the next scheme.
+    median level) are kept for the next scheme. ``drop_levels``: each joint's entry of
+    ``levels`` is set to None once its h_f is made (a caller that keeps them for no other
+    scheme: on a 7-joint hour each is 29 MB).
     """
     segs_key = (float(settings.blank_s), tuple((int(a), int(b)) for a, b in segments))
     N, n = t_s.shape[0], len(joints)
@@ -402,6 +405,9 @@ def fault_thresholds(
                 del live_t
                 if memo is not None:
                     memo[h_key] = base
+            del model_h
+            if drop_levels and levels is not None:
+                levels[i] = None  # base_t holds what h_f needs of it
             rec.update(source=source, profile=profile)
         else:
             sigma, slow = scales[i]

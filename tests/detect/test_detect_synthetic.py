@@ -600,6 +600,11 @@ def test_thresholds_from_functions_are_those_from_arrays(
     assert info == want_info
     assert set(calls) == needs
     assert calls.count("r") <= 1 and calls.count("applied") in (0, 2)
+    if levels is not None:  # a caller that keeps no other use for them lets them go
+        kept = list(levels)
+        dropped, _ = fault_thresholds(t, rf, applied, JOINTS, drop_levels=True, **kw)  # type: ignore[arg-type]
+        assert np.array_equal(dropped, want)
+        assert levels == [None, None] and kept[0] is not None
 
 
 def test_baseline_follower_holds_during_an_offset_and_takes_the_warning_level_as_a_fraction() -> (
