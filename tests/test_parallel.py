@@ -77,7 +77,9 @@ def test_events_classified_side_by_side_are_the_serial_ones(
     monkeypatch.setattr(detect_core, "_CHUNK_EVENTS", 3)  # several chunks per joint
     monkeypatch.setattr(detect_core, "thread_map", side_by_side)
     side = analyze_log(SAMPLES / log, settings)
-    assert len(threads) == 2  # the chunks really were shared out
+    # the chunks really were shared out: two worker threads (a joint with one chunk of
+    # events is classified in the caller's thread)
+    assert len(threads - {"MainThread"}) == 2
     for a, b in zip(serial.outcomes, side.outcomes, strict=True):
         assert a.detection.events, a.scheme  # the comparison has events to compare
         assert [e.to_dict() for e in a.detection.events] == [
