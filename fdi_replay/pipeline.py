@@ -306,7 +306,8 @@ def analyze_log(
     outcomes: list[SchemeOutcome] = []
     detections: dict[str, Detection] = {}
     drawn: dict[str, SchemeDrawing] = {}
-    if draw_html and not keep_series:
+    drawing = draw_html and not keep_series  # with the series kept, the report draws them
+    if drawing:
         from fdi_replay.report.html import draw_scheme
     n = signals.n_samples
     total = float(n * len(settings.scheme))
@@ -354,7 +355,6 @@ def analyze_log(
                 qd=qd,
                 shared=shared,
             )
-            drawing = draw_html and not keep_series
             # drawn: h_w as its fraction of h_f, made per joint by the drawing
             view = DetectionView.from_detection(
                 det, (n, len(joints)), scheme, series=keep_series or drawing, warning=keep_series

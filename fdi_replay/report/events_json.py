@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
 
@@ -85,17 +85,21 @@ _EVENT_KEYS = (*(n for n in EVENT_FIELDS if n != "kind"), "type")
 _event_values = operator.attrgetter(*(n for n in EVENT_FIELDS if n != "kind"), "kind")
 
 
-def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
-    """``jsonable(e.to_dict())`` of each event, its scheme filled in, in one pass (not a
-    dict made and then walked again: a long log has tens of thousands of events)."""
-    out = []
+def _event_dicts(outcome: SchemeOutcome) -> Iterator[dict[str, Any]]:
+    """Each event as ``Event.to_dict`` has it (its values as they are, not copied), its
+    scheme filled in with the outcome's where it has none."""
     fallback = outcome.scheme
     for e in outcome.detection.events:
-        d = _plain_items(zip(_EVENT_KEYS, _event_values(e), strict=True))
+        d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
         if not d["scheme"]:
             d["scheme"] = fallback
-        out.append(d)
-    return out
+        yield d
+
+
+def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
+    """``jsonable(e.to_dict())`` of each event, its scheme filled in (its numbers taken
+    in one loop: a long log has tens of thousands of events)."""
+    return [_plain_items(d.items()) for d in _event_dicts(outcome)]
 
 
 #: the C encoder of an event's line as it is, NaN and ±∞ written as tokens (so a record
@@ -111,11 +115,7 @@ def _event_lines(outcome: SchemeOutcome) -> list[RawJSON]:
     int or finite float (a NaN or ±∞ would be written as a token, a NumPy integer
     refused); any other event is made plain first."""
     out = []
-    fallback = outcome.scheme
-    for e in outcome.detection.events:
-        d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
-        if not d["scheme"]:
-            d["scheme"] = fallback
+    for d in _event_dicts(outcome):
         try:
             text = _AS_IS(d)
         except TypeError:  # a value the encoder does not know (e.g. a NumPy integer)
