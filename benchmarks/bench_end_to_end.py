@@ -274,6 +274,7 @@ class Stages:
             (det, "detect", "detect"),
             (det, "score", "detect"),
             # the HTML's drawing of each scheme, made in the pipeline as the CLI asks
+            (html, "draw_parameters", "report"),
             (html, "draw_scheme", "report"),
         ]
         saved: list[tuple[Any, str, Any]] = []

@@ -302,13 +302,14 @@ def analyze_log(
     if signals.qd is None:
         differentiate_signals(signals, velocity, **vel_kw)
     t_s = signals.t_s
+    release_free_memory()  # the differentiation's temporaries (on an hour, about 120 MB)
 
     outcomes: list[SchemeOutcome] = []
     detections: dict[str, Detection] = {}
     drawn: dict[str, SchemeDrawing] = {}
     drawing = draw_html and not keep_series  # with the series kept, the report draws them
     if drawing:
-        from fdi_replay.report.html import draw_scheme
+        from fdi_replay.report.html import draw_parameters, draw_scheme
     n = signals.n_samples
     total = float(n * len(settings.scheme))
     qd = signals.qd
@@ -344,7 +345,18 @@ def analyze_log(
         # closed on the way out, so an error or Ctrl-C here stops the observers' thread
         contextlib.closing(residuals_in_turn(residuals, settings.scheme, bar)) as turns,
     ):
-        for scheme, result in zip(settings.scheme, turns, strict=True):
+        for scheme in settings.scheme:
+            # next(), not zip(): zip's tuple would hold the scheme's whole result (θ̂
+            # too) until the next scheme's arrives
+            computed = next(turns)
+            result, parameters = computed, None
+            if drawing:
+                # θ̂'s charts first, then θ̂ goes: detection does not read it, and beside
+                # the next scheme's observers it would be a third scheme's estimates held
+                frame = ReportInput(log_path, signals, [], truth=truth, truth_path=truth_path)
+                parameters = draw_parameters(frame, computed)
+                result = dataclasses.replace(computed, theta={}, theta_t_s=None)
+            del computed
             det = detect(
                 result,
                 u_used,
@@ -377,6 +389,7 @@ def analyze_log(
                 drawn[scheme] = draw_scheme(
                     ReportInput(log_path, signals, [outcome], truth=truth, truth_path=truth_path),
                     outcome,
+                    parameters,
                 )
             if not keep_series:  # the events and the mismatch only: the arrays go
                 outcome = SchemeOutcome(
@@ -459,14 +472,14 @@ def residuals_in_turn(
         pending = [pool.submit(run, next(later), meter)]
         try:
             while pending:
-                # taken off the list first: a result the caller has let go is not kept
-                result = pending.pop(0).result()
+                # taken off the list first, and handed on from a list, not a name: a
+                # result the caller lets go (or part of it) is not kept by this frame
+                ready = [pending.pop(0).result()]
                 # the next scheme is computed while the caller detects on this one
                 pending.extend(
                     pool.submit(run, scheme, meter) for scheme in itertools.islice(later, 1)
                 )
-                yield result
-                del result
+                yield ready.pop()
         finally:
             stop.set()
             for future in pending:

@@ -13,12 +13,13 @@ from numpy.typing import NDArray
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
 from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
-from fdi_replay.detect.numeric import abs_argmax
+from fdi_replay.detect.numeric import abs_argmax, count_beyond
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
     blank_mask,
     envelope_of,
     fault_thresholds,
+    features_used,
     profile_threshold,
     threshold_features,
     track_baseline,
@@ -258,7 +259,14 @@ def detect(
         key = ("levels", _win(settings), tuple(segs), repr(models))
         if shared is not None and key in shared:
             levels = shared[key]
-        else:  # the model's h(t), one joint at a time: the smoothed signals it reads are
+        else:
+            if shared is not None:
+                # one set of levels at a time, let go before this one is made: another
+                # filter window's (the nominal scheme's) serves no later scheme of this
+                # window. Their medians go too (``fault_thresholds`` keys them by id)
+                for stale in [k for k in shared if k[0] in ("levels", "h_inf")]:
+                    del shared[stale]
+            # the model's h(t), one joint at a time: the smoothed signals it reads are
             # let go before the next joint's are made (each column is filtered on its own)
             qd64 = np.asarray(qd, dtype=np.float64)
             levels = []
@@ -267,10 +275,12 @@ def detect(
                     levels.append(None)
                     continue
                 col = slice(i, i + 1)
+                # only the signals the model reads (a joint's model may be a constant)
                 (features,) = threshold_features(
-                    t_s, qd64[:, col], u[:, col], _win(settings), segs, dts=dts
-                )
-                levels.append(profile_threshold(dict(coeffs), features))
+                    t_s, qd64[:, col], u[:, col], _win(settings), segs, dts=dts,
+                    names=features_used(coeffs),
+                )  # fmt: skip
+                levels.append(profile_threshold(dict(coeffs), features, N))
                 del features
             if shared is not None:
                 shared[key] = levels
@@ -334,11 +344,11 @@ def detect(
     # one joint at a time: side by side, each joint's |r̄| and interval temporaries would
     # be held at once (+80 MB at the peak of an hour's 2-joint run) for no time gained
     for i in range(len(joints)):
-        a_i = np.abs(rf[:, i])  # one joint's |r̄| and h_w at a time: (N,), not (N, n)
-        h_w = wf * h_f[:, i]
-        # np.mean of the live samples' comparison, as a count: the same number without
-        # copying the live samples of |r̄| and h_w
-        over = int(np.count_nonzero((a_i > h_w) & live_all))
+        # joint i's r̄ and h_f as the columns they are: |r̄| and h_w = wf·h_f are made
+        # sample by sample by the compiled passes (on an hour each would be 29 MB)
+        x_i, h_i = rf[:, i], h_f[:, i]
+        # np.mean of the live samples' comparison, as a count
+        over = count_beyond(x_i, h_i, wf, live_all)
         beyond.append(over / n_live if n_live else 0.0)
         found: list[Found] = []
         # per segment: the first sample an event may start on, plus the start-up the
@@ -357,9 +367,9 @@ def detect(
                 first_idx[s0] = s0 + first_live + m + extra
             for iv in intervals(
                 ts,
-                a_i[s0:s1],
-                h_w[s0:s1],
-                h_f[s0:s1, i],
+                x_i[s0:s1],
+                wf,
+                h_i[s0:s1],
                 blanked[s0:s1],
                 release_fraction=settings.release_fraction,
                 min_duration_s=settings.min_duration_s,
@@ -372,7 +382,7 @@ def detect(
             # the quiet after an event, up to the next one: evidence of how it ended
             nxt = found[k + 1] if k + 1 < len(found) else None
             f.tail = nxt.start if nxt is not None and nxt.seg_start == f.seg_start else f.seg_stop
-        del a_i, h_w
+        del x_i, h_i
         per_joint.append((found, first_idx))
     n_events = sum(len(found) for found, _ in per_joint)
     workers = None if n_events >= _PARALLEL_EVENTS else 1

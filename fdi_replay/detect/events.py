@@ -30,16 +30,23 @@ class Interval:
 
 
 def hysteresis(
-    a: FloatArray, on: FloatArray, off: FloatArray | float, blocked: BoolArray
+    a: FloatArray,
+    on: FloatArray,
+    off: FloatArray | float,
+    blocked: BoolArray,
+    *,
+    on_scale: float = 1.0,
 ) -> BoolArray:
-    """Active where the last of (a > on) / (a < off or blocked) was an "on" (an "off"
-    wins a sample where both hold). ``off``: the release level per sample, or a number
-    f for the level f·on (made sample by sample, not as an array). One compiled pass."""
+    """Active where the last of (|a| > on) / (|a| < off or blocked) was an "on" (an
+    "off" wins a sample where both hold). ``on_scale``: the level is ``on_scale``·on
+    (made sample by sample, not as an array); ``off``: the release level per sample, or
+    a number f for the level f·(on level). ``a`` may be signed (r̄) or its magnitude.
+    One compiled pass; the arrays may be strided (a column of an (N, n) array)."""
     out = np.empty(a.shape[0], np.bool_)
     if isinstance(off, float | int):
-        _hysteresis(a, on, _NO_LEVEL, float(off), blocked, out)
+        _hysteresis(a, on, float(on_scale), _NO_LEVEL, float(off), blocked, out)
     else:
-        _hysteresis(a, on, off, 0.0, blocked, out)
+        _hysteresis(a, on, float(on_scale), off, 0.0, blocked, out)
     return out
 
 
@@ -50,19 +57,23 @@ _NO_LEVEL = np.zeros(0)
 def _hysteresis(  # noqa: PLR0917 - a compiled loop takes its arrays positionally
     a: FloatArray,
     on: FloatArray,
+    on_scale: float,
     off: FloatArray,
     fraction: float,
     blocked: BoolArray,
     out: BoolArray,
 ) -> None:  # pragma: no cover - compiled
-    """``off`` per sample, or (when it is empty) ``fraction``·``on``."""
+    """On at ``on_scale``·``on``; ``off`` per sample, or (when it is empty)
+    ``fraction`` times the on level."""
     state = False
     scaled = off.shape[0] == 0
     for k in range(a.shape[0]):
-        level = fraction * on[k] if scaled else off[k]
-        if a[k] < level or blocked[k]:
+        x = abs(a[k])
+        h = on_scale * on[k]  # exact for a scale of 1
+        level = fraction * h if scaled else off[k]
+        if x < level or blocked[k]:
             state = False
-        elif a[k] > on[k]:
+        elif x > h:
             state = True
         out[k] = state
 
@@ -110,7 +121,7 @@ def confirm_indices(
 def intervals(
     t_s: FloatArray,
     a: FloatArray,
-    h_warning: FloatArray,
+    h_warning: FloatArray | float,
     h_fault: FloatArray,
     blocked: BoolArray,
     *,
@@ -118,11 +129,16 @@ def intervals(
     min_duration_s: float,
     merge_gap_s: float,
 ) -> list[Interval]:
-    """Event intervals of one joint (one segment) from |r̄| = ``a`` and its thresholds.
+    """Event intervals of one joint (one segment) from r̄ or |r̄| = ``a`` and its
+    thresholds: ``h_warning`` per sample, or a number f for the warning level f·h_fault
+    (made sample by sample). The arrays may be columns of (N, n) ones.
 
     ``blocked`` marks blanked samples: no event starts or spans them.
     """
-    warn_on = hysteresis(a, h_warning, release_fraction, blocked)
+    if isinstance(h_warning, float | int):
+        warn_on = hysteresis(a, h_fault, release_fraction, blocked, on_scale=float(h_warning))
+    else:
+        warn_on = hysteresis(a, h_warning, release_fraction, blocked)
     fault_on = hysteresis(a, h_fault, release_fraction, blocked)
     fault_on &= warn_on
     starts, stops = true_runs(warn_on)

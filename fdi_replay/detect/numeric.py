@@ -6,8 +6,9 @@ NumPy's pairwise order, so :func:`mean` is bit-identical to
 :func:`numpy.mean`; :func:`median` and :func:`quantiles` (the linear method) pick the
 same order statistics as NumPy; :func:`search_right` is ``searchsorted(side="right")``
 and :func:`argmin` NumPy's first minimum; :func:`abs_argmax` is ``argmax(abs(·))`` over many
-ranges at once. :func:`gains` are the first-order lag's gains
-of :func:`fdi_replay.detect.filters.lowpass_gains`.
+ranges at once; :func:`count_beyond` counts the samples beyond a scaled level.
+:func:`gains` are the first-order lag's gains of
+:func:`fdi_replay.detect.filters.lowpass_gains`.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from numpy.typing import NDArray
 __all__ = [
     "abs_argmax",
     "argmin",
+    "count_beyond",
     "decay",
     "dot",
     "gains",
@@ -107,6 +109,19 @@ def abs_argmax(x: FloatArray, starts: IntArray, stops: IntArray) -> IntArray:  #
                     best = k
         out[e] = best - a
     return out
+
+
+@njit(cache=True, nogil=True)
+def count_beyond(
+    x: FloatArray, h: FloatArray, scale: float, live: NDArray[np.bool_]
+) -> int:  # pragma: no cover - compiled
+    """``np.count_nonzero((np.abs(x) > scale * h) & live)`` without its three temporaries
+    (the arrays may be strided columns)."""
+    n = 0
+    for k in range(x.shape[0]):
+        if live[k] and abs(x[k]) > scale * h[k]:
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)

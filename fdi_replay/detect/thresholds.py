@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -80,8 +80,13 @@ def _decay(
         if stop <= start:
             continue
         tb = t_s[start] + blank_s
-        ts = t_s[start:stop]
-        w[start:stop] = np.exp(-np.clip(ts - tb, 0.0, None) / tau_s)
+        # exp(−clip(t − t_b, 0)/τ), the steps in one temporary (an hour's (N,) is 29 MB)
+        x = np.subtract(t_s[start:stop], tb)
+        np.clip(x, 0.0, None, out=x)
+        np.negative(x, out=x)
+        np.divide(x, tau_s, out=x)
+        np.exp(x, out=w[start:stop])
+        del x
     return w
 
 
@@ -190,54 +195,92 @@ def threshold_features(
     segments: Sequence[tuple[int, int]],
     *,
     dts: Sequence[float] | None = None,
+    names: Collection[str] | None = None,
 ) -> list[dict[str, FloatArray]]:
     """Per joint the signals a threshold model scales with, smoothed like r̄:
     ``qd`` (q̇), ``qdd`` (q̈, the slope of the smoothed q̇), ``u`` and ``du`` (the
     command's mean absolute deviation from its moving average: chatter, which an
     actuator lag turns into torque error) and ``qdd_h`` (|q̈|·h, h the sample period:
     a velocity differenced over h is off by about q̈·h/2, which p̂ = M q̇ carries into r
-    — what a slow log adds). ``dts``: each segment's median sampling interval, if known."""
+    — what a slow log adds). ``dts``: each segment's median sampling interval, if known.
+    ``names``: only these features (default all; :func:`features_used` gives a model's)."""
+    want = set(FEATURES if names is None else names)
 
     def smooth(x: FloatArray) -> FloatArray:
         return filter_signal(
             t_s, x, window_s=window_s, lowpass_tau_s=0.0, segments=segments, dts=dts
         )
 
-    qdf = smooth(qd)
-    uf = smooth(u)
-    duf = smooth(np.abs(u - uf))
-    qdd = np.zeros_like(qdf)
-    h = np.zeros(t_s.shape[0])
-    for a, b in segments:
-        if b - a > 2:
-            qdd[a:b] = gradient(np.ascontiguousarray(qdf[a:b]), t_s[a:b])  # np.gradient, compiled
-            h[a + 1 : b] = np.diff(t_s[a:b])
-            h[a] = h[a + 1]
-    h = smooth(h)
-    return [
-        {
-            "qd": qdf[:, i],
-            "qdd": qdd[:, i],
-            "u": uf[:, i],
-            "du": duf[:, i],
-            "qdd_h": np.abs(qdd[:, i]) * h,
-        }
-        for i in range(qd.shape[1])
-    ]
+    n = qd.shape[1]
+    out: list[dict[str, FloatArray]] = [{} for _ in range(n)]
+    if want & {"qd", "qdd", "qdd_h"}:
+        qdf = smooth(qd)
+        if want & {"qdd", "qdd_h"}:
+            qdd = np.zeros_like(qdf)
+            for a, b in segments:
+                if b - a > 2:  # np.gradient, compiled
+                    qdd[a:b] = gradient(np.ascontiguousarray(qdf[a:b]), t_s[a:b])
+            if "qdd_h" in want:
+                h = np.zeros(t_s.shape[0])
+                for a, b in segments:
+                    if b - a > 2:
+                        h[a + 1 : b] = np.diff(t_s[a:b])
+                        h[a] = h[a + 1]
+                h = smooth(h)
+                for i in range(n):
+                    out[i]["qdd_h"] = np.abs(qdd[:, i]) * h
+                del h
+            if "qdd" in want:
+                for i in range(n):
+                    out[i]["qdd"] = qdd[:, i]
+            del qdd
+        if "qd" in want:
+            for i in range(n):
+                out[i]["qd"] = qdf[:, i]
+        del qdf
+    if want & {"u", "du"}:
+        uf = smooth(u)
+        if "du" in want:
+            duf = smooth(np.abs(u - uf))
+            for i in range(n):
+                out[i]["du"] = duf[:, i]
+            del duf
+        if "u" in want:
+            for i in range(n):
+                out[i]["u"] = uf[:, i]
+        del uf
+    return [{k: d[k] for k in FEATURES if k in d} for d in out]
 
 
-def profile_threshold(coeffs: dict[str, float], features: dict[str, FloatArray]) -> FloatArray:
+#: a threshold model's coefficients and the features they scale, in the order of the sum
+_TERMS = (("c_qd", "qd"), ("c_qdd", "qdd"), ("c_u", "u"), ("c_du", "du"), ("c_qddh", "qdd_h"))
+#: the features :func:`threshold_features` makes
+FEATURES = tuple(name for _, name in _TERMS)
+
+
+def features_used(coeffs: Mapping[str, float]) -> frozenset[str]:
+    """The features a threshold model's h(t) reads: those of its nonzero coefficients."""
+    return frozenset(name for key, name in _TERMS if float(coeffs.get(key, 0.0)))
+
+
+def profile_threshold(
+    coeffs: dict[str, float], features: dict[str, FloatArray], n: int | None = None
+) -> FloatArray:
     """A threshold model's h(t) = c0 + c_qd|q̇| + c_qdd|q̈| + c_u|u| + c_du|Δu|
     + c_qddh|q̈|h [N·m].
 
     ``features`` holds the joint's ``qd``, ``qdd``, ``u``, ``du`` and ``qdd_h`` (already smoothed
-    over the detection filter); missing ones count as 0.
+    over the detection filter); missing ones count as 0. ``n``: the number of samples,
+    needed only when ``features`` is empty. A model that reads none of them is the
+    constant c0: then h is a read-only view of that one number, not n copies.
     """
-    n = next(iter(features.values())).shape[0]
-    h = np.full(n, float(coeffs.get("c0", 0.0)))
-    for key, name in (
-        ("c_qd", "qd"), ("c_qdd", "qdd"), ("c_u", "u"), ("c_du", "du"), ("c_qddh", "qdd_h")
-    ):  # fmt: skip
+    if n is None:
+        n = next(iter(features.values())).shape[0]
+    c0 = float(coeffs.get("c0", 0.0))
+    if not any(float(coeffs.get(key, 0.0)) and name in features for key, name in _TERMS):
+        return np.broadcast_to(np.float64(c0), (n,))
+    h = np.full(n, c0)
+    for key, name in _TERMS:
         c = float(coeffs.get(key, 0.0))
         if c and name in features:
             h += c * np.abs(features[name])
@@ -389,7 +432,9 @@ def fault_thresholds(
             rec["source"] = source
         elif source == "profile":
             profile, model_h = cast(tuple[dict[str, float], FloatArray], model_of(i, joint))
-            base_t = np.maximum(model_h, floor[i])
+            # max(h(t), floor) straight into joint i's column of h_f, which the
+            # adaptive factors below then scale in place
+            base_t = np.maximum(model_h, floor[i], out=h[:, i])
             # its median of the model's h(t), the same for every scheme (``levels`` is
             # one list, kept across them with ``memo``)
             h_key = ("h_inf", id(model_h), floor[i], *segs_key)
@@ -407,7 +452,7 @@ def fault_thresholds(
                     memo[h_key] = base
             del model_h
             if drop_levels and levels is not None:
-                levels[i] = None  # base_t holds what h_f needs of it
+                levels[i] = None  # h[:, i] holds what h_f needs of it
             rec.update(source=source, profile=profile)
         else:
             sigma, slow = scales[i]
@@ -420,26 +465,31 @@ def fault_thresholds(
                 slow_k=settings.slow_k,
             )
         rec.update(h_inf=base, floor=floor[i])
-        level = base_t if base_t is not None else np.full(N, base)
+        if base_t is None:
+            h[:, i] = base
+        del base_t  # h[:, i] holds the level, h_∞ or the model's h(t)
         if mode == "adaptive":
             # h_f(t) = h_∞ (1 + (β − 1) w(t)) + ε w_ε(t) |ū(t)|, w = exp(−(t − t_b)/τ_a)
-            if gain_t is None:
-                w = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
-                gain_t = 1.0 + (settings.adapt_gain - 1.0) * w
-                del w
-            np.multiply(level, gain_t, out=h[:, i])
+            if gain_t is None:  # in place: 1 + (β − 1) w, w's array reused
+                gain_t = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
+                np.multiply(gain_t, settings.adapt_gain - 1.0, out=gain_t)
+                np.add(gain_t, 1.0, out=gain_t)
+            np.multiply(h[:, i], gain_t, out=h[:, i])
             if eps > 0:
                 if eps_t is None:
-                    eps_t = eps * _decay(t_s, segments, settings.blank_s, eps_tau)
-                margin = np.abs(applied_of(i))
+                    eps_t = _decay(t_s, segments, settings.blank_s, eps_tau)
+                    np.multiply(eps_t, eps, out=eps_t)
+                margin = applied_of(i)
+                # |ū − r̄| in place where it was made for this (a column of a given array
+                # is not the caller's to change)
+                margin = np.abs(margin, out=margin) if callable(applied) else np.abs(margin)
                 h[:, i] += np.multiply(margin, eps_t, out=margin)
+                del margin
             rec.update(
                 adapt_gain=settings.adapt_gain,
                 adapt_tau_s=settings.adapt_tau_s,
                 uncertainty=eps,
                 uncertainty_tau_s=eps_tau,
             )
-        else:
-            h[:, i] = level
         info[joint] = rec
     return h, info

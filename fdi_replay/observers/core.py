@@ -103,7 +103,8 @@ def run_observer(
     layout = build_layout(model, scheme, settings)
     stride = _theta_stride(theta_stride, t.shape[0], layout.theta0.shape[0])
     K = settings.K_vector(model.joint_names)
-    T = settings.T_fd if settings.T_fd is not None else sample_period(t)
+    h = sample_period(t)  # once: the default T and the rate check both take it
+    T = settings.T_fd if settings.T_fd is not None else h
 
     if backend == "reference":
         from fdi_replay.observers.reference import reference_run
@@ -124,7 +125,7 @@ def run_observer(
         backend=backend,
         block_size=block_size,
         K_per_joint=[float(k) for k in K],
-        K_rate=rate_check(K, model.joint_names, t),
+        K_rate=rate_check(K, model.joint_names, t, period=h),
         T_fd_s=float(T),
         integration=INTEGRATION,
         parameters=layout.describe(),
@@ -336,16 +337,21 @@ def finite_difference(
     return out
 
 
-def rate_check(K: FloatArray, joint_names: Sequence[str], t: FloatArray) -> dict[str, Any]:
+def rate_check(
+    K: FloatArray, joint_names: Sequence[str], t: FloatArray, *, period: float | None = None
+) -> dict[str, Any]:
     """Whether the log's rate supports the gains K (per joint): K·h ≤ :data:`KH_MAX`.
 
-    h is the median sample period. Returns a JSON-ready record: ``period_s``,
+    h is the median sample period (``period``, where the caller has it: it is
+    :func:`sample_period` of ``t``). Returns a JSON-ready record: ``period_s``,
     ``rate_hz``, ``K_h`` per joint, ``bound_K_h``, ``K_max`` (the largest K the rate
     supports, KH_MAX / h), ``supported``, ``joints_over`` (joints with K_i·h over
     the bound), ``why`` (the K used and why) and ``message`` (a data-quality
     finding's text when not supported, else ``""``).
     """
-    h = sample_period(t) if t.shape[0] > 1 else 0.0
+    if period is None:
+        period = sample_period(t)
+    h = period if t.shape[0] > 1 else 0.0
     names = tuple(joint_names)
     Kh = [float(k) * h for k in K]
     over = [j for j, x in zip(names, Kh, strict=True) if x > KH_MAX]
@@ -390,7 +396,8 @@ def sample_period(t: FloatArray) -> float:
         return 1.0
     dt = np.diff(t)
     pos = dt[dt > 0]
-    return float(np.median(pos)) if pos.size else 1.0
+    del dt  # pos is a copy, which the median may sort in place
+    return float(np.median(pos, overwrite_input=True)) if pos.size else 1.0
 
 
 def check_inputs(

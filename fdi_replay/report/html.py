@@ -29,9 +29,9 @@ from fdi_replay.report.html_log import (
     warnings_section,
 )
 from fdi_replay.report.model import ReportInput, SchemeDrawing
-from fdi_replay.results import SchemeOutcome
+from fdi_replay.results import ResidualResult, SchemeOutcome
 
-__all__ = ["draw_scheme", "esc", "render_html"]
+__all__ = ["draw_parameters", "draw_scheme", "esc", "render_html"]
 
 #: the policy without scripts; :func:`csp` adds the scripts' hashes
 CSP = (
@@ -303,18 +303,29 @@ def _settings_section(data: ReportInput, settings_toml: str, command: str) -> st
     )
 
 
-def draw_scheme(data: ReportInput, outcome: SchemeOutcome) -> SchemeDrawing:
-    """What the page draws of ``outcome``'s per-sample series (its residual and
-    parameter charts, its close-ups, which joints have a finite residual): the same
-    parts :func:`render_html` would draw from them, made while the analysis still holds
-    them (``data`` gives the signals and the truth)."""
+def draw_parameters(data: ReportInput, result: ResidualResult) -> dict[str, Any] | None:
+    """The page's charts of ``result``'s estimates θ̂(t)/θ̂(0) (None without any), for
+    :func:`draw_scheme`: they need no detection, so the analysis draws them first and
+    lets θ̂ go before the scheme's events are found."""
+    from fdi_replay.report.interactive import parameter_group
+
+    return parameter_group(data, result)
+
+
+def draw_scheme(
+    data: ReportInput, outcome: SchemeOutcome, parameters: dict[str, Any] | None
+) -> SchemeDrawing:
+    """What the page draws of ``outcome``'s per-sample series (its residual charts, its
+    close-ups, which joints have a finite residual) beside its ``parameters``
+    (:func:`draw_parameters`): the same parts :func:`render_html` would draw from them,
+    made while the analysis still holds them (``data`` gives the signals and the truth)."""
     from fdi_replay.report import interactive as ia
     from fdi_replay.report.svg_figures import svg_closeups
     from fdi_replay.report.verdict import finite_residual
 
     return SchemeDrawing(
         residuals=ia.residual_group(data, outcome),
-        parameters=ia.parameter_group(data, outcome),
+        parameters=parameters,
         closeups=svg_closeups(data, outcome),
         finite=frozenset(j for j in data.joint_names if finite_residual(outcome, j)),
     )

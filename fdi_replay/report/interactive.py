@@ -36,7 +36,7 @@ from fdi_replay.report.style import (
     series_style,
     time_range,
 )
-from fdi_replay.results import SchemeOutcome
+from fdi_replay.results import ResidualResult, SchemeOutcome
 
 __all__ = [
     "COLUMNS",
@@ -268,9 +268,8 @@ def _signal_group(
     return {"title": title, "charts": charts}
 
 
-def parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | None:
+def parameter_group(data: ReportInput, res: ResidualResult) -> dict[str, Any] | None:
     """The charts of one scheme's estimates θ̂(t)/θ̂(0) (None without estimates)."""
-    res = o.result
     if not res.theta:
         return None
     t = res.theta_times
@@ -298,7 +297,7 @@ def parameter_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any] | Non
         charts.append(
             _chart(title, "θ̂/θ̂(0)", t, series=series, spans=[], segments=[(0, t.shape[0])], key=key)
         )
-    return {"title": f"Parameter estimates θ̂(t)/θ̂(0), {o.scheme} scheme", "charts": charts}
+    return {"title": f"Parameter estimates θ̂(t)/θ̂(0), {res.scheme} scheme", "charts": charts}
 
 
 def chart_data(data: ReportInput) -> dict[str, Any]:
@@ -318,7 +317,7 @@ def chart_data(data: ReportInput) -> dict[str, Any]:
         if g is not None:
             groups.append(g)
     for o in data.outcomes:
-        g = drawn[o.scheme].parameters if o.scheme in drawn else parameter_group(data, o)
+        g = drawn[o.scheme].parameters if o.scheme in drawn else parameter_group(data, o.result)
         if g is not None:
             groups.append(g)
     lo, hi = time_range(data)
