@@ -311,22 +311,33 @@ def test_the_html_drawn_during_the_analysis_is_the_page_of_a_full_run(
     exp1_ideal: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``draw_html=True`` (what the CLI and the batch pass for an HTML report): each
-    scheme's arrays go once its part of the page is drawn, and the page is the same, byte
-    for byte, as the one drawn from a full result; the PNG figures and the exports, which
+    scheme's arrays go once its part of the page is drawn (its estimates θ̂ before its
+    detection starts, which does not read them), and the page is the same, byte for
+    byte, as the one drawn from a full result; the PNG figures and the exports, which
     need the arrays themselves, say why they cannot be made."""
     import gc
     import weakref
 
     import fdi_replay.detect as det_mod
+    import fdi_replay.observers as obs_mod
     from fdi_replay.report import export_timeseries, write_reports
 
-    detect = det_mod.detect
+    detect, run_observer = det_mod.detect, obs_mod.run_observer
     done: list[weakref.ref[np.ndarray]] = []
     alive: list[int] = []
+    estimates: dict[str, list[weakref.ref[np.ndarray]]] = {}
+    estimates_alive: list[int] = []
+
+    def observed(*args: object, **kwargs: object) -> object:
+        result = run_observer(*args, **kwargs)  # type: ignore[arg-type]
+        estimates[result.scheme] = [weakref.ref(x) for x in result.theta.values()]
+        return result
 
     def detected(result: object, *args: object, **kwargs: object) -> object:
         gc.collect()
         alive.append(sum(ref() is not None for ref in done))
+        own = estimates[result.scheme]  # type: ignore[attr-defined]
+        estimates_alive.append(sum(ref() is not None for ref in own) if own else -1)
         out = detect(result, *args, **kwargs)  # type: ignore[arg-type]
         arrays = [result.r, *result.theta.values(), out.r_filtered, out.threshold_fault]  # type: ignore[attr-defined]
         done.extend(weakref.ref(x) for x in arrays)
@@ -335,8 +346,11 @@ def test_the_html_drawn_during_the_analysis_is_the_page_of_a_full_run(
     settings = Settings(scheme=SCHEMES, quiet=True)
     full = analyze_log(exp1_ideal, settings)
     monkeypatch.setattr(det_mod, "detect", detected)
+    monkeypatch.setattr(obs_mod, "run_observer", observed)
     drawn = analyze_log(exp1_ideal, settings, keep_series=False, draw_html=True)
     assert alive == [0, 0, 0]
+    # nominal has no estimates; the others' are drawn and gone when detection starts
+    assert estimates_alive == [-1, 0, 0]
     gc.collect()
     assert [ref for ref in done if ref() is not None] == []
     assert sorted(drawn.drawn) == sorted(SCHEMES)

@@ -360,6 +360,32 @@ def test_schemes_of_one_log_share_the_threshold_models_signals(
         assert alone[o.scheme]  # there are events to compare
 
 
+def test_one_windows_threshold_levels_are_kept_at_a_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The nominal scheme's filter window differs from the adaptive schemes': its
+    threshold-model levels are let go when the next window's are made, so the kept
+    levels are always those of the scheme just detected, one set of them."""
+    import fdi_replay.detect as det_mod
+    from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, NOMINAL_WINDOW_S
+
+    detect = det_mod.detect
+    kept: list[list[float]] = []
+
+    def watched(result: object, *args: object, **kwargs: object) -> object:
+        out = detect(result, *args, **kwargs)  # type: ignore[arg-type]
+        shared = kwargs["shared"]
+        assert isinstance(shared, dict)
+        kept.append([k[1] for k in shared if k[0] == "levels"])
+        return out
+
+    monkeypatch.setattr(det_mod, "detect", watched)
+    schemes = ("nominal", "adaptive", "adapt-detect")
+    analyze_log(SAMPLES / "experiment1.mcap", Settings(scheme=schemes))
+    assert NOMINAL_WINDOW_S != ADAPTIVE_WINDOW_S
+    assert kept == [[NOMINAL_WINDOW_S], [ADAPTIVE_WINDOW_S], [ADAPTIVE_WINDOW_S]]
+
+
 def test_schemes_of_one_log_share_the_torque_floor_and_the_models_median_level(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

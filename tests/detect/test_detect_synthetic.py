@@ -493,6 +493,38 @@ def test_intervals_follow_the_rule_run_by_run(seed: int) -> None:
     assert [(i.start, i.stop, i.confirm, i.fault_confirm) for i in got] == want
 
 
+@pytest.mark.parametrize("seed", [3, 4])
+def test_intervals_of_signed_columns_and_a_warning_fraction_are_those_of_the_arrays(
+    seed: int,
+) -> None:
+    """As detection passes them: r̄ itself (signed, a column of an (N, 2) array) and the
+    warning level as its fraction of h_f give the intervals of |r̄| against the array
+    h_w = f·h_f; the on level scaled sample by sample is the array's, and the count of
+    samples beyond it is NumPy's."""
+    from fdi_replay.detect.numeric import count_beyond
+
+    rng = np.random.default_rng(seed)
+    n = 20_000
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, n))
+    mag = np.abs(np.sin(np.abs(rng.standard_normal(n)).cumsum() / 40.0)) * 2.0
+    signed = np.column_stack([mag * rng.choice([-1.0, 1.0], n), mag])  # r̄ of two joints
+    signed[::997, 0] = np.nan
+    h_f = np.column_stack([rng.uniform(1.0, 1.4, n), np.ones(n)])
+    blocked = rng.random(n) < 0.01
+    kw = dict(release_fraction=0.8, min_duration_s=0.004, merge_gap_s=0.006)
+    for f in (0.5, 0.7):
+        x, h = signed[:, 0], h_f[:, 0]  # strided views
+        h_w = f * h
+        got = intervals(t, x, f, h, blocked, **kw)
+        want = intervals(t, np.abs(x), h_w, np.ascontiguousarray(h), blocked, **kw)
+        assert len(want) > 50 and got == want
+        np.testing.assert_array_equal(
+            hysteresis(x, h, 0.8, blocked, on_scale=f), hysteresis(np.abs(x), h_w, 0.8, blocked)
+        )
+        live = ~blocked
+        assert count_beyond(x, h, f, live) == np.count_nonzero((np.abs(x) > h_w) & live) > 0
+
+
 def _confirm_one(t: np.ndarray, start: int, stop: int, min_duration_s: float) -> int:
     """One run's confirmation, written out as the docstring of confirm_indices says."""
     if min_duration_s <= 0:
@@ -605,6 +637,46 @@ def test_thresholds_from_functions_are_those_from_arrays(
         dropped, _ = fault_thresholds(t, rf, applied, JOINTS, drop_levels=True, **kw)  # type: ignore[arg-type]
         assert np.array_equal(dropped, want)
         assert levels == [None, None] and kept[0] is not None
+
+
+def test_a_threshold_model_reads_only_the_features_of_its_nonzero_coefficients() -> None:
+    """``threshold_features(names=)`` makes only the features asked for, each the same
+    array as when all are made; a model's h(t) from those alone is its h(t) from all of
+    them, and a constant model (c0 only) is a read-only view of c0, not N copies."""
+    from fdi_replay.detect.thresholds import (
+        FEATURES,
+        features_used,
+        profile_threshold,
+        threshold_features,
+    )
+
+    rng = np.random.default_rng(9)
+    n = 4000
+    t = np.cumsum(rng.uniform(0.9e-3, 1.1e-3, n))
+    qd = np.cumsum(rng.normal(0.0, 0.01, (n, 2)), axis=0)
+    u = rng.normal(0.3, 0.1, (n, 2))
+    segs = [(0, 1500), (1500, n)]
+    full = threshold_features(t, qd, u, 0.02, segs)
+    assert all(tuple(f) == FEATURES for f in full)
+    models = [
+        {"c0": 0.025, "c_u": 0.05},
+        {"c0": 0.01, "c_qdd": 0.002, "c_qddh": 3.0},
+        {"c0": 0.01, "c_qd": 0.1, "c_du": 0.4, "c_qdd": 0.0},
+    ]
+    for coeffs in models:
+        names = features_used(coeffs)
+        assert names == {k for k in FEATURES if coeffs.get({"qdd_h": "c_qddh"}.get(k, "c_" + k))}
+        part = threshold_features(t, qd, u, 0.02, segs, names=names)
+        for i in range(2):
+            assert set(part[i]) == names
+            for k in names:
+                np.testing.assert_array_equal(part[i][k], full[i][k])
+            np.testing.assert_array_equal(
+                profile_threshold(coeffs, part[i], n), profile_threshold(coeffs, full[i])
+            )
+    const = profile_threshold({"c0": 0.025}, {}, n)
+    assert const.shape == (n,) and np.all(const == 0.025)
+    assert const.strides == (0,) and not const.flags.writeable  # one number, viewed n times
 
 
 def test_baseline_follower_holds_during_an_offset_and_takes_the_warning_level_as_a_fraction() -> (
