@@ -287,14 +287,15 @@ def detect(
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
 
-    def rf_scales() -> FloatArray:
-        """r̄ less its slow level when that is followed, whose noise scales a threshold
-        (per segment: the slow level restarts where the observers do); made only if a
-        threshold needs it."""
+    def rf_scales(i: int) -> FloatArray:
+        """Joint i's r̄ less its slow level when that is followed, whose noise scales a
+        threshold (per segment: the slow level restarts where the observers do); made
+        only if a threshold needs it, one column at a time (each is filtered on its own)."""
         if not tracked:
-            return rf
-        slow = filter_signal(t_s, rf, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
-        return np.subtract(rf, slow, out=slow)
+            return rf[:, i]
+        col = rf[:, i : i + 1]
+        slow = filter_signal(t_s, col, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
+        return np.subtract(col, slow, out=slow)[:, 0]
 
     h_f, info = fault_thresholds(
         t_s,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any, cast
 
@@ -164,11 +163,15 @@ def robust_scale(x: FloatArray) -> float:
     if x.size == 0:
         return 0.0
     med = float(np.median(x))
-    dev = np.abs(x - med)
+    dev = np.subtract(x, med)
+    np.abs(dev, out=dev)
     # the MAD collapses to 0 on a quantized or mostly constant signal (more than half
     # of the deviations exactly 0); the mean absolute deviation (×√(π/2), Gaussian-
-    # consistent) then keeps the scale of the rest
-    return max(_MAD_TO_SIGMA * float(np.median(dev)), _MEAN_AD_TO_SIGMA * float(np.mean(dev)))
+    # consistent) then keeps the scale of the rest. The mean first: the median may then
+    # reorder dev in place (no copy of it)
+    mean_ad = float(np.mean(dev))
+    mad = float(np.median(dev, overwrite_input=True))
+    return max(_MAD_TO_SIGMA * mad, _MEAN_AD_TO_SIGMA * mean_ad)
 
 
 def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, float]:
@@ -183,7 +186,11 @@ def noise_scales(rf: FloatArray, live: BoolArray, window: int) -> tuple[float, f
     """
     x = rf[live]
     m = max(int(window), 1)
-    fast = robust_scale((x[m:] - x[:-m]) / np.sqrt(2.0)) if x.shape[0] > m else 0.0
+    fast = 0.0
+    if x.shape[0] > m:
+        d = np.subtract(x[m:], x[:-m])
+        fast = robust_scale(np.divide(d, np.sqrt(2.0), out=d))
+        del d
     return fast, robust_scale(x)
 
 
@@ -297,7 +304,7 @@ def _torque_floor(u: FloatArray, sel: BoolArray) -> list[float]:
 
 def fault_thresholds(
     t_s: FloatArray,
-    r_filtered: FloatArray | Callable[[], FloatArray],
+    r_filtered: FloatArray | Callable[[int], FloatArray],
     applied: FloatArray | Callable[[int], FloatArray],
     joints: Sequence[str],
     *,
@@ -316,8 +323,9 @@ def fault_thresholds(
     """Fault threshold ``h_f`` (N, n) and a JSON-ready record of how it was made.
 
     ``r_filtered``: (N, n) the filtered residual whose noise (or calibration window)
-    sets a level, or a function that makes it (called at most once, only if a joint
-    needs it); ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive
+    sets a level, or a function that makes the column of joint i (called at most once
+    per joint, only for the joints that need it; the noise scales' threads each make
+    their own); ``applied``: (N, n) estimate of the applied torque (ū − r̄, 0 on passive
     joints) that the model-uncertainty term scales with, or a function that makes the
     column of joint i (called only for the joints that need it).
     ``u``: the commanded torques (for the default floor); ``levels``: per joint the
@@ -332,10 +340,10 @@ def fault_thresholds(
     """
     segs_key = (float(settings.blank_s), tuple((int(a), int(b)) for a, b in segments))
     N, n = t_s.shape[0], len(joints)
-    # r̄ as a function: an array as it is, a function called once (only if a joint needs it)
-    rf_of: Callable[[], FloatArray] = (
-        functools.cache(r_filtered) if callable(r_filtered) else lambda: r_filtered
-    )
+
+    # joint i's r̄: a column of the array, or made by the function (only if it is needed)
+    def rf_of(i: int) -> FloatArray:
+        return r_filtered(i) if callable(r_filtered) else r_filtered[:, i]
 
     def applied_of(i: int) -> FloatArray:
         return applied(i) if callable(applied) else applied[:, i]
@@ -366,7 +374,9 @@ def fault_thresholds(
         eps = 1.5 * abs(1.0 - float(init_fraction))
     env_window: dict[str, float] | None = None
     if settings.calibrate is not None:
-        env_window = envelope_of(t_s, rf_of(), joints, settings.calibrate, blanked)
+        every = np.column_stack([rf_of(i) for i in range(n)])
+        env_window = envelope_of(t_s, every, joints, settings.calibrate, blanked)
+        del every
     # with the slow level followed (``tracked``), the margin for the estimates' start
     # error hands over to the follower: it decays over two of its time constants
     eps_tau = settings.uncertainty_tau_s
@@ -406,13 +416,15 @@ def fault_thresholds(
     noisy = [i for i, source in enumerate(sources) if source == "noise"]
     scales: dict[int, tuple[float, float]] = {}
     if noisy:
-        rf, live = rf_of(), ~blanked  # made here, once: not by each thread
+        live = ~blanked  # made here, once: not by each thread
 
         def scale(k: int) -> tuple[float, float]:
-            return noise_scales(rf[:, noisy[k]], live, window_samples)
+            # each thread makes its joint's r̄ (when it is made at all) and lets it go:
+            # one column per thread held, not every joint's at once
+            return noise_scales(rf_of(noisy[k]), live, window_samples)
 
         scales = dict(zip(noisy, thread_map(scale, len(noisy)), strict=True))
-        del rf, live
+        del live
     for i, joint in enumerate(joints):
         mode = settings.mode_of(joint)
         env = envelope_for(joint)

@@ -599,10 +599,10 @@ def test_filter_signal_restarts_its_two_filters_at_each_segment(
 def test_thresholds_from_functions_are_those_from_arrays(
     settings: DetectSettings, needs: set[str]
 ) -> None:
-    """``fault_thresholds`` given functions that make r̄ and the applied torque (as
+    """``fault_thresholds`` given functions that make joint i's r̄ and applied torque (as
     detection passes them, to make no (N, n) array it does not use) gives the thresholds
-    it gives from the arrays, and calls them only for what a joint needs: r̄ once, the
-    applied torque once per joint."""
+    it gives from the arrays, and calls them only for what a joint needs: each at most
+    once per joint."""
     from fdi_replay.detect.thresholds import blank_mask, fault_thresholds
 
     rng = np.random.default_rng(4)
@@ -619,9 +619,9 @@ def test_thresholds_from_functions_are_those_from_arrays(
     want, want_info = fault_thresholds(t, rf, applied, JOINTS, **kw)  # type: ignore[arg-type]
     calls: list[str] = []
 
-    def rf_fn() -> np.ndarray:
+    def rf_fn(i: int) -> np.ndarray:
         calls.append("r")
-        return rf
+        return np.ascontiguousarray(rf[:, i])
 
     def applied_fn(i: int) -> np.ndarray:
         calls.append("applied")
@@ -631,7 +631,7 @@ def test_thresholds_from_functions_are_those_from_arrays(
     assert np.array_equal(got, want)
     assert info == want_info
     assert set(calls) == needs
-    assert calls.count("r") <= 1 and calls.count("applied") in (0, 2)
+    assert calls.count("r") in (0, 2) and calls.count("applied") in (0, 2)
     if levels is not None:  # a caller that keeps no other use for them lets them go
         kept = list(levels)
         dropped, _ = fault_thresholds(t, rf, applied, JOINTS, drop_levels=True, **kw)  # type: ignore[arg-type]
