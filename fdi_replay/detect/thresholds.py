@@ -220,6 +220,12 @@ def threshold_features(
 
     n = qd.shape[1]
     out: list[dict[str, FloatArray]] = [{} for _ in range(n)]
+
+    def put(name: str, columns: FloatArray) -> None:
+        """Feature ``name`` of every joint: its column of ``columns``."""
+        for i in range(n):
+            out[i][name] = columns[:, i]
+
     if want & {"qd", "qdd", "qdd_h"}:
         qdf = smooth(qd)
         if want & {"qdd", "qdd_h"}:
@@ -238,23 +244,17 @@ def threshold_features(
                     out[i]["qdd_h"] = np.abs(qdd[:, i]) * h
                 del h
             if "qdd" in want:
-                for i in range(n):
-                    out[i]["qdd"] = qdd[:, i]
+                put("qdd", qdd)
             del qdd
         if "qd" in want:
-            for i in range(n):
-                out[i]["qd"] = qdf[:, i]
+            put("qd", qdf)
         del qdf
     if want & {"u", "du"}:
         uf = smooth(u)
         if "du" in want:
-            duf = smooth(np.abs(u - uf))
-            for i in range(n):
-                out[i]["du"] = duf[:, i]
-            del duf
+            put("du", smooth(np.abs(u - uf)))
         if "u" in want:
-            for i in range(n):
-                out[i]["u"] = uf[:, i]
+            put("u", uf)
         del uf
     return [{k: d[k] for k in FEATURES if k in d} for d in out]
 
