@@ -50,8 +50,12 @@ def differentiate(
     window: int = 11,
     order: int = 2,
     cutoff_hz: float = 50.0,
+    out: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Velocity q̇ from positions ``q`` sampled at ``t_s`` (see the module docstring)."""
+    """Velocity q̇ from positions ``q`` sampled at ``t_s`` (see the module docstring).
+
+    ``out``: an array of q's shape the backward difference is written into (it is
+    returned); the other methods fill it from their own result."""
     t = np.asarray(t_s, dtype=np.float64)
     x = np.asarray(q, dtype=np.float64)
     one_d = x.ndim == 1
@@ -65,8 +69,12 @@ def differentiate(
     dt = np.diff(t)
     if not (dt > 0).all():
         raise SignalError("sample times must increase strictly to differentiate")
+    given = out
+    if given is not None and given.shape != np.shape(q):
+        raise UsageError(f"differentiate: out has shape {given.shape}, q {np.shape(q)}")
     if method == "backward":
-        out = _backward(t, x)
+        # straight into the caller's array when it gives one (as 2-D rows, like x)
+        out = _backward(x, dt, None if given is None or one_d else given)
     elif method == "central":
         out = _central(t, x)
     elif method == "savgol":
@@ -81,26 +89,39 @@ def differentiate(
         if not (cutoff_hz > 0 and math.isfinite(cutoff_hz)):
             raise UsageError(f"low-pass cutoff must be a positive frequency, got {cutoff_hz} Hz")
         out = np.empty_like(x)
-        _lowpass(dt, _backward(t, x), 2.0 * math.pi * cutoff_hz, out)
+        _lowpass(dt, _backward(x, dt), 2.0 * math.pi * cutoff_hz, out)
     else:
         raise UsageError(f"unknown differentiation method {method!r}; use one of {METHODS}")
-    return out[:, 0] if one_d else out
+    result = out[:, 0] if one_d else out
+    if given is None:
+        return result
+    if result is not given:
+        given[...] = result
+    return given
 
 
 def differentiate_signals(signals: Signals, method: str = "backward", **kw: float) -> Signals:
     """Fill ``signals.qd`` segment by segment (no differences across gaps)."""
-    t = signals.t_s
-    qd = np.zeros_like(signals.q)
-    for a, b in signals.segments:
-        if b - a >= 2:
-            qd[a:b] = differentiate(t[a:b], signals.q[a:b], method, **kw)  # type: ignore[arg-type]
+    t, q = signals.t_s, signals.q
+    done = [(a, b) for a, b in signals.segments if b - a >= 2]
+    # zeros only where no segment writes (outside them, or a one-sample segment)
+    whole = sum(b - a for a, b in done) == q.shape[0]
+    qd = np.empty_like(q) if whole else np.zeros_like(q)
+    for a, b in done:  # each segment's velocities written into its rows of q̇
+        differentiate(t[a:b], q[a:b], method, out=qd[a:b], **kw)  # type: ignore[arg-type]
     signals.qd = qd
     return signals
 
 
-def _backward(t: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    out = np.empty_like(x)
-    out[1:] = np.diff(x, axis=0) / np.diff(t)[:, None]
+def _backward(
+    x: NDArray[np.float64], dt: NDArray[np.float64], out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """(x_k − x_{k−1})/(t_k − t_{k−1}) (``dt`` = diff(t)), the first row copied from the
+    second; in place in ``out`` when given (no temporaries)."""
+    if out is None:
+        out = np.empty_like(x)
+    np.subtract(x[1:], x[:-1], out=out[1:])
+    np.divide(out[1:], dt[:, None], out=out[1:])
     out[0] = out[1]
     return out
 
@@ -108,7 +129,7 @@ def _backward(t: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.floa
 def _central(t: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     out = np.empty_like(x)
     if t.shape[0] == 2:
-        return _backward(t, x)
+        return _backward(x, np.diff(t))
     h1 = (t[1:-1] - t[:-2])[:, None]
     h2 = (t[2:] - t[1:-1])[:, None]
     # derivative of the parabola through (t_{k-1}, t_k, t_{k+1}) at t_k

@@ -135,3 +135,36 @@ def test_segments_are_differentiated_separately() -> None:
     differentiate_signals(sig, "central")
     assert sig.qd is not None
     np.testing.assert_allclose(sig.qd, 1.0, rtol=1e-6)  # no spike across the 100 ms gap
+
+
+@pytest.mark.parametrize("method", ["backward", "central", "savgol", "lowpass"])
+def test_velocities_written_into_a_given_array_are_those_returned(method: str) -> None:
+    """``differentiate(out=)`` fills the caller's array (the signals' q̇, segment by
+    segment, without a copy of each) with the velocities it returns without one, for
+    two joints and for one; ``differentiate_signals`` leaves zeros only where no segment
+    is differentiated (a gap, a one-sample segment)."""
+    rng = np.random.default_rng(5)
+    t = grid(2000, jitter=0.3)
+    q = np.column_stack([A * np.sin(W * t), np.cos(0.5 * W * t)])
+    q += 1e-4 * rng.standard_normal(q.shape)
+    for x in (q, q[:, 1]):
+        out = np.full_like(x, np.nan)
+        assert differentiate(t, x, method, out=out) is out
+        np.testing.assert_array_equal(out, differentiate(t, x, method))
+    with pytest.raises(UsageError, match="out has shape"):
+        differentiate(t, q, method, out=np.empty((2000, 3)))
+    segments = [(0, 700), (700, 701), (750, 2000)]  # 701–750: no segment
+    sig = Signals(
+        t_ns=np.round(t * 1e9).astype(np.int64), q=q, u=np.zeros_like(q),
+        joint_names=("j1", "j2"), segments=segments,
+    )  # fmt: skip
+    differentiate_signals(sig, method)
+    assert sig.qd is not None
+    ts = sig.t_s
+    for a, b in ((0, 700), (750, 2000)):
+        np.testing.assert_array_equal(sig.qd[a:b], differentiate(ts[a:b], q[a:b], method))
+    assert np.all(sig.qd[700:750] == 0.0)
+    whole = Signals(t_ns=sig.t_ns, q=q, u=sig.u, joint_names=sig.joint_names)
+    differentiate_signals(whole, method)
+    assert whole.qd is not None
+    np.testing.assert_array_equal(whole.qd, differentiate(ts, q, method))
