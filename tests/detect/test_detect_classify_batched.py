@@ -325,6 +325,20 @@ def test_compiled_classification_of_random_windows_is_the_numpy_one(seed: int) -
             assert fit_c[key] == pytest.approx(value, rel=1e-8, abs=1e-12), key
 
 
+def _count_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[int]:
+    """``module.name`` replaced by a wrapper that calls it and appends 1 to the list
+    returned, once per call."""
+    calls: list[int] = []
+    original = getattr(module, name)
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, counted)
+    return calls
+
+
 def test_schemes_of_one_log_share_the_threshold_models_signals(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -341,14 +355,7 @@ def test_schemes_of_one_log_share_the_threshold_models_signals(
         ]
         for s in ("adaptive", "adapt-detect")
     }
-    calls: list[int] = []
-    original = core.threshold_features
-
-    def counted(*args: object, **kwargs: object) -> object:
-        calls.append(1)
-        return original(*args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(core, "threshold_features", counted)
+    calls = _count_calls(monkeypatch, core, "threshold_features")
     analyze_log(log, Settings(scheme=("adaptive",)))
     per_log = len(calls)  # one call per joint with a model, made one joint at a time
     assert per_log == 2
@@ -397,14 +404,7 @@ def test_schemes_of_one_log_share_the_torque_floor_and_the_models_median_level(
     log = SAMPLES / "experiment1.mcap"
     schemes = ("nominal", "adaptive", "adapt-detect")
     alone = {s: analyze_log(log, Settings(scheme=(s,))).detections[s] for s in schemes}
-    floors: list[int] = []
-    original = thresholds._torque_floor
-
-    def counted(*args: object, **kwargs: object) -> object:
-        floors.append(1)
-        return original(*args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(thresholds, "_torque_floor", counted)
+    floors = _count_calls(monkeypatch, thresholds, "_torque_floor")
     together = analyze_log(log, Settings(scheme=schemes))
     assert len(floors) == 1
     for s in schemes:
