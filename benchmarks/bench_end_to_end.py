@@ -86,6 +86,11 @@ def make_long(out: Path, minutes: float) -> None:
 
 def make_periodic(out: Path, minutes: float) -> None:
     """The ``long`` scenario's command and faults repeated every 10 minutes."""
+    _simulate(periodic_scenario(out, minutes), out)
+
+
+def periodic_scenario(out: Path, minutes: float) -> Path:
+    """:func:`make_periodic`'s scenario, written beside ``out`` (its path returned)."""
     src = resources.files("fdi_replay.sim.scenarios") / "long.toml"
     sc = tomllib.loads(src.read_text(encoding="utf-8"))
     period = float(sc["duration_s"])
@@ -123,7 +128,7 @@ def make_periodic(out: Path, minutes: float) -> None:
         lines += ["", "[[fault]]", *_items({**body, "windows": rep})]
     toml = out.with_suffix(".scenario.toml")
     toml.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    _simulate(toml, out)
+    return toml
 
 
 def _items(d: dict[str, Any]) -> list[str]:
@@ -190,6 +195,88 @@ def make_panda(out: Path, minutes: float) -> None:
                             positions=q_meas, efforts=u_cmd))  # fmt: skip
     truth = {"format_version": 1, "log": out.name, "rate_hz": rate, "faults": faults}
     out.with_name(out.stem + ".truth.json").write_text(json.dumps(truth, indent=1))
+
+
+def make_day(out: Path, hours: float = 24.0) -> None:
+    """A rosbag2 folder of hour-long MCAP files, as ``ros2 bag record
+    --max-bag-duration 3600`` splits a day: the periodic hour (:func:`make_periodic`'s
+    scenario) simulated once and written ``hours`` times, each starting a second after
+    the one before ends (a gap: the simulated state starts over, so the observers do
+    too); the truth file holds every hour's faults."""
+    import dataclasses
+    import json
+    import shutil
+
+    import yaml
+
+    from fdi_replay.io.open import open_log
+    from fdi_replay.sim import simulate
+    from fdi_replay.sim.output import write_sim_log
+    from fdi_replay.sim.scenario import load_scenario
+
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    sim = simulate(load_scenario(periodic_scenario(out / "hour", 60.0)))
+    step = int(sim.t_ns[-1] - sim.t_ns[0]) + 1_000_000_000  # 1 h + 1 s
+    files: list[dict[str, Any]] = []
+    topics: dict[str, dict[str, Any]] = {}
+    faults: list[dict[str, Any]] = []
+    truth: dict[str, Any] = {}
+    for k in range(math.ceil(hours)):
+        part = dataclasses.replace(sim, t_ns=sim.t_ns + k * step)
+        log, tpath = write_sim_log(part, out / f"{out.name}_{k}.mcap")
+        with open_log(log) as reader:
+            t0, t1 = reader.start_ns or 0, reader.end_ns or 0
+            for t in reader.topics.values():
+                entry = topics.setdefault(t.name, {"message_count": 0, "topic_metadata": {
+                    "name": t.name, "type": t.msgtype, "serialization_format": t.encoding,
+                    "offered_qos_profiles": []}})  # fmt: skip
+                entry["message_count"] += t.count
+            count = sum(t.count for t in reader.topics.values())
+        files.append({"path": log.name, "starting_time": {"nanoseconds_since_epoch": t0},
+                      "duration": {"nanoseconds": t1 - t0}, "message_count": count})  # fmt: skip
+        truth = json.loads(tpath.read_text())
+        tpath.unlink()
+        offset = k * step * 1e-9
+        faults += [{**f, "start_s": f["start_s"] + offset, "end_s": f["end_s"] + offset}
+                   for f in truth["faults"]]  # fmt: skip
+    first = files[0]["starting_time"]["nanoseconds_since_epoch"]
+    last = (
+        files[-1]["starting_time"]["nanoseconds_since_epoch"] + files[-1]["duration"]["nanoseconds"]
+    )
+    info = {
+        "version": 9, "storage_identifier": "mcap", "ros_distro": "rosbags",
+        "compression_format": "", "compression_mode": "", "custom_data": None,
+        "duration": {"nanoseconds": last - first},
+        "starting_time": {"nanoseconds_since_epoch": first},
+        "message_count": sum(f["message_count"] for f in files),
+        "files": files, "relative_file_paths": [f["path"] for f in files],
+        "topics_with_message_count": list(topics.values()),
+    }  # fmt: skip
+    (out / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}))
+    for extra in out.glob("hour*"):
+        extra.unlink()
+    truth.update({"log": out.name, "faults": faults})
+    out.with_name(out.name + ".truth.json").write_text(json.dumps(truth, indent=1))
+
+
+def day_rows(cache: Path, out: Path, hours: float) -> list[str]:
+    """The whole command on a day-long split bag (made once into ``cache``): wall time
+    and peak RSS; the decode-only baseline is left out (on a day, 24 times the hour's)."""
+    log = cache / f"day-{hours:g}h"
+    if not (log / "metadata.yaml").exists():
+        t0 = time.perf_counter()
+        make_day(log, hours)
+        print(f"# made {log} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    size = sum(f.stat().st_size for f in log.iterdir()) / 1e6
+    rows = [f"| **day** ({hours:g} h, rosbag2 folder of hour-long MCAP files, {size:,.0f} MB)"
+            " | | | |"]  # fmt: skip
+    for extra in (["--report"], ["--scheme", "all", "--format", "html,json"]):
+        wall, rss = run_command([str(log), *extra, "-o", str(out / "day"), "-q"])
+        mem = f"{rss:,.0f}" if rss is not None else ""
+        rows.append(f"|  `fdi-replay LOG {' '.join(extra)}` (whole command) | {wall:.2f} | "
+                    f"| {mem} |")  # fmt: skip
+    return rows
 
 
 CASES = {
@@ -464,6 +551,11 @@ def main() -> int:
         help="time only the first command of each case (a quick check of the script)",
     )  # fmt: skip
     ap.add_argument("--no-short", action="store_true", help="skip the short-log table")
+    ap.add_argument(
+        "--day", type=float, metavar="HOURS", default=0.0,
+        help="also the whole command on a split bag this many hours long (24: a day; "
+        "about 15 min to make once, 10 min to time)",
+    )  # fmt: skip
     args = ap.parse_args()
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in CASES]
@@ -492,6 +584,8 @@ def main() -> int:
                                       scheme=("nominal", "adaptive", "adapt-detect")))  # fmt: skip
             write_reports(warm_result.report_input(), out / "warm", ("html", "json"))
             rows += bench(case, args.cache, args.minutes, out, args.first_run_only)
+        if args.day > 0:
+            rows += day_rows(args.cache, out, args.day)
         short = [] if args.no_short else ["", *short_rows(out)]
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs")
     print("\n".join(rows + short))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -42,6 +42,24 @@ def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``target`` atomically."""
     with atomic_path(target) as tmp, open(tmp, "wb") as fh:
         _write_sync(fh, data)
+
+
+def atomic_write_parts(
+    target: str | os.PathLike[str], parts: Iterable[str], batch: int = 1 << 20
+) -> None:
+    """Write the UTF-8 text of ``parts`` joined to ``target`` atomically, about
+    ``batch`` characters at a time: a long text is never held whole, nor encoded whole."""
+    with atomic_path(target) as tmp, open(tmp, "wb") as fh:
+        pending: list[str] = []
+        size = 0
+        for part in parts:
+            pending.append(part)
+            size += len(part)
+            if size >= batch:
+                fh.write("".join(pending).encode("utf-8"))
+                pending.clear()
+                size = 0
+        _write_sync(fh, "".join(pending).encode("utf-8"))
 
 
 def atomic_write_text(target: str | os.PathLike[str], text: str) -> None:

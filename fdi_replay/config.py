@@ -77,6 +77,8 @@ class Settings:
     start: float | None = None
     end: float | None = None
     rate: float | None = None
+    #: analyse the log in pieces of this many seconds (0: whole; None: by its size)
+    piece: float | None = None
     velocity: str | None = None
     msg_dir: str | None = None
     strict: bool = False
@@ -110,6 +112,11 @@ class Settings:
             raise UsageError(f"--theta0-scale must be > 0, got {self.theta0_scale}")
         if self.rate is not None and not (math.isfinite(self.rate) and self.rate > 0):
             raise UsageError(f"--rate must be a positive number of Hz, got {self.rate}")
+        if self.piece is not None and not (math.isfinite(self.piece) and self.piece >= 0):
+            raise UsageError(
+                f"--piece must be 0 (the whole log at once) or a positive number of seconds, "
+                f"got {self.piece}"
+            )
         _sane_ranges(self)
         from fdi_replay import budgets
 
@@ -321,6 +328,7 @@ _CONVERT: dict[str, Any] = {
     "start": lambda v: _as_float("--start", v),
     "end": lambda v: _as_float("--end", v),
     "rate": lambda v: _as_float("--rate", v),
+    "piece": lambda v: _as_float("--piece", v),
     "velocity": lambda v: _as_str("--velocity", v),
     "msg_dir": lambda v: _as_str("--msg-dir", v),
     "strict": lambda v: _as_bool("--strict", v),

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-__all__ = ["RawJSON", "pretty_json", "record_encoder"]
+__all__ = ["RawJSON", "pretty_json", "pretty_json_parts", "record_encoder"]
 
 
 class RawJSON(str):
@@ -73,7 +73,15 @@ def pretty_json(value: Any, *, allow_nan: bool = False, ensure_ascii: bool = Fal
 
     ``allow_nan=False`` refuses NaN and infinities (strict JSON) as :func:`json.dumps`
     does; ``ensure_ascii`` escapes every non-ASCII character."""
+    return "".join(pretty_json_parts(value, allow_nan=allow_nan, ensure_ascii=ensure_ascii))
+
+
+def pretty_json_parts(
+    value: Any, *, allow_nan: bool = False, ensure_ascii: bool = False
+) -> list[str]:
+    """:func:`pretty_json`'s text as the pieces it is joined from (a record's line is
+    one), for a writer that writes them a batch at a time rather than join them all."""
     one = record_encoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii)
     out: list[str] = []
     _pretty(value, 0, out, {}, one)  # the caller's value is alive while the memo's ids are
-    return "".join(out)
+    return out

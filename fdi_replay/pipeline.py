@@ -188,6 +188,7 @@ def analyze_log(
     progress: Callable[[float, str], Progress] | None = None,
     keep_series: bool = True,
     draw_html: bool = False,
+    window_ns: tuple[int, int] | None = None,
 ) -> AnalysisResult:
     """Analyse one log with ``settings`` (defaults: adapt-and-detect, Pendubot).
 
@@ -201,7 +202,11 @@ def analyze_log(
     summary), not what the HTML or PNG report or an export draws. With ``draw_html`` as
     well, each scheme's part of the HTML page (:func:`fdi_replay.report.html.draw_scheme`)
     is drawn from its arrays before they go, so the HTML report can still be written
-    (the PNG figures and the exports cannot)."""
+    (the PNG figures and the exports cannot).
+
+    A log longer than a piece (``settings.piece``, :mod:`fdi_replay.pieces`) is
+    analysed piece by piece, each read as the messages logged in its ``window_ns``,
+    and the result holds the pieces' events and a thinned copy of their series."""
     from fdi_replay.detect import (
         DetectSettings,
         detect,
@@ -284,6 +289,20 @@ def analyze_log(
         defaults=det_defaults,
     )
 
+    if window_ns is None:
+        from fdi_replay.pieces import analyze_pieces, pieces_for
+
+        pieces = pieces_for(log_path, settings, len(joints))
+        if pieces:
+            joined = analyze_pieces(
+                log_path, settings, pieces, analyze_log, on_note=on_note, progress=progress,
+                progress_label=progress_label, keep_series=keep_series or draw_html,
+            )  # fmt: skip
+            if on_note is not None and not settings.quiet:
+                on_note(f"{log_path}: {_pieces_note(joined)}")
+            return joined
+    else:  # one piece: its own window, in log time (the pieces cut the log there)
+        sig_opts = dataclasses.replace(sig_opts, start_s=None, end_s=None)
     meter = progress if progress is not None else _silent
     with meter(1.0, "read") as bar:
         signals = load_signals(
@@ -291,6 +310,7 @@ def analyze_log(
             sig_opts,
             on_note=None if settings.quiet else on_note,
             on_progress=lambda frac: bar.update(frac - bar.done),
+            window_ns=window_ns,
         )
     release_free_memory()  # the decoded batches' heap pages, before the long arrays come
     check_joints(signals, joints, log_path)
@@ -369,9 +389,14 @@ def analyze_log(
             )
             # drawn: h_w as its fraction of h_f, made per joint by the drawing
             view = DetectionView.from_detection(
-                det, (n, len(joints)), scheme, series=keep_series or drawing, warning=keep_series
+                det,
+                (n, len(joints)),
+                scheme,
+                series=keep_series or drawing,
+                # a piece's h_w is made from h_f where the report draws it
+                warning=keep_series and window_ns is None,
             )
-            if keep_series:
+            if keep_series and window_ns is None:
                 detections[scheme] = det
             del det
             metrics = (
@@ -484,6 +509,13 @@ def residuals_in_turn(
             stop.set()
             for future in pending:
                 future.cancel()
+
+
+def _pieces_note(result: AnalysisResult) -> str:
+    """The finding that says how a log was cut into pieces."""
+    return next(
+        (f.message for f in result.signals.quality if f.message.startswith("analysed in ")), ""
+    )
 
 
 def _profile(model: RobotModel) -> RobotProfile | None:

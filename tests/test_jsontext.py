@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -71,3 +73,35 @@ def test_a_raw_record_is_written_as_it_is_on_its_own_line() -> None:
     text = pretty_json(doc)
     assert text.count("\n    " + record) == 2  # each record on a line of its own
     assert json.loads(text) == {"events": [{"joint": "j1", "peak": 0.5}] * 2, "n": 2}
+
+
+def test_parts_written_a_batch_at_a_time_are_the_whole_text(tmp_path: Path) -> None:
+    from fdi_replay.atomic import atomic_write_parts
+    from fdi_replay.jsontext import pretty_json_parts
+
+    records = [{"joint": "gelenk\u00e4", "k": k, "x": k / 7} for k in range(5000)]
+    doc = {"events": records, "by_scheme": {"nominal": {"events": records}}}
+    parts = pretty_json_parts(doc)
+    assert "".join(parts) == pretty_json(doc)
+    target = tmp_path / "events.json"
+    target.write_text("the user's old file")
+    # batches far smaller than the text: many writes, the same bytes as one
+    atomic_write_parts(target, parts, batch=4096)
+    assert target.read_bytes() == pretty_json(doc).encode("utf-8")
+    assert [p.name for p in tmp_path.iterdir()] == ["events.json"]  # no temporary left
+
+
+def test_a_failed_parts_write_leaves_the_old_file(tmp_path: Path) -> None:
+    from fdi_replay.atomic import atomic_write_parts
+
+    target = tmp_path / "events.json"
+    target.write_text("the user's old file")
+
+    def parts() -> Iterator[str]:
+        yield "x" * 5000
+        raise RuntimeError("stopped half way")
+
+    with pytest.raises(RuntimeError):
+        atomic_write_parts(target, parts(), batch=1024)
+    assert target.read_text() == "the user's old file"
+    assert [p.name for p in tmp_path.iterdir()] == ["events.json"]

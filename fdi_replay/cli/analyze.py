@@ -187,6 +187,14 @@ def add_arguments(parser: argparse.ArgumentParser, *, batch: bool = False) -> No
         help="resample onto a uniform grid at HZ (default: the log's position rate)",
     )
     sig.add_argument(
+        "--piece",
+        metavar="S",
+        default=_S,
+        help="analyse the log in pieces of S seconds, each in memory of its own (default: "
+        "a log over 1.1 h of 2 joints at 1 kHz, less for more joints, in pieces of up to "
+        "30 min of 2 joints; 0: the whole log at once)",
+    )
+    sig.add_argument(
         "--velocity",
         choices=("backward", "central", "savgol", "lowpass"),
         default=_S,
@@ -256,6 +264,7 @@ _CONVERTERS: dict[str, Any] = {
     "calibrate": lambda v: parse_window("--calibrate", v),
     "scheme": parse_schemes,
     "rate": lambda v: _float("--rate", v),
+    "piece": lambda v: _float("--piece", v),
     "formats": _formats,
     "budget": tuple,
 }
@@ -282,8 +291,10 @@ def summary_lines(result: AnalysisResult) -> list[str]:
     """The short stdout summary: one header line, one line per event, a verdict."""
     s = result.signals
     dur = float(s.t_s[-1]) if s.n_samples else 0.0
+    n = s.meta.get("n_samples", s.n_samples)  # a pieced log holds a thinned copy
+    pieces = f" in {s.meta['pieces']} pieces" if s.meta.get("pieces") else ""
     lines = [
-        f"{result.log_path.name}: {s.n_samples} samples, {dur:.3f} s, "
+        f"{result.log_path.name}: {n} samples{pieces}, {dur:.3f} s, "
         f"joints {', '.join(s.joint_names)}; schemes {', '.join(o.scheme for o in result.outcomes)}"
     ]
     from fdi_replay.signals import INFO_KINDS
@@ -336,6 +347,23 @@ def _metrics_brief(m: Metrics) -> str:
     return ", ".join(parts)
 
 
+def _check_export_whole(log: Path, settings: Settings) -> None:
+    """UsageError when ``log`` would be analysed in pieces: an export writes every
+    sample, and the pieces keep a thinned copy of their series."""
+    from fdi_replay.pieces import pieces_for
+    from fdi_replay.robots.loader import load_robot
+
+    pieces = pieces_for(log, settings, len(load_robot(settings.robot).joint_names))
+    if pieces:
+        minutes = (pieces[0].core_hi_ns - pieces[0].core_lo_ns) * 1e-9 / 60
+        raise UsageError(
+            f"--export {settings.export}: {log} is long enough to be analysed in "
+            f"{len(pieces)} pieces of {minutes:.1f} min, which keep a thinned copy of their "
+            "series, not every sample; export with --piece 0 (memory grows with the log) "
+            "or a --start/--end window"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the analysis of one log; return the exit code."""
     from fdi_replay import budgets
@@ -356,6 +384,8 @@ def run(args: argparse.Namespace) -> int:
 
     # the per-sample arrays are kept only for what draws or exports them
     keep, draw = series_options(formats, export=bool(settings.export))
+    if settings.export:  # before a long analysis, not after it
+        _check_export_whole(log, settings)
     result = analyze_log(
         log, settings, on_note=say_note, progress=bar, keep_series=keep, draw_html=draw
     )

@@ -115,7 +115,7 @@ def load_joint_states(
     malformed = dict.fromkeys(wanted, 0)
     undecodable = dict.fromkeys(wanted, 0)
     why: dict[str, str] = {}
-    for b in reader.batches(wanted):
+    for b in reader.read_batches(wanted):
         m = int(b.log_ns.shape[0])
         if m == 0:
             continue
@@ -254,7 +254,7 @@ def load_field(
     seq = 0
     layouts: dict[int, Layout] = {}
     undecodable, why = 0, ""
-    for b in reader.batches({topic}):
+    for b in reader.read_batches({topic}):
         m = int(b.log_ns.shape[0])
         seqs = np.arange(seq, seq + m, dtype=np.int64)
         seq += m

@@ -29,17 +29,20 @@ def load_signals(
     *,
     on_note: NoteCallback | None = None,
     on_progress: ProgressCallback | None = None,
+    window_ns: tuple[int, int] | None = None,
 ) -> Signals:
     """Read positions and commands of ``path`` and align them.
 
     ``on_note`` receives each note on how a topic was chosen (they are also
     ``topic_choice`` findings); ``on_progress`` the fraction of the log read.
+    ``window_ns``: only the messages logged in ``[lo, hi)`` ns are read (one piece of
+    a long log; an MCAP file with a summary skips the chunks outside it unread).
     Nothing is printed.
     """
     options = options or SignalOptions()
     options.validate()
     try:
-        return _load(path, options, on_note, on_progress)
+        return _load(path, options, on_note, on_progress, window_ns)
     except SignalError as err:
         # name the log in every signal problem (the stages below name topic and joint)
         text = str(err)
@@ -53,12 +56,14 @@ def _load(
     options: SignalOptions,
     on_note: NoteCallback | None,
     on_progress: ProgressCallback | None,
+    window_ns: tuple[int, int] | None = None,
 ) -> Signals:
     quality: list[QualityFinding] = []
     try:
         with open_log(
             path, msg_dir=options.msg_dir, strict=options.strict, on_progress=on_progress
         ) as reader:
+            reader.window_ns = window_ns
             quality.extend(reader.quality)
             n_open = len(quality)
             meta: dict[str, object] = {

@@ -313,6 +313,9 @@ class McapReader(BaseReader):
                     stop = "run"  # unchunked messages: read here, when the caller gets there
                 if stop:
                     break
+                if op == OP_CHUNK and self._outside_window(length):
+                    at += 9 + length  # a chunk of another piece of the log: not read
+                    continue
                 if op == OP_CHUNK:
                     content = fh.read(length)
                     group.append((at, content))
@@ -346,6 +349,16 @@ class McapReader(BaseReader):
                 return at, stop == "end"
             at = yield from self._run(at, scan)
             stop = ""
+
+    def _outside_window(self, length: int) -> bool:
+        """Whether the chunk whose content the file is at holds no message of
+        :attr:`window_ns` (its head's message start and end times tell). Only with a
+        summary: its channels and schemas are known without the chunks' own records."""
+        if self.window_ns is None or not self.has_summary or length < 16:
+            return False
+        t0, t1 = struct.unpack("<QQ", self._fh.read(16))
+        self._fh.seek(-16, io.SEEK_CUR)  # back to the content, for a chunk that is read
+        return bool(t1 < self.window_ns[0] or t0 >= self.window_ns[1])
 
     def _chunks(
         self, group: list[tuple[int, bytes]], scan: Callable[..., ChunkRecords]

@@ -334,12 +334,20 @@ class Ros2Reader(BaseReader):
         """Message batches of ``topics``, storage file by storage file."""
         for part in self._parts:
             have = topics & set(part.topics)
-            if not have:
+            if not have or not _overlaps(part, self.window_ns):
                 continue
+            part.window_ns = self.window_ns  # an MCAP part skips the chunks outside it
             if self._mode == "message":
                 self.tally.reset("decompressed")
             for b in part.batches(have):
                 yield _decompress_messages(b, self.tally) if self._mode == "message" else b
+
+
+def _overlaps(part: BaseReader, window_ns: tuple[int, int] | None) -> bool:
+    """Whether a storage file may hold messages of ``window_ns`` (its topics' times)."""
+    if window_ns is None or part.start_ns is None or part.end_ns is None:
+        return True
+    return part.end_ns >= window_ns[0] and part.start_ns < window_ns[1]
 
 
 def _clean(text: object) -> str:

@@ -36,6 +36,7 @@ __all__ = [
     "ProgressCallback",
     "Source",
     "TopicInfo",
+    "clip_batch",
     "disk_size",
     "make_batch",
     "printable",
@@ -130,6 +131,7 @@ class Source(Protocol):
     format: str
     path: Path
     quality: list[QualityFinding]
+    window_ns: tuple[int, int] | None
 
     @property
     def topics(self) -> Mapping[str, TopicInfo]: ...
@@ -199,6 +201,9 @@ class BaseReader:
         self.on_progress = on_progress
         #: what one read of this log may use (fdi_replay/budgets.py)
         self.tally = Tally(disk_size(self.path), str(self.path))
+        #: read only the messages logged in [lo, hi) ns (one piece of a long log); a
+        #: container that can tell where its data lie skips the rest unread
+        self.window_ns: tuple[int, int] | None = None
 
     @property
     def topics(self) -> Mapping[str, TopicInfo]:
@@ -240,6 +245,16 @@ class BaseReader:
         """Raw message batches of ``topics`` in log order per topic."""
         raise NotImplementedError
 
+    def read_batches(self, topics: set[str]) -> Iterator[Batch]:
+        """:meth:`batches` of ``topics`` within :attr:`window_ns` (all of them without one)."""
+        if self.window_ns is None:
+            yield from self.batches(topics)
+            return
+        for b in self.batches(topics):
+            clipped = clip_batch(b, self.window_ns)
+            if clipped is not None:
+                yield clipped
+
     def check_topics(self, topics: Iterable[str]) -> set[str]:
         """``topics`` as a set; TopicError naming the first one the log lacks."""
         wanted = set(topics)
@@ -252,7 +267,7 @@ class BaseReader:
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[Message]:
         """Raw messages of ``topics`` (all topics if None), batch by batch."""
         wanted = self.check_topics(self._topics if topics is None else topics)
-        for b in self.batches(wanted):
+        for b in self.read_batches(wanted):
             raw = b.buf.tobytes() if b.buf.size < (1 << 16) else None
             for k in range(b.log_ns.shape[0]):
                 off, ln = int(b.offsets[k]), int(b.lengths[k])
@@ -309,6 +324,21 @@ class BaseReader:
         from fdi_replay.io.streams import describe_message_signals
 
         return describe_message_signals(self, options, notes)
+
+
+def clip_batch(b: Batch, window_ns: tuple[int, int]) -> Batch | None:
+    """The messages of ``b`` logged in ``[lo, hi)`` (``b`` itself when all are; None
+    when none are). The buffer is shared, not copied."""
+    lo, hi = window_ns
+    t = b.log_ns
+    if t.shape[0] == 0:
+        return None
+    if lo <= int(t.min()) and int(t.max()) < hi:
+        return b
+    inside = (t >= lo) & (t < hi)
+    if not inside.any():
+        return None
+    return Batch(b.topic, t[inside], b.buf, b.offsets[inside], b.lengths[inside])
 
 
 def disk_size(path: Path) -> int:

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from fdi_replay.atomic import atomic_write_bytes, atomic_write_text, safe_child
+from fdi_replay.atomic import atomic_write_bytes, atomic_write_parts, atomic_write_text, safe_child
 from fdi_replay.errors import UsageError
 from fdi_replay.report.export import EXPORT_SUFFIXES, export_timeseries, timeseries_frame
 from fdi_replay.report.model import ReportInput
@@ -97,9 +97,9 @@ def write_reports(
             atomic_write_bytes(target, png)
             written.append(target)
     if "json" in fmts:
-        from fdi_replay.report.events_json import dumps
+        from fdi_replay.report.events_json import dumps_parts
 
         target = safe_child(out, f"{stem}.events.json")
-        atomic_write_text(target, dumps(data))
+        atomic_write_parts(target, dumps_parts(data))
         written.append(target)
     return written

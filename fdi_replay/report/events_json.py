@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from fdi_replay.jsontext import RawJSON, pretty_json, record_encoder
+from fdi_replay.jsontext import RawJSON, pretty_json_parts, record_encoder
 from fdi_replay.report.model import ReportInput
 from fdi_replay.results import EVENT_FIELDS, SchemeOutcome
 
-__all__ = ["events_document", "jsonable"]
+__all__ = ["dumps", "dumps_parts", "events_document", "jsonable"]
 
 
 def jsonable(value: Any) -> Any:
@@ -186,4 +186,10 @@ def _document(
 def dumps(data: ReportInput) -> str:
     """The document as indented strict JSON text (see module docstring): the text of
     ``pretty_json(events_document(data))``, each event's line encoded straight from it."""
-    return pretty_json(_document(data, _event_lines)) + "\n"
+    return "".join(dumps_parts(data))
+
+
+def dumps_parts(data: ReportInput) -> list[str]:
+    """:func:`dumps`'s text as the pieces it is joined from (written a batch at a time:
+    a day's events make a text of a gigabyte)."""
+    return [*pretty_json_parts(_document(data, _event_lines)), "\n"]

@@ -104,6 +104,12 @@ def timeseries_frame(data: ReportInput) -> pd.DataFrame:
 def export_timeseries(data: ReportInput, target: str | Path) -> Path:
     """Write the time series to ``target`` (.csv, .parquet or .mcap), atomically."""
     data.require_series(f"--export {target}")
+    if data.meta("pieces"):
+        raise UsageError(
+            f"--export {target}: {data.log_path.name} was analysed in {data.meta('pieces')} "
+            "pieces, which keep a thinned copy of their series, not every sample; export "
+            "with --piece 0 (memory grows with the log) or a --start/--end window"
+        )
     target = Path(target)
     suffix = target.suffix.lower()
     if suffix not in EXPORT_SUFFIXES:

@@ -347,8 +347,10 @@ def render_html(
     css = _css() + ("\n" + ia.uplot_css() if interactive else "")
     s = data.signals
     duration = data.meta("duration_s", float(s.t_s[-1]) if s.t_s.size else 0.0)
+    pieces = f"in {esc(data.meta('pieces'))} pieces · " if data.meta("pieces") else ""
     sub = (
-        f"{esc(data.log_path.name)} · {esc(duration)} s · {s.n_samples} samples · "
+        f"{esc(data.log_path.name)} · {esc(duration)} s · "
+        f"{esc(data.meta('n_samples', s.n_samples))} samples · {pieces}"
         f"robot {esc(data.robot or '—')} · schemes {esc([o.scheme for o in data.outcomes])}"
     )
     parts: list[str] = [

@@ -56,7 +56,7 @@ def summary_section(data: ReportInput) -> str:
         ("File", str(data.meta("path", data.log_path))),
         ("Format", data.meta("format", "")),
         ("Duration [s]", duration),
-        ("Samples", s.n_samples),
+        ("Samples", data.meta("n_samples", s.n_samples)),
         ("Rate [Hz]", rate),
         ("Start [ns]", data.meta("start_ns", int(s.t_ns[0]) if s.n_samples else None)),
         ("End [ns]", data.meta("end_ns", int(s.t_ns[-1]) if s.n_samples else None)),

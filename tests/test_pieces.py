@@ -1,0 +1,247 @@
+"""A long log analysed in pieces (fdi_replay/pieces.py): window reads, the plan, the
+events against the whole-log analysis and the truth, the thinned series, the CLI."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdi_replay import pieces
+from fdi_replay.config import Settings
+from fdi_replay.io import SignalOptions, load_signals
+from fdi_replay.io.mcap_format import McapReader
+from fdi_replay.io.open import open_log
+from fdi_replay.pieces import Piece, pieces_for, plan_pieces, thin_indices
+from fdi_replay.pipeline import AnalysisResult, analyze_log
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
+SCHEMES = ("nominal", "adaptive", "adapt-detect")
+#: the log analysed whole, and in pieces
+Pair = tuple[AnalysisResult, AnalysisResult]
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The bundled ``long`` scenario's first 200 s: a bias on joint1 at 60–62 s and a
+    partial loss at 150–152 s."""
+    from fdi_replay.sim import simulate
+    from fdi_replay.sim.output import write_sim_log
+
+    folder = tmp_path_factory.mktemp("long")
+    log, _ = write_sim_log(simulate("long", duration_s=200.0, seed=5), folder / "long.mcap")
+    return log
+
+
+# -- the plan ------------------------------------------------------------------------
+
+
+def test_plan_covers_the_log_in_equal_pieces_read_with_their_warm_up() -> None:
+    start, end, piece, warm = 1_000, 1_000 + 10_000, 3_000, 500
+    plan = plan_pieces(start, end, piece, warm)
+    assert len(plan) == 4  # ceil(10 000 / 3 000)
+    assert plan[0].core_lo_ns == start and plan[-1].core_hi_ns == end + 1
+    for a, b in itertools.pairwise(plan):
+        assert a.core_hi_ns == b.core_lo_ns  # no gap, no overlap of the cores
+    for p in plan:
+        assert 0 < p.core_hi_ns - p.core_lo_ns <= piece
+        assert p.lo_ns == max(start, p.core_lo_ns - warm)
+        assert p.hi_ns == min(end + 1, p.core_hi_ns + warm)
+
+
+def test_short_logs_tables_and_piece_zero_are_analysed_whole(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    log = SAMPLES / "experiment1.mcap"  # 6 s
+    assert pieces_for(log, Settings(), 2) == []  # auto: far below a piece
+    assert pieces_for(log, Settings(piece=0.0), 2) == []
+    assert len(pieces_for(log, Settings(piece=2.0), 2)) == 3  # 6.001 s in 2-s pieces
+    # auto: more than WHOLE_BYTES by the estimate → pieces of PIECE_JOINT_SAMPLES each
+    monkeypatch.setattr(pieces, "_SMALL_BYTES", 0)
+    need = pieces.whole_bytes(12_000, 1)  # 6 s of 2 joints at 1 kHz, one scheme
+    monkeypatch.setattr(pieces, "WHOLE_BYTES", need)
+    monkeypatch.setattr(pieces, "PIECE_JOINT_SAMPLES", 2_000)  # 1 s of 2 joints at 1 kHz
+    assert pieces_for(log, Settings(), 2) == []
+    assert len(pieces_for(log, Settings(scheme=("nominal", "adaptive")), 2)) == 6
+    monkeypatch.setattr(pieces, "WHOLE_BYTES", need - 1)
+    auto = pieces_for(log, Settings(), 2)
+    assert len(auto) == 6
+    assert all(p.core_hi_ns - p.core_lo_ns <= 1_000_000_001 for p in auto)
+    csv = next(SAMPLES.glob("*.csv"), None)
+    if csv is not None:
+        assert pieces_for(csv, Settings(piece=1.0), 2) == []
+
+
+# -- window reads --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name", ["experiment1.mcap", "experiment1_ros1.bag", "experiment1_ros2", "experiment1_ros2mcap"]
+)
+def test_windows_of_a_log_put_together_are_the_whole_log(name: str) -> None:
+    log = SAMPLES / name
+    opts = SignalOptions(time_base="log")
+    whole = load_signals(log, opts)
+    with open_log(log) as reader:
+        t0, t1 = reader.start_ns, reader.end_ns
+    assert t0 is not None and t1 is not None
+    cuts = [t0, t0 + (t1 - t0) // 3, t0 + 2 * (t1 - t0) // 3, t1 + 1]
+    parts = [load_signals(log, opts, window_ns=w) for w in itertools.pairwise(cuts)]
+    assert np.array_equal(np.concatenate([p.t_ns for p in parts]), whole.t_ns)
+    assert np.array_equal(np.concatenate([p.q for p in parts]), whole.q)
+    assert np.array_equal(np.concatenate([p.u for p in parts]), whole.u)
+
+
+def test_an_mcap_window_leaves_the_other_chunks_compressed(monkeypatch: pytest.MonkeyPatch) -> None:
+    log = SAMPLES / "experiment1.mcap"  # 5 chunks over 6 s
+    calls: list[int] = []
+    real = McapReader._decompress
+
+    def counted(self: McapReader, content: bytes, where: str) -> np.ndarray:
+        calls.append(1)
+        return real(self, content, where)
+
+    monkeypatch.setattr(McapReader, "_decompress", counted)
+    load_signals(log)
+    whole = len(calls)
+    calls.clear()
+    with open_log(log) as reader:
+        t0 = reader.start_ns
+    assert t0 is not None
+    part = load_signals(log, window_ns=(t0, t0 + 1_000_000_000))
+    assert part.n_samples == 1000
+    assert whole >= 4 and len(calls) < whole
+
+
+# -- the thinned series --------------------------------------------------------------
+
+
+def test_thinned_indices_keep_every_bins_extremes_and_the_kept_samples() -> None:
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=10_000)
+    x[1234], x[8765] = 50.0, -50.0  # spikes a decimation must not lose
+    y = np.cumsum(rng.normal(size=10_000))
+    core = slice(1_000, 9_000)
+    idx = thin_indices([x, y], core, 100, keep=[slice(5_000, 5_100)])
+    assert idx[0] == 1_000 and idx[-1] == 8_999
+    assert np.all(np.diff(idx) > 0)
+    assert 8_765 in idx and 1_234 in idx
+    assert set(range(5_000, 5_100)) <= set(idx.tolist())
+    per_bin = -(-8_000 // 100)
+    for a in range(1_000, 9_000, per_bin):
+        b = min(a + per_bin, 9_000)
+        inside = idx[(idx >= a) & (idx < b)]
+        for col in (x, y):
+            assert col[inside].max() == col[a:b].max()
+            assert col[inside].min() == col[a:b].min()
+
+
+# -- the analysis --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def whole_and_pieced(long_log: Path) -> Pair:
+    """The 200-s log whole, and in 13 pieces of 15.4 s, read with 20 s of warm-up:
+    the fourth cut, at 61.5 s, falls inside the 60–62 s bias."""
+    mp = pytest.MonkeyPatch()
+    mp.setattr(pieces, "WARM_S", 20.0)
+    try:
+        whole = analyze_log(long_log, Settings(scheme=SCHEMES, piece=0.0))
+        cut = analyze_log(long_log, Settings(scheme=SCHEMES, piece=15.5))
+    finally:
+        mp.undo()
+    return whole, cut
+
+
+def test_pieces_find_the_true_faults_as_the_whole_log_does(whole_and_pieced: Pair) -> None:
+    whole, cut = whole_and_pieced
+    assert cut.signals.meta["pieces"] == 13
+    for ow, oc in zip(whole.outcomes, cut.outcomes, strict=True):
+        assert oc.scheme == ow.scheme
+        assert ow.metrics is not None and oc.metrics is not None
+        sw, sc = ow.metrics.summary, oc.metrics.summary
+        assert (sc.faults, sc.detected, sc.isolated, sc.type_correct) == (
+            sw.faults, sw.detected, sw.isolated, sw.type_correct,
+        )  # fmt: skip
+        if ow.scheme != "nominal":  # the paper's schemes: both faults, no false alarm
+            assert sc.detected == sc.faults == 2 and sc.false_alarms == 0
+
+
+def test_an_event_across_the_cut_is_reported_once_with_its_end(whole_and_pieced: Pair) -> None:
+    whole, cut = whole_and_pieced
+    for ow, oc in zip(whole.outcomes, cut.outcomes, strict=True):
+        fw = [e for e in ow.fault_events if 59.5 < e.start_s < 62.5]
+        fc = [e for e in oc.fault_events if 59.5 < e.start_s < 62.5]
+        assert len(fc) == len(fw) >= 1
+        for ew, ec in zip(fw, fc, strict=True):
+            assert (ec.joint, ec.kind) == (ew.joint, ew.kind)
+            # the piece starts its observers 20 s before the fault, as the whole log's
+            # have long settled: the onset and the end agree to a few samples
+            assert abs(ec.start_s - ew.start_s) < 0.02
+            assert abs(ec.end_s - ew.end_s) < 0.05
+            assert ec.start_ns - cut.signals.t_ns[0] == pytest.approx(ec.start_s * 1e9, abs=1)
+        starts = [e.start_s for e in oc.detection.events]
+        assert starts == sorted(starts)
+
+
+def test_the_pieced_result_holds_thinned_series_the_report_draws(
+    whole_and_pieced: Pair, tmp_path: Path
+) -> None:
+    from fdi_replay.report import write_reports
+
+    whole, cut = whole_and_pieced
+    s = cut.signals
+    assert s.meta["n_samples"] == whole.signals.n_samples
+    # 308 bins a piece (4 000 over 13) of 15 400 samples, each bin two samples of each
+    # of 24 series at most: thinned, if not by much on so short a log
+    assert s.n_samples < whole.signals.n_samples // 2
+    assert np.all(np.diff(s.t_ns) > 0)
+    for oc in cut.outcomes:
+        assert oc.result.r.shape == (s.n_samples, 2)
+        assert oc.detection.r_filtered is not None and oc.detection.threshold_fault is not None
+        assert oc.detection.warning_of(0) is not None
+    # the nominal residual forgets its start within a few 1/K: a piece started 20 s
+    # before gives the whole log's r̄, and its thinned copy keeps the largest |r̄|
+    ow, oc = whole.outcomes[0], cut.outcomes[0]
+    assert ow.scheme == "nominal"
+    assert ow.detection.r_filtered is not None and oc.detection.r_filtered is not None
+    big = np.nanmax(np.abs(ow.detection.r_filtered), axis=0)
+    assert np.allclose(np.nanmax(np.abs(oc.detection.r_filtered), axis=0), big, rtol=1e-9)
+    written = write_reports(cut.report_input(), tmp_path, ["html", "json"])
+    page = next(p for p in written if p.suffix == ".html").read_text(encoding="utf-8")
+    assert f"{whole.signals.n_samples} samples · in 13 pieces" in page
+    doc = json.loads(next(p for p in written if p.suffix == ".json").read_text(encoding="utf-8"))
+    assert doc["settings"]["pieces"]["count"] == 13
+    assert doc["settings"]["pieces"]["warm_up_s"] == 20.0
+
+
+def test_export_of_a_pieced_log_is_refused_before_the_analysis(
+    long_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from fdi_replay.cli import main
+
+    target = tmp_path / "series.csv"
+    n = len(pieces_for(long_log, Settings(piece=50.0), 2))
+    code = main([str(long_log), "--piece", "50", "--export", str(target), "--quiet"])
+    err = capsys.readouterr().err
+    assert code != 0 and n == 4
+    assert "--piece 0" in err and f"{n} pieces" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert not target.exists()
+
+
+def test_piece_must_be_zero_or_positive(long_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from fdi_replay.cli import main
+
+    assert main([str(long_log), "--piece", "-5", "--quiet"]) != 0
+    err = capsys.readouterr().err
+    assert "--piece" in err and "Traceback" not in err
+
+
+def test_plan_piece_type_is_frozen() -> None:
+    p = Piece(0, 10, 2, 8)
+    with pytest.raises(AttributeError):
+        p.lo_ns = 3  # type: ignore[misc]
