@@ -197,12 +197,13 @@ def make_panda(out: Path, minutes: float) -> None:
     out.with_name(out.stem + ".truth.json").write_text(json.dumps(truth, indent=1))
 
 
-def make_day(out: Path, hours: float = 24.0) -> None:
+def make_day(out: Path, hours: float = 24.0, hour_s: float = 3600.0) -> None:
     """A rosbag2 folder of hour-long MCAP files, as ``ros2 bag record
     --max-bag-duration 3600`` splits a day: the periodic hour (:func:`make_periodic`'s
     scenario) simulated once and written ``hours`` times, each starting a second after
     the one before ends (a gap: the simulated state starts over, so the observers do
-    too); the truth file holds every hour's faults."""
+    too); the truth file holds every hour's faults. ``hour_s``: each file's length
+    (shorter for a test)."""
     import dataclasses
     import json
     import shutil
@@ -216,8 +217,8 @@ def make_day(out: Path, hours: float = 24.0) -> None:
 
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
-    sim = simulate(load_scenario(periodic_scenario(out / "hour", 60.0)))
-    step = int(sim.t_ns[-1] - sim.t_ns[0]) + 1_000_000_000  # 1 h + 1 s
+    sim = simulate(load_scenario(periodic_scenario(out / "hour", hour_s / 60.0)))
+    step = int(sim.t_ns[-1] - sim.t_ns[0]) + 1_000_000_000  # the hour, then 1 s
     files: list[dict[str, Any]] = []
     topics: dict[str, dict[str, Any]] = {}
     faults: list[dict[str, Any]] = []

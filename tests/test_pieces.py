@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -245,3 +246,33 @@ def test_plan_piece_type_is_frozen() -> None:
     p = Piece(0, 10, 2, 8)
     with pytest.raises(AttributeError):
         p.lo_ns = 3  # type: ignore[misc]
+
+
+def test_a_split_bag_in_pieces_across_its_files_finds_each_files_fault(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The benchmark's day (a rosbag2 folder of MCAP files, each the same simulated
+    stretch a second after the one before) at 66 s a file: a bias at 60–62 s of each."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_end_to_end", Path(__file__).resolve().parents[1] / "benchmarks/bench_end_to_end.py"
+    )
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "bench_end_to_end", bench)  # its dataclasses look there
+    spec.loader.exec_module(bench)
+    day = tmp_path / "day"
+    bench.make_day(day, hours=2, hour_s=66.0)
+    assert sorted(p.name for p in day.iterdir()) == ["day_0.mcap", "day_1.mcap", "metadata.yaml"]
+    monkeypatch.setattr(pieces, "WARM_S", 20.0)
+    result = analyze_log(day, Settings(piece=30.0))
+    assert result.signals.meta["pieces"] == 5  # 133 s in 30-s pieces
+    assert result.signals.meta["n_samples"] == 2 * 66_001
+    (outcome,) = result.outcomes
+    assert outcome.metrics is not None
+    summary = outcome.metrics.summary
+    assert summary.faults == summary.detected == summary.type_correct == 2
+    assert summary.false_alarms == 0
+    starts = sorted(e.start_s for e in outcome.fault_events)
+    assert starts == pytest.approx([60.0, 60.0 + 67.0], abs=0.1)  # the second file 67 s on
