@@ -16,6 +16,7 @@ from fdi_replay.config import Settings
 from fdi_replay.io import SignalOptions, load_signals
 from fdi_replay.io.mcap_format import McapReader
 from fdi_replay.io.open import open_log
+from fdi_replay.io.ros1 import Ros1Reader
 from fdi_replay.pieces import Piece, pieces_for, plan_pieces, thin_indices
 from fdi_replay.pipeline import AnalysisResult, analyze_log
 
@@ -96,25 +97,30 @@ def test_windows_of_a_log_put_together_are_the_whole_log(name: str) -> None:
     assert np.array_equal(np.concatenate([p.u for p in parts]), whole.u)
 
 
-def test_an_mcap_window_leaves_the_other_chunks_compressed(monkeypatch: pytest.MonkeyPatch) -> None:
-    log = SAMPLES / "experiment1.mcap"  # 5 chunks over 6 s
+@pytest.mark.parametrize(
+    ("name", "reader"), [("experiment1.mcap", McapReader), ("experiment1_ros1.bag", Ros1Reader)]
+)
+def test_a_window_leaves_the_other_chunks_unread(
+    name: str, reader: type, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    log = SAMPLES / name  # chunks over 6 s
     calls: list[int] = []
-    real = McapReader._decompress
+    real = reader._decompress
 
-    def counted(self: McapReader, content: bytes, where: str) -> np.ndarray:
+    def counted(self: object, *args: object) -> object:
         calls.append(1)
-        return real(self, content, where)
+        return real(self, *args)
 
-    monkeypatch.setattr(McapReader, "_decompress", counted)
+    monkeypatch.setattr(reader, "_decompress", counted)
     load_signals(log)
     whole = len(calls)
     calls.clear()
-    with open_log(log) as reader:
-        t0 = reader.start_ns
+    with open_log(log) as opened:
+        t0 = opened.start_ns
     assert t0 is not None
     part = load_signals(log, window_ns=(t0, t0 + 1_000_000_000))
     assert part.n_samples == 1000
-    assert whole >= 4 and len(calls) < whole
+    assert whole >= 2 and len(calls) < whole
 
 
 # -- the thinned series --------------------------------------------------------------

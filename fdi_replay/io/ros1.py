@@ -70,14 +70,14 @@ class Ros1Reader(BaseReader):
         super().__init__(path, msg_dir=msg_dir, strict=strict)
         self._size = self.path.stat().st_size
         self._scan_conns: dict[int, str] = {}
-        #: (start time, byte position) of each chunk, from the index; None: no index
-        self._chunks: list[tuple[int, int]] | None = None
+        #: (start time, byte position, end time) of each chunk, from the index; None: no index
+        self._chunks: list[tuple[int, int, int]] | None = None
         with open(self.path, "rb") as fh:
             self._chunks = self._read_index(fh)
         if self._chunks is None:
             self._open_by_scan()
 
-    def _read_index(self, fh: BinaryIO) -> list[tuple[int, int]] | None:
+    def _read_index(self, fh: BinaryIO) -> list[tuple[int, int, int]] | None:
         """Connections, chunks and per-topic counts and times from the index (None: none)."""
         if fh.read(len(_MAGIC)) != _MAGIC:
             raise LogReadError(f"{self.path}: not a ROS bag v2.0")
@@ -95,7 +95,7 @@ class Ros1Reader(BaseReader):
                 f"{self.path}: cannot read the ROS 1 bag: its index lies outside the file"
             )
         pos = index_pos
-        chunks: list[tuple[int, int]] = []
+        chunks: list[tuple[int, int, int]] = []
         for k in range(n_conns + n_chunks):
             rec = _read_record(fh, pos, self._size)
             where = f"{self.path} (index record at byte {pos})"
@@ -107,12 +107,17 @@ class Ros1Reader(BaseReader):
                 self._records_one(op, fields, data, where, {})
             elif k >= n_conns and op == _OP_CHUNK_INFO:
                 chunks.append(
-                    (_time(fields, "start_time", where), _u64(fields, "chunk_pos", where))
+                    (
+                        _time(fields, "start_time", where),
+                        _u64(fields, "chunk_pos", where),
+                        # a chunk whose end the index does not say is always read
+                        _time(fields, "end_time", where) if "end_time" in fields else 2**63 - 1,
+                    )
                 )
             else:
                 raise LogReadError(f"{where}: unexpected record (op {op}) in the bag's index")
         stats: dict[str, list[int]] = {}
-        for _, chunk_pos in sorted(chunks, key=lambda c: c[1]):
+        for _, chunk_pos, _ in sorted(chunks, key=lambda c: c[1]):
             self._index_data(fh, chunk_pos, stats)
         for topic, info in list(self._topics.items()):
             n, lo, hi = stats.get(topic, [0, 0, 0])
@@ -229,8 +234,11 @@ class Ros1Reader(BaseReader):
         and topic (the first message costs one chunk, as for MCAP)."""
         assert self._chunks is not None
         self.tally.reset("decompressed", "messages")
+        window = self.window_ns
         with open(self.path, "rb") as fh:
-            for _, pos in self._chunks:
+            for t0, pos, t1 in self._chunks:
+                if window is not None and (t1 < window[0] or t0 >= window[1]):
+                    continue  # a chunk of another piece of the log: not read
                 rec = _read_record(fh, pos, self._size)
                 where = f"{self.path} (chunk at byte {pos})"
                 if rec is None or rec[0].get("op", b"\0")[0] != _OP_CHUNK:
