@@ -16,7 +16,9 @@ around the first fault events the close-ups draw) before the next piece is read.
 What changes against one analysis of the whole log: the observers restart at each
 piece (θ̂ from θ̂(0), settled within the warm-up), the thresholds' noise scales are
 each piece's own, an event still on :data:`WARM_S` after its piece ends ends there,
-and ``--start``/``--end`` count in log time.
+a model mismatch is the first piece's or that of a piece off most of its time (a later
+piece starts inside the log, maybe inside a fault), and ``--start``/``--end`` count in
+log time.
 """
 
 from __future__ import annotations
@@ -238,6 +240,7 @@ def analyze_pieces(
                 bar.update(1.0)
                 continue
             sig = part.signals
+            opening = first is None  # the piece the log starts with
             if first is None:  # its settings, truth and warnings; not its arrays
                 first, t0_ns = _light(part), int(sig.t_ns[0])
             offset_s = (int(sig.t_ns[0]) - t0_ns) * 1e-9
@@ -308,8 +311,13 @@ def analyze_pieces(
                     for e in d.events
                     if piece.core_lo_ns <= e.start_ns < piece.core_hi_ns
                 ]
-                acc.mismatch += [m for m in d.mismatch if m.joint not in
-                                 {x.joint for x in acc.mismatch}]  # fmt: skip
+                # a later piece starts in its warm-up, not at the log's start: an
+                # excursion on from there is not the model's; off most of the piece is
+                known = {x.joint for x in acc.mismatch}
+                acc.mismatch += [
+                    m for m in d.mismatch
+                    if (opening or m.fraction > 0.5) and m.joint not in known
+                ]  # fmt: skip
             at += int(idx.shape[0])
             del part, sig, t_s, idx
             bar.update(1.0)

@@ -282,3 +282,22 @@ def test_a_split_bag_in_pieces_across_its_files_finds_each_files_fault(
     assert summary.false_alarms == 0
     starts = sorted(e.start_s for e in outcome.fault_events)
     assert starts == pytest.approx([60.0, 60.0 + 67.0], abs=0.1)  # the second file 67 s on
+
+
+def test_a_piece_read_from_inside_a_fault_reports_no_model_mismatch(
+    long_log: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With 16 s of warm-up, the sixth of 13 pieces is read from 60.9 s, inside the
+    60–62 s bias: on its own it says joint1 is off from its start (a mismatch); in the
+    log that is the bias the piece before found, not the model."""
+    monkeypatch.setattr(pieces, "WARM_S", 16.0)
+    settings = Settings(scheme=SCHEMES, piece=15.5)
+    plan = pieces_for(long_log, settings, 2)
+    sixth = plan[5]
+    assert 60.0 < (sixth.lo_ns - plan[0].core_lo_ns) * 1e-9 < 62.0
+    alone = analyze_log(long_log, settings, window_ns=(sixth.lo_ns, sixth.hi_ns))
+    assert any(m.joint == "joint1" for o in alone.outcomes for m in o.detection.mismatch)
+    cut = analyze_log(long_log, settings)
+    assert all(o.detection.mismatch == [] for o in cut.outcomes)
+    for o in cut.outcomes:  # the bias itself is found once, by the piece it starts in
+        assert len([e for e in o.fault_events if 59.5 < e.start_s < 62.5]) >= 1
