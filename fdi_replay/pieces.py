@@ -236,7 +236,7 @@ def analyze_pieces(
             except SignalError as err:
                 if first is None and k == len(pieces) - 1:
                     raise
-                failed.append(f"piece {k + 1} ({_hours(piece, pieces[0])}): {err}")
+                failed.append(f"piece {k + 1} ({_where(piece, pieces[0])}): {err}")
                 bar.update(1.0)
                 continue
             sig = part.signals
@@ -273,9 +273,14 @@ def analyze_pieces(
                         segments.append((at + int(a), at + int(b)))
             core_s = ((piece.core_lo_ns - t0_ns) * 1e-9, (piece.core_hi_ns - t0_ns) * 1e-9)
             for f in sig.quality:
-                key = (str(f.kind), f.message)
-                if FindingKind(f.kind).is_info or f.start_s is None:
-                    if key not in seen:  # the reader's findings, each piece's rate: once
+                kind = FindingKind(f.kind)
+                if kind is FindingKind.SEGMENTS:  # counted over the whole log below
+                    continue
+                if kind.is_info or f.start_s is None:
+                    # once: the reader's findings (the same in every piece) by their text,
+                    # the sample rate (each piece's own numbers) by its kind: the first's
+                    key = (str(kind), "" if kind is FindingKind.RATE else f.message)
+                    if key not in seen:
                         seen.add(key)
                         quality.append(f)
                     continue
@@ -334,7 +339,16 @@ def analyze_pieces(
             count=len(pieces),
         )
     )
-    quality += [QualityFinding(FindingKind.INFO, f"not analysed: {why}") for why in failed]
+    quality += [QualityFinding(FindingKind.UNANALYSED, f"not analysed: {why}") for why in failed]
+    if len(segments) > 1:
+        quality.append(
+            QualityFinding(
+                FindingKind.SEGMENTS,
+                f"{len(segments)} segments: observers restart after each gap longer than "
+                f"{first.effective['signals']['max_gap_s']:g} s",
+                count=len(segments),
+            )
+        )
     meta = dict(first.signals.meta)
     meta.update(
         {
@@ -422,7 +436,7 @@ def _moved(f: QualityFinding, offset_s: float) -> QualityFinding:
     )
 
 
-def _hours(piece: Piece, first: Piece) -> str:
+def _where(piece: Piece, first: Piece) -> str:
     """Where a piece is, from the first piece's start, as ``a–b s``."""
     a = (piece.core_lo_ns - first.core_lo_ns) * 1e-9
     b = (piece.core_hi_ns - first.core_lo_ns) * 1e-9

@@ -66,6 +66,8 @@ class FindingKind(StrEnum):
     RATE = "rate", FindingRole.INFO
     # checks of the analysis
     SHORT_SEGMENT = "short_segment", FindingRole.PROBLEM
+    #: a piece of a long log (fdi_replay/pieces.py) that could not be analysed
+    UNANALYSED = "unanalysed", FindingRole.DROP
     OBSERVER_RATE = "observer_rate", FindingRole.PROBLEM
     INFO = "info", FindingRole.INFO
 

@@ -7,6 +7,7 @@ import itertools
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -101,11 +102,11 @@ def test_windows_of_a_log_put_together_are_the_whole_log(name: str) -> None:
     ("name", "reader"), [("experiment1.mcap", McapReader), ("experiment1_ros1.bag", Ros1Reader)]
 )
 def test_a_window_leaves_the_other_chunks_unread(
-    name: str, reader: type, monkeypatch: pytest.MonkeyPatch
+    name: str, reader: type[McapReader | Ros1Reader], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     log = SAMPLES / name  # chunks over 6 s
     calls: list[int] = []
-    real = reader._decompress
+    real: Any = reader._decompress
 
     def counted(self: object, *args: object) -> object:
         calls.append(1)
@@ -282,6 +283,14 @@ def test_a_split_bag_in_pieces_across_its_files_finds_each_files_fault(
     assert summary.false_alarms == 0
     starts = sorted(e.start_s for e in outcome.fault_events)
     assert starts == pytest.approx([60.0, 60.0 + 67.0], abs=0.1)  # the second file 67 s on
+    # the findings of the whole log, once each: the 1-s gap between the files (seen by
+    # the piece it falls in and by its neighbours' warm-ups), the two segments it makes,
+    # one sample rate; the note on the cut
+    kinds = [str(f.kind) for f in result.signals.quality]
+    assert kinds.count("gap") == 1 and kinds.count("rate") == 1
+    (segs,) = [f for f in result.signals.quality if f.kind == "segments"]
+    assert segs.count == 2 and len(result.signals.segments) == 2
+    assert sum(f.message.startswith("analysed in 5 pieces") for f in result.signals.quality) == 1
 
 
 def test_a_piece_read_from_inside_a_fault_reports_no_model_mismatch(
@@ -301,3 +310,39 @@ def test_a_piece_read_from_inside_a_fault_reports_no_model_mismatch(
     assert all(o.detection.mismatch == [] for o in cut.outcomes)
     for o in cut.outcomes:  # the bias itself is found once, by the piece it starts in
         assert len([e for e in o.fault_events if 59.5 < e.start_s < 62.5]) >= 1
+
+
+def test_a_piece_that_cannot_be_analysed_is_named_and_the_others_go_on(
+    long_log: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fdi_replay.errors import SignalError
+    from fdi_replay.pieces import analyze_pieces
+
+    monkeypatch.setattr(pieces, "WARM_S", 10.0)
+    settings = Settings(piece=50.0)
+    plan = pieces_for(long_log, settings, 2)
+    assert len(plan) == 4
+
+    def second_fails(*args: object, window_ns: tuple[int, int], **kw: object) -> AnalysisResult:
+        if window_ns == (plan[1].lo_ns, plan[1].hi_ns):
+            raise SignalError("only 0 usable position samples")
+        return analyze_log(*args, window_ns=window_ns, **kw)  # type: ignore[arg-type]
+
+    result = analyze_pieces(long_log, settings, plan, second_fails)
+    (lost,) = [f for f in result.signals.quality if f.kind == "unanalysed"]
+    assert "piece 2 (50–100 s)" in lost.message and "only 0 usable" in lost.message
+    assert result.effective["pieces"]["not_analysed"] == [
+        lost.message.removeprefix("not analysed: ")
+    ]
+    # the bias at 60–62 s was the lost piece's; the partial loss at 150–152 s is found
+    (outcome,) = result.outcomes
+    starts = [e.start_s for e in outcome.fault_events]
+    assert not any(59 < t < 63 for t in starts) and any(149.9 < t < 152 for t in starts)
+    assert outcome.metrics is not None
+    assert (outcome.metrics.summary.faults, outcome.metrics.summary.detected) == (2, 1)
+
+    def all_fail(*args: object, **kw: object) -> AnalysisResult:
+        raise SignalError("only 0 usable position samples")
+
+    with pytest.raises(SignalError):
+        analyze_pieces(long_log, settings, plan, all_fail)
