@@ -191,8 +191,8 @@ def add_arguments(parser: argparse.ArgumentParser, *, batch: bool = False) -> No
         metavar="S",
         default=_S,
         help="analyse the log in pieces of S seconds, each in memory of its own (default: "
-        "a log over 1.1 h of 2 joints at 1 kHz, less for more joints, in pieces of up to "
-        "30 min of 2 joints; 0: the whole log at once)",
+        "a log whose analysis would take over 2 GB, e.g. over 3.8 h of 2 joints at 1 kHz "
+        "with one scheme, in pieces of up to 30 min of 2 joints; 0: the whole log at once)",
     )
     sig.add_argument(
         "--velocity",
