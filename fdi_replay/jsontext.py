@@ -9,14 +9,25 @@ outline is walked in Python and every record goes through the C encoder.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-__all__ = ["RawJSON", "pretty_json", "pretty_json_parts", "record_encoder"]
+__all__ = ["LazyRecords", "RawJSON", "pretty_json", "pretty_json_parts", "record_encoder"]
 
 
 class RawJSON(str):
     """A record already encoded as one line of JSON: :func:`pretty_json` writes it as
     it is (what the caller encoded with :func:`record_encoder`)."""
+
+
+class LazyRecords:
+    """A list of records, each encoded by ``encode`` (to its one line of JSON) only as it
+    is written, so a long list's lines are never all held; written as a list of
+    :class:`RawJSON` would be."""
+
+    def __init__(self, items: Sequence[Any], encode: Callable[[Any], str]) -> None:
+        self.items = items
+        self.encode = encode
 
 
 def record_encoder(*, allow_nan: bool = False, ensure_ascii: bool = False) -> json.JSONEncoder:
@@ -33,39 +44,48 @@ def _expanded(value: Any) -> bool:
         return any(type(v) is dict or type(v) is list or type(v) is RawJSON for v in value)
     if kind is dict:
         for v in value.values():
-            if type(v) is list or (type(v) is dict and _expanded(v)):
+            if type(v) is list or type(v) is LazyRecords or (type(v) is dict and _expanded(v)):
                 return True
     return False
 
 
-def _pretty(
-    value: Any, depth: int, out: list[str], memo: dict[int, str], one: json.JSONEncoder
-) -> None:
-    """Append ``value`` as JSON text, indented where :func:`_expanded`, else on one line
-    (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its id;
-    a :class:`RawJSON` record as it is)."""
+def _pretty(value: Any, depth: int, memo: dict[int, str], one: json.JSONEncoder) -> Iterator[str]:
+    """``value``'s JSON text, piece by piece: indented where :func:`_expanded`, else on
+    one line (a one-line dict listed twice, as an event is, encoded once: ``memo`` by its
+    id; a :class:`RawJSON` record as it is; a :class:`LazyRecords` item as its encoder
+    makes it, when it is reached)."""
     if type(value) is RawJSON:
-        out.append(value)
+        yield value
+        return
+    pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
+    if type(value) is LazyRecords:
+        if not value.items:
+            yield "[]"
+            return
+        yield "["
+        for k, item in enumerate(value.items):
+            yield ("," if k else "") + inner
+            yield value.encode(item)
+        yield pad + "]"
         return
     text = memo.get(id(value))
     if text is not None:  # a one-line dict met before
-        out.append(text)
+        yield text
         return
     if not _expanded(value):
         text = one.encode(value)
         if type(value) is dict:
             memo[id(value)] = text
-        out.append(text)
+        yield text
         return
-    pad, inner = "\n" + "  " * depth, "\n" + "  " * (depth + 1)
     is_dict = type(value) is dict
-    out.append("{" if is_dict else "[")
+    yield "{" if is_dict else "["
     for k, (key, v) in enumerate(value.items() if is_dict else enumerate(value)):
-        out.append(("," if k else "") + inner)
+        yield ("," if k else "") + inner
         if is_dict:
-            out.append(one.encode(key) + ": ")
-        _pretty(v, depth + 1, out, memo, one)
-    out.append(pad + ("}" if is_dict else "]"))
+            yield one.encode(key) + ": "
+        yield from _pretty(v, depth + 1, memo, one)
+    yield pad + ("}" if is_dict else "]")
 
 
 def pretty_json(value: Any, *, allow_nan: bool = False, ensure_ascii: bool = False) -> str:
@@ -78,10 +98,9 @@ def pretty_json(value: Any, *, allow_nan: bool = False, ensure_ascii: bool = Fal
 
 def pretty_json_parts(
     value: Any, *, allow_nan: bool = False, ensure_ascii: bool = False
-) -> list[str]:
+) -> Iterator[str]:
     """:func:`pretty_json`'s text as the pieces it is joined from (a record's line is
-    one), for a writer that writes them a batch at a time rather than join them all."""
+    one), made as they are taken: for a writer that writes them a batch at a time."""
     one = record_encoder(allow_nan=allow_nan, ensure_ascii=ensure_ascii)
-    out: list[str] = []
-    _pretty(value, 0, out, {}, one)  # the caller's value is alive while the memo's ids are
-    return out
+    # the caller's value is alive while the memo's ids are
+    return _pretty(value, 0, {}, one)

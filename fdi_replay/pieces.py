@@ -29,7 +29,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -164,6 +164,80 @@ def thin_indices(
     return np.unique(np.concatenate(parts))
 
 
+class _EventStore:
+    """The events of the pieces so far, held as columns (a day of the nominal scheme's
+    warnings is 0.76 M events: as objects, each with its fit, about 0.7 kB apiece, and
+    small objects that outlive a piece scatter its heap); made into events again, their
+    times in seconds from the log's first sample, by :meth:`unpack`. An event any of
+    whose fit values is not a float is held as it is."""
+
+    _TEXT = ("joint", "level", "kind", "scheme", "candidate")
+
+    def __init__(self) -> None:
+        self.codes: dict[Any, int] = {}  # a text or a fit's key tuple → its code
+        self.values: list[Any] = []  # code → the text or key tuple
+        self.parts: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int32],
+                               NDArray[np.float64], NDArray[np.int64]]] = []  # fmt: skip
+        self.whole: list[tuple[Event, float]] = []  # (event, its piece's offset)
+
+    def _code(self, value: Any) -> int:
+        code = self.codes.get(value)
+        if code is None:
+            code = self.codes[value] = len(self.values)
+            self.values.append(value)
+        return code
+
+    def add(self, events: Sequence[Event], offset_s: float) -> None:
+        """One piece's events; their fit's ``confirm_s`` counts from the piece's first
+        sample, ``offset_s`` after the log's."""
+        packed: list[Event] = []
+        for e in events:
+            if all(type(v) is float for v in e.fit.values()):
+                packed.append(e)
+            else:
+                self.whole.append((e, offset_s))
+        if not packed:
+            return
+        ns = np.array([(e.start_ns, e.end_ns, e.sign) for e in packed], np.int64)
+        nums = np.array([(e.peak, e.mean) for e in packed], np.float64)
+        text = np.array(
+            [[self._code(getattr(e, a)) for a in self._TEXT] + [self._code(tuple(e.fit))]
+             for e in packed], np.int32,
+        )  # fmt: skip
+        sizes = np.array([len(e.fit) for e in packed], np.int64)
+        flat = np.empty(int(sizes.sum()))
+        at = 0
+        for e in packed:
+            fit = e.fit
+            flat[at : at + len(fit)] = list(fit.values())
+            if "confirm_s" in fit:  # the confirmation in the log's seconds
+                flat[at + list(fit).index("confirm_s")] += offset_s
+            at += len(fit)
+        self.parts.append((ns, nums, text, flat, sizes))
+
+    def unpack(self, t0_ns: int) -> list[Event]:
+        """The events, their times in seconds from ``t0_ns``."""
+        out: list[Event] = []
+        for ns, nums, text, flat, sizes in self.parts:
+            bounds = np.concatenate(([0], np.cumsum(sizes))).tolist()
+            vals = flat.tolist()
+            for k, ((a, b, sign), (peak, mean), codes) in enumerate(
+                zip(ns.tolist(), nums.tolist(), text.tolist(), strict=True)
+            ):
+                joint, level, kind, scheme, candidate, keys = (self.values[c] for c in codes)
+                out.append(
+                    Event(
+                        joint=joint, start_s=(a - t0_ns) * 1e-9, end_s=(b - t0_ns) * 1e-9,
+                        start_ns=a, end_ns=b, peak=peak, mean=mean, sign=sign, level=level,
+                        kind=kind, fit=dict(zip(keys, vals[bounds[k] : bounds[k + 1]],
+                                                strict=True)),
+                        scheme=scheme, candidate=candidate,
+                    )
+                )  # fmt: skip
+        out += [_shifted(e, t0_ns, offset_s) for e, offset_s in self.whole]
+        return out
+
+
 @dataclass
 class _Scheme:
     """One scheme's thinned series and events over the pieces so far."""
@@ -173,7 +247,7 @@ class _Scheme:
     h_f: list[FloatArray] = dataclasses.field(default_factory=list)
     theta_t: list[FloatArray] = dataclasses.field(default_factory=list)
     theta: dict[str, list[FloatArray]] = dataclasses.field(default_factory=dict)
-    events: list[Event] = dataclasses.field(default_factory=list)
+    events: _EventStore = dataclasses.field(default_factory=_EventStore)
     mismatch: list[JointMismatch] = dataclasses.field(default_factory=list)
     first: SchemeOutcome | None = None
 
@@ -311,11 +385,10 @@ def analyze_pieces(
                     acc.theta_t.append(tt[ti] + offset_s)
                     for name, col in zip(names, cols, strict=True):
                         acc.theta.setdefault(name, []).append(col[ti])
-                acc.events += [
-                    _shifted(e, t0_ns, offset_s)
-                    for e in d.events
-                    if piece.core_lo_ns <= e.start_ns < piece.core_hi_ns
-                ]
+                acc.events.add(
+                    [e for e in d.events if piece.core_lo_ns <= e.start_ns < piece.core_hi_ns],
+                    offset_s,
+                )
                 # a later piece starts in its warm-up, not at the log's start: an
                 # excursion on from there is not the model's; off most of the piece is
                 known = {x.joint for x in acc.mismatch}
@@ -379,7 +452,7 @@ def analyze_pieces(
         if acc.first is None:
             continue
         res0 = acc.first.result
-        events = sorted(acc.events, key=lambda e: (e.start_s, joints.index(e.joint)))
+        events = sorted(acc.events.unpack(t0_ns), key=lambda e: (e.start_s, joints.index(e.joint)))
         result = ResidualResult(
             scheme=res0.scheme,
             t_s=t_s,

@@ -81,12 +81,11 @@ def test_parts_written_a_batch_at_a_time_are_the_whole_text(tmp_path: Path) -> N
 
     records = [{"joint": "gelenk\u00e4", "k": k, "x": k / 7} for k in range(5000)]
     doc = {"events": records, "by_scheme": {"nominal": {"events": records}}}
-    parts = pretty_json_parts(doc)
-    assert "".join(parts) == pretty_json(doc)
+    assert "".join(pretty_json_parts(doc)) == pretty_json(doc)
     target = tmp_path / "events.json"
     target.write_text("the user's old file")
     # batches far smaller than the text: many writes, the same bytes as one
-    atomic_write_parts(target, parts, batch=4096)
+    atomic_write_parts(target, pretty_json_parts(doc), batch=4096)
     assert target.read_bytes() == pretty_json(doc).encode("utf-8")
     assert [p.name for p in tmp_path.iterdir()] == ["events.json"]  # no temporary left
 

@@ -3,6 +3,7 @@ events against the whole-log analysis and the truth, the thinned series, the CLI
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import sys
@@ -346,3 +347,23 @@ def test_a_piece_that_cannot_be_analysed_is_named_and_the_others_go_on(
 
     with pytest.raises(SignalError):
         analyze_pieces(long_log, settings, plan, all_fail)
+
+
+def test_events_held_as_columns_come_back_the_same(whole_and_pieced: Pair) -> None:
+    from fdi_replay.pieces import _EventStore
+
+    whole, _ = whole_and_pieced
+    t0 = int(whole.signals.t_ns[0])
+    store = _EventStore()
+    events = [e for o in whole.outcomes for e in o.detection.events]
+    odd = dataclasses.replace(events[0], fit={**events[0].fit, "n": 3})  # an int: held whole
+    store.add([*events[:10], odd], 0.0)
+    store.add(events[10:], 0.0)
+    back = store.unpack(t0)
+    assert len(back) == len(events) + 1
+    assert back[: len(events)] == events  # every field, the fit's values bit for bit
+    assert back[-1] == odd and type(back[-1].fit["n"]) is int
+    # a later piece's confirmation counts from its own first sample: moved by the offset
+    later = _EventStore()
+    later.add(events[:1], 2.5)
+    assert later.unpack(t0)[0].fit["confirm_s"] == events[0].fit["confirm_s"] + 2.5

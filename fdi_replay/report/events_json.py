@@ -19,6 +19,7 @@ to read with ``grep``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -27,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from fdi_replay.jsontext import RawJSON, pretty_json_parts, record_encoder
+from fdi_replay.jsontext import LazyRecords, RawJSON, pretty_json_parts, record_encoder
 from fdi_replay.report.model import ReportInput
-from fdi_replay.results import EVENT_FIELDS, SchemeOutcome
+from fdi_replay.results import EVENT_FIELDS, Event, SchemeOutcome
 
 __all__ = ["dumps", "dumps_parts", "events_document", "jsonable"]
 
@@ -108,22 +109,46 @@ _AS_IS = record_encoder(allow_nan=True).encode
 _STRICT = record_encoder().encode
 
 
+def _line(d: dict[str, Any]) -> str:
+    """An event's line of ``events.json``: the JSON text of its :func:`_plain_events`
+    dict. Encoded from its values as they are, with no pass that makes them plain first,
+    when that gives the same text: every value a plain str, int or finite float (a NaN
+    or ±∞ would be written as a token, a NumPy integer refused); any other event is made
+    plain first."""
+    try:
+        text = _AS_IS(d)
+    except TypeError:  # a value the encoder does not know (e.g. a NumPy integer)
+        text = ""
+    if not text or "NaN" in text or "Infinity" in text:  # (also in a string: as safe)
+        text = _STRICT(_plain_items(d.items()))
+    return text
+
+
 def _event_lines(outcome: SchemeOutcome) -> list[RawJSON]:
-    """Each event's line of ``events.json``: the JSON text of its
-    :func:`_plain_events` dict. Encoded from its values as they are, with no pass that
-    makes them plain first, when that gives the same text: every value a plain str,
-    int or finite float (a NaN or ±∞ would be written as a token, a NumPy integer
-    refused); any other event is made plain first."""
-    out = []
-    for d in _event_dicts(outcome):
-        try:
-            text = _AS_IS(d)
-        except TypeError:  # a value the encoder does not know (e.g. a NumPy integer)
-            text = ""
-        if not text or "NaN" in text or "Infinity" in text:  # (also in a string: as safe)
-            text = _STRICT(_plain_items(d.items()))
-        out.append(RawJSON(text))
-    return out
+    """Each event's line of ``events.json`` (:func:`_line`), encoded once for both of
+    the lists it is in."""
+    return [RawJSON(_line(d)) for d in _event_dicts(outcome)]
+
+
+def _event_items(outcome: SchemeOutcome) -> list[tuple[Event, str]]:
+    """Each event with the scheme it is listed under when it names none: what
+    :func:`_item_line` encodes as it is written."""
+    return [(e, outcome.scheme) for e in outcome.detection.events]
+
+
+def _item_line(item: tuple[Event, str]) -> str:
+    """The line of an event of :func:`_event_items` (the text of :func:`_event_lines`)."""
+    e, fallback = item
+    d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
+    if not d["scheme"]:
+        d["scheme"] = fallback
+    return _line(d)
+
+
+#: events from which ``events.json``'s lines are encoded as they are written, twice (an
+#: event is in "events" and in its scheme's "by_scheme" list), rather than once and
+#: held: a day's 757 114 warnings of the nominal scheme are 0.6 GB of lines
+_LAZY_EVENTS = 100_000
 
 
 def _metrics(outcome: SchemeOutcome) -> dict[str, Any]:
@@ -136,10 +161,13 @@ def events_document(data: ReportInput) -> dict[str, Any]:
 
 
 def _document(
-    data: ReportInput, records: Callable[[SchemeOutcome], Sequence[Any]]
+    data: ReportInput,
+    records: Callable[[SchemeOutcome], Sequence[Any]],
+    lazy: Callable[[Any], str] | None = None,
 ) -> dict[str, Any]:
     """The document with ``records(outcome)`` standing for each scheme's events: their
-    plain dicts, or their lines of text (:func:`dumps`)."""
+    plain dicts, or their lines of text (:func:`dumps`); with ``lazy``, its lists are
+    :class:`LazyRecords` that ``lazy`` encodes as they are written."""
     # each event made once: the same record is listed in "events" and in its scheme's
     # "by_scheme" entry (and written once, see dumps)
     by_scheme = {o.scheme: o for o in data.outcomes}
@@ -180,6 +208,10 @@ def _document(
     result["events"] = [p for _, _, p in order]
     for scheme, entry in result["by_scheme"].items():
         entry["events"] = list(plain[scheme])
+    if lazy is not None:
+        result["events"] = LazyRecords(result["events"], lazy)
+        for entry in result["by_scheme"].values():
+            entry["events"] = LazyRecords(entry["events"], lazy)
     return result
 
 
@@ -189,7 +221,14 @@ def dumps(data: ReportInput) -> str:
     return "".join(dumps_parts(data))
 
 
-def dumps_parts(data: ReportInput) -> list[str]:
-    """:func:`dumps`'s text as the pieces it is joined from (written a batch at a time:
-    a day's events make a text of a gigabyte)."""
-    return [*pretty_json_parts(_document(data, _event_lines)), "\n"]
+def dumps_parts(data: ReportInput, lazy_from: int = _LAZY_EVENTS) -> Iterator[str]:
+    """:func:`dumps`'s text as the pieces it is joined from, made as they are taken
+    (written a batch at a time: a day's events make a text of a gigabyte). From
+    ``lazy_from`` events on, each event's line is encoded where it is written (twice),
+    not once and held; the text is the same."""
+    n = sum(len(o.detection.events) for o in data.outcomes)
+    if n >= lazy_from:
+        doc = _document(data, _event_items, lazy=_item_line)
+    else:
+        doc = _document(data, _event_lines)
+    return itertools.chain(pretty_json_parts(doc), ("\n",))
