@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdi_replay.errors import SignalError, UsageError
+from fdi_replay.heap import release_free_memory
 from fdi_replay.results import DetectionView, Event, JointMismatch, ResidualResult, SchemeOutcome
 from fdi_replay.signals import FindingKind, QualityFinding, Signals
 
@@ -401,6 +402,7 @@ def analyze_pieces(
             bar.update(1.0)
     if first is None:  # pragma: no cover - the last piece's error is raised above
         raise SignalError(f"{path}: no piece of the log could be analysed")
+    release_free_memory()  # the last piece's heap pages, before the whole log's events
     t_ns = np.concatenate(t_parts)
     quality.append(
         QualityFinding(
