@@ -45,6 +45,7 @@ if TYPE_CHECKING:
     from fdi_replay.progress import Progress
 
 __all__ = [
+    "EXPORT_REFUSED",
     "PIECE_JOINT_SAMPLES",
     "THIN_BINS",
     "WARM_S",
@@ -71,6 +72,11 @@ WARM_S = 60.0
 #: pixel columns; at least :data:`MIN_BINS` per piece
 THIN_BINS = 4000
 MIN_BINS = 50
+#: why an export of a pieced log is refused, and what to do instead
+EXPORT_REFUSED = (
+    "which keep a thinned copy of their series, not every sample; export with --piece 0 "
+    "(memory grows with the log) or a --start/--end window"
+)
 #: a log smaller on disk than this is analysed whole without a look at its span
 #: (an hour of 2 joints at 1 kHz takes 220 MB as zstd MCAP)
 _SMALL_BYTES = 32 << 20
@@ -404,16 +410,15 @@ def analyze_pieces(
         raise SignalError(f"{path}: no piece of the log could be analysed")
     release_free_memory()  # the last piece's heap pages, before the whole log's events
     t_ns = np.concatenate(t_parts)
-    quality.append(
-        QualityFinding(
-            FindingKind.INFO,
-            f"analysed in {len(pieces)} pieces of "
-            f"{(pieces[0].core_hi_ns - pieces[0].core_lo_ns) * 1e-9 / 60:.1f} min, each read "
-            f"with {WARM_S:g} s of the log before and after it (observers restart at each "
-            "piece); --piece 0 analyses the log whole",
-            count=len(pieces),
-        )
+    cut = (
+        f"analysed in {len(pieces)} pieces of "
+        f"{(pieces[0].core_hi_ns - pieces[0].core_lo_ns) * 1e-9 / 60:.1f} min, each read "
+        f"with {WARM_S:g} s of the log before and after it (observers restart at each "
+        "piece); --piece 0 analyses the log whole"
     )
+    quality.append(QualityFinding(FindingKind.INFO, cut, count=len(pieces)))
+    if on_note is not None and not settings.quiet:
+        on_note(f"{path}: {cut}")
     quality += [QualityFinding(FindingKind.UNANALYSED, f"not analysed: {why}") for why in failed]
     if len(segments) > 1:
         quality.append(

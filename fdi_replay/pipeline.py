@@ -294,13 +294,10 @@ def analyze_log(
 
         pieces = pieces_for(log_path, settings, len(joints))
         if pieces:
-            joined = analyze_pieces(
+            return analyze_pieces(
                 log_path, settings, pieces, analyze_log, on_note=on_note, progress=progress,
                 progress_label=progress_label, keep_series=keep_series or draw_html,
             )  # fmt: skip
-            if on_note is not None and not settings.quiet:
-                on_note(f"{log_path}: {_pieces_note(joined)}")
-            return joined
     else:  # one piece: its own window, in log time (the pieces cut the log there)
         sig_opts = dataclasses.replace(sig_opts, start_s=None, end_s=None)
     meter = progress if progress is not None else _silent
@@ -509,13 +506,6 @@ def residuals_in_turn(
             stop.set()
             for future in pending:
                 future.cancel()
-
-
-def _pieces_note(result: AnalysisResult) -> str:
-    """The finding that says how a log was cut into pieces."""
-    return next(
-        (f.message for f in result.signals.quality if f.message.startswith("analysed in ")), ""
-    )
 
 
 def _profile(model: RobotModel) -> RobotProfile | None:

@@ -350,7 +350,7 @@ def _metrics_brief(m: Metrics) -> str:
 def _check_export_whole(log: Path, settings: Settings) -> None:
     """UsageError when ``log`` would be analysed in pieces: an export writes every
     sample, and the pieces keep a thinned copy of their series."""
-    from fdi_replay.pieces import pieces_for
+    from fdi_replay.pieces import EXPORT_REFUSED, pieces_for
     from fdi_replay.robots.loader import load_robot
 
     pieces = pieces_for(log, settings, len(load_robot(settings.robot).joint_names))
@@ -358,9 +358,7 @@ def _check_export_whole(log: Path, settings: Settings) -> None:
         minutes = (pieces[0].core_hi_ns - pieces[0].core_lo_ns) * 1e-9 / 60
         raise UsageError(
             f"--export {settings.export}: {log} is long enough to be analysed in "
-            f"{len(pieces)} pieces of {minutes:.1f} min, which keep a thinned copy of their "
-            "series, not every sample; export with --piece 0 (memory grows with the log) "
-            "or a --start/--end window"
+            f"{len(pieces)} pieces of {minutes:.1f} min, {EXPORT_REFUSED}"
         )
 
 

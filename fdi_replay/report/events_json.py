@@ -86,15 +86,19 @@ _EVENT_KEYS = (*(n for n in EVENT_FIELDS if n != "kind"), "type")
 _event_values = operator.attrgetter(*(n for n in EVENT_FIELDS if n != "kind"), "kind")
 
 
+def _event_dict(e: Event, fallback: str) -> dict[str, Any]:
+    """``e`` as ``Event.to_dict`` has it (its values as they are, not copied), its
+    scheme ``fallback`` where it names none."""
+    d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
+    if not d["scheme"]:
+        d["scheme"] = fallback
+    return d
+
+
 def _event_dicts(outcome: SchemeOutcome) -> Iterator[dict[str, Any]]:
-    """Each event as ``Event.to_dict`` has it (its values as they are, not copied), its
-    scheme filled in with the outcome's where it has none."""
-    fallback = outcome.scheme
+    """Each event of ``outcome`` as :func:`_event_dict` makes it, under its scheme."""
     for e in outcome.detection.events:
-        d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
-        if not d["scheme"]:
-            d["scheme"] = fallback
-        yield d
+        yield _event_dict(e, outcome.scheme)
 
 
 def _plain_events(outcome: SchemeOutcome) -> list[dict[str, Any]]:
@@ -138,11 +142,7 @@ def _event_items(outcome: SchemeOutcome) -> list[tuple[Event, str]]:
 
 def _item_line(item: tuple[Event, str]) -> str:
     """The line of an event of :func:`_event_items` (the text of :func:`_event_lines`)."""
-    e, fallback = item
-    d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
-    if not d["scheme"]:
-        d["scheme"] = fallback
-    return _line(d)
+    return _line(_event_dict(*item))
 
 
 #: events from which ``events.json``'s lines are encoded as they are written, twice (an

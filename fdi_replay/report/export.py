@@ -105,10 +105,11 @@ def export_timeseries(data: ReportInput, target: str | Path) -> Path:
     """Write the time series to ``target`` (.csv, .parquet or .mcap), atomically."""
     data.require_series(f"--export {target}")
     if data.meta("pieces"):
+        from fdi_replay.pieces import EXPORT_REFUSED
+
         raise UsageError(
             f"--export {target}: {data.log_path.name} was analysed in {data.meta('pieces')} "
-            "pieces, which keep a thinned copy of their series, not every sample; export "
-            "with --piece 0 (memory grows with the log) or a --start/--end window"
+            f"pieces, {EXPORT_REFUSED}"
         )
     target = Path(target)
     suffix = target.suffix.lower()
