@@ -27,7 +27,8 @@ each with its ratio to the baseline. Peak RSS of the command comes from
 A second table (``--only`` any, skipped with ``--no-short``) times what a short log
 costs: ``fdi-replay --help`` as a whole command (the median and the slowest of seven
 runs) and the HTML report of each sample log in process (what ``batch`` writes per log,
-after a warm-up), against the issue's 0.3 s for each.
+after a warm-up), against the issue's 0.3 s for each. The package is byte-compiled
+first (:func:`byte_compile`), as an installed one is.
 """
 
 from __future__ import annotations
@@ -308,6 +309,18 @@ CASES = {
 # -- measurements --------------------------------------------------------------------
 
 
+def byte_compile() -> None:
+    """The package's modules byte-compiled before anything is timed, as an installed
+    package's are (pip compiles them on install; an editable install leaves that to
+    the first run, and with ``PYTHONDONTWRITEBYTECODE`` set no run does it, so every
+    command would compile its changed modules from source again: 0.2–0.5 s each)."""
+    import compileall
+
+    import fdi_replay
+
+    compileall.compile_dir(str(Path(fdi_replay.__file__).parent), quiet=1)
+
+
 def decode_baseline(path: Path) -> tuple[float, int]:
     """Seconds to iterate every message with mcap's reader and decode it with rosbags."""
     from mcap.reader import make_reader
@@ -563,6 +576,7 @@ def main() -> int:
     if unknown:
         ap.error(f"--only: unknown {', '.join(unknown)}; choose from {', '.join(CASES)}")
     args.cache.mkdir(parents=True, exist_ok=True)
+    byte_compile()
     from fdi_replay.config import Settings
     from fdi_replay.pipeline import analyze_log
     from fdi_replay.report import write_reports

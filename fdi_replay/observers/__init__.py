@@ -61,7 +61,14 @@ gives bit-identical results.
 
 from __future__ import annotations
 
-from fdi_replay.observers.core import DEFAULT_BLOCK, KH_MAX, Backend, rate_check, run_observer
+from fdi_replay.observers.core import (
+    DEFAULT_BLOCK,
+    KH_MAX,
+    Backend,
+    auto_block,
+    rate_check,
+    run_observer,
+)
 from fdi_replay.observers.layout import Layout, build_layout
 from fdi_replay.observers.settings import ObserverSettings
 
@@ -71,6 +78,7 @@ __all__ = [
     "Backend",
     "Layout",
     "ObserverSettings",
+    "auto_block",
     "build_layout",
     "rate_check",
     "run_observer",

@@ -19,10 +19,13 @@ from fdi_replay.results import SCHEMES, ResidualResult, Scheme
 from fdi_replay.robots.base import FloatArray, RobotModel, regressors
 
 __all__ = [
+    "BLOCK_BYTES",
     "DEFAULT_BLOCK",
     "KH_MAX",
+    "MIN_BLOCK",
     "Backend",
     "ProgressLike",
+    "auto_block",
     "check_inputs",
     "finite_difference",
     "lag_index",
@@ -32,8 +35,17 @@ __all__ = [
 ]
 
 Backend = Literal["numba", "reference"]
-#: samples per block: one block's regressors (~2 MB) stay in cache for the loop
+#: most samples per block (``block_size=None``): the Pendubot's regressors of a block
+#: are then about 2 MB
 DEFAULT_BLOCK = 1 << 13
+#: fewest samples per automatic block (below it the per-block Python work shows)
+MIN_BLOCK = 1 << 10
+#: a block's regressors (Y_p, Y_α and D of (12)) made at most this large by the
+#: automatic size: freed blocks of this size are reused by the allocator, where larger
+#: ones are mapped afresh and zeroed page by page by the kernel for each block (on a
+#: 7-joint arm, 7.4 kB a sample, 8192-sample blocks took a sixth of the observers' time
+#: in page faults), and the blocks made ahead stay nearer the cache
+BLOCK_BYTES = 8 << 20
 #: blocks whose regressors may be made ahead of the one the observer loop is on
 _AHEAD = 2
 #: with ``theta_stride=None``, θ̂ is stored every k-th sample so that the stored
@@ -75,7 +87,7 @@ def run_observer(
     scheme: Scheme,
     settings: ObserverSettings | None = None,
     segments: Sequence[tuple[int, int]] | None = None,
-    block_size: int = DEFAULT_BLOCK,
+    block_size: int | None = None,
     backend: Backend = "numba",
     progress: ProgressLike | None = None,
     theta_stride: int | None = None,
@@ -89,18 +101,24 @@ def run_observer(
     and the estimates held. θ̂ is kept at every ``theta_stride``-th sample
     (``result.theta_t_s``); ``None`` picks the smallest stride whose history fits
     :data:`THETA_BUDGET` values. The residuals are always kept at every sample.
+    ``block_size``: samples whose regressors are made at once (any size gives the same
+    results bit for bit); ``None``: :func:`auto_block`.
     """
     settings = settings if settings is not None else ObserverSettings()
     if scheme not in SCHEMES:
         raise UsageError(f"unknown scheme {scheme!r}; use one of {', '.join(SCHEMES)}")
     if backend not in ("numba", "reference"):
         raise UsageError(f"unknown backend {backend!r}; use numba or reference")
-    if isinstance(block_size, bool) or not isinstance(block_size, int) or block_size < 1:
+    if block_size is not None and (
+        isinstance(block_size, bool) or not isinstance(block_size, int) or block_size < 1
+    ):
         raise UsageError(f"block_size must be a positive integer, not {block_size!r}")
     t, q, qd, u = check_inputs(model, t_s, q, qd, u)
     segs = check_segments(segments, t.shape[0])
     _check_monotonic(t, segs)
     layout = build_layout(model, scheme, settings)
+    if block_size is None:
+        block_size = auto_block(model)
     stride = _theta_stride(theta_stride, t.shape[0], layout.theta0.shape[0])
     K = settings.K_vector(model.joint_names)
     h = sample_period(t)  # once: the default T and the rate check both take it
@@ -149,6 +167,18 @@ def run_observer(
         theta_t_s=None if stride == 1 or scheme == "nominal" else t[::stride].copy(),
         K=tuple(float(k) for k in K),
     )
+
+
+def auto_block(model: RobotModel) -> int:
+    """Samples per block: the largest power of two from :data:`MIN_BLOCK` to
+    :data:`DEFAULT_BLOCK` whose regressors (Y_p, Y_α and D, 8 bytes a value) take at
+    most :data:`BLOCK_BYTES` (8192 for the Pendubot, 1024 for a 7-joint arm)."""
+    n = len(model.joint_names)
+    per_sample = 8 * n * (2 * len(model.theta_p_names) + len(model.theta_alpha_names))
+    block = DEFAULT_BLOCK
+    while block > MIN_BLOCK and block * per_sample > BLOCK_BYTES:
+        block //= 2
+    return block
 
 
 def _theta_stride(given: int | None, N: int, P: int) -> int:

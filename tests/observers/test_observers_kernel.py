@@ -141,6 +141,47 @@ def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
             np.testing.assert_array_equal(part.theta[name], whole.theta[name])
 
 
+def _regressor_bytes(model: object, block: int) -> int:
+    """Bytes of one block's Y_p, Y_α and D (12) (D has Y_p's shape), 8 a value."""
+    from fdi_replay.robots.base import RobotModel
+
+    assert isinstance(model, RobotModel)
+    n, p, a = len(model.joint_names), len(model.theta_p_names), len(model.theta_alpha_names)
+    return 8 * block * n * (2 * p + a)
+
+
+def test_the_automatic_block_keeps_a_blocks_regressors_within_the_budget() -> None:
+    """The Pendubot's regressors are small: the largest block. A 7-joint arm's
+    (7.4 kB a sample) would be 61 MB a block at that size: the block is halved until
+    they fit BLOCK_BYTES, and no further."""
+    from fdi_replay.observers import auto_block
+    from fdi_replay.observers.core import BLOCK_BYTES, DEFAULT_BLOCK, MIN_BLOCK
+    from fdi_replay.robots.urdf import panda_arm
+
+    assert auto_block(pendubot()) == DEFAULT_BLOCK
+    assert _regressor_bytes(pendubot(), DEFAULT_BLOCK) <= BLOCK_BYTES
+    arm = panda_arm()
+    block = auto_block(arm)
+    assert MIN_BLOCK <= block < DEFAULT_BLOCK and block & (block - 1) == 0  # a power of two
+    assert _regressor_bytes(arm, block) <= BLOCK_BYTES < _regressor_bytes(arm, 2 * block)
+
+
+def test_the_automatic_block_gives_the_same_results_and_is_recorded() -> None:
+    from fdi_replay.observers import auto_block
+    from fdi_replay.robots.urdf import panda_arm
+
+    arm = panda_arm()
+    N = 2 * auto_block(arm) + 37  # three blocks, the last one short
+    t = np.arange(N) * 1e-3
+    w = np.linspace(0.5, 2.0, 7)
+    q, qd = 0.5 * np.sin(w * t[:, None]), 0.5 * w * np.cos(w * t[:, None])
+    u = np.random.default_rng(4).normal(size=(N, 7))
+    auto = run_observer(arm, t, q, qd, u, scheme="adapt-detect")
+    whole = run_observer(arm, t, q, qd, u, scheme="adapt-detect", block_size=10**6)
+    np.testing.assert_array_equal(auto.r, whole.r)
+    assert auto.settings["block_size"] == auto_block(arm)
+
+
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_a_nanosecond_clock_repeats_periods_and_gives_the_per_sample_values(scheme: Scheme) -> None:
     """Stamps in integer ns give a few distinct periods h in seconds, so the kernel reuses
