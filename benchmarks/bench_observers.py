@@ -27,6 +27,7 @@ from fdi_replay.observers import ObserverSettings, build_layout, run_observer
 from fdi_replay.observers._kernel import observer_kernel
 from fdi_replay.observers.core import DEFAULT_BLOCK, finite_difference, lag_index
 from fdi_replay.robots import PlanarTwoR, pendubot
+from fdi_replay.robots.base import packed_regressors
 
 
 def trajectory(model: PlanarTwoR, N: int, rate: float = 1000.0) -> tuple[np.ndarray, ...]:
@@ -70,19 +71,21 @@ def split_timing(
         np.zeros(1),
     )
     t_reg = t_core = 0.0
+    # the entries of the rows the kernel reads, packed as run_observer packs them
+    p_entries = (np.repeat(np.arange(n), np.diff(lay.p_ptr)), lay.p_col)
+    a_entries = (np.repeat(np.arange(n), np.diff(lay.a_ptr)), lay.a_col)
     for a in range(0, N, block):
         b = min(a + block, N)
         c0 = time.thread_time()
-        Ya = model.Y_alpha(q[a:b], qd[a:b])
         j = lag_index(t, T, 0, a, b)
         j0 = int(j.min())
-        Yp_ext = model.Y_p(q[j0:b], qd[j0:b])
-        Yp = Yp_ext[a - j0 :]
+        Yp_ext, Ya_ext = packed_regressors(model, q[j0:b], qd[j0:b], p_entries, a_entries)
+        Yp, Ya = Yp_ext[a - j0 :], Ya_ext[a - j0 :]
         D = finite_difference(t, Yp, Yp_ext[j - j0], a, j)
         c1 = time.thread_time()
         observer_kernel(
             t[a:b], u[a:b], Ya, Yp, D, K, lay.gamma, lay.lo, lay.hi,
-            lay.a_ptr, lay.a_col, lay.a_par, lay.p_ptr, lay.p_col, lay.p_par,
+            lay.a_ptr, lay.a_par, lay.p_ptr, lay.p_par,
             True, True, lay.coupled, a == 0, integ, r, g, theta, tprev, r_out[a:b], th_out,
             True, a, 1,
         )  # fmt: skip

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from fdi_replay.observers import ObserverSettings, auto_block, run_observer
+from fdi_replay.observers import ObserverSettings, auto_block, build_layout, run_observer
 from fdi_replay.robots import pendubot
 from fdi_replay.robots.base import RobotModel
 from fdi_replay.robots.urdf import panda_arm
@@ -37,7 +37,8 @@ def _log(n: int, N: int, rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 def _regressors(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> float:
     t0 = time.perf_counter()
     both = getattr(model, "regressors", None)
-    block = auto_block(model)  # the blocks run_observer makes them in
+    # the blocks run_observer makes them in
+    block = auto_block(build_layout(model, "adapt-detect", ObserverSettings()))
     for a in range(0, q.shape[0], block):
         b = min(a + block, q.shape[0])
         if both is not None:

@@ -1,9 +1,11 @@
 """The compiled recursive core shared by all three residual generators.
 
 One loop serves the nominal (4), adaptive (7), (9), (12) and adapt-and-detect
-(14)–(15) schemes: a flat parameter vector ``theta`` and, per joint ``i``, lists
-of (regressor column, parameter index) pairs ``a_col/a_par[a_ptr[i]:a_ptr[i+1]]``
-for Y_α and ``p_col/p_par[...]`` for Y_p. The adaptive scheme maps every joint's
+(14)–(15) schemes: a flat parameter vector ``theta`` and, per joint ``i``, the
+entries ``m ∈ [a_ptr[i], a_ptr[i+1])`` of Y_α that its row reads, packed: ``Ya[k, m]``
+is Y_α's entry (row i, column ``Layout.a_col[m]``) at sample k and multiplies
+``theta[a_par[m]]``; likewise ``Yp``, ``D`` with ``p_ptr``, ``p_par`` for Y_p (the zero
+entries of the rows are never stored or read). The adaptive scheme maps every joint's
 row onto one shared θ̂; adapt-and-detect gives each joint its own copies.
 
 Discretisation, sample k with h = t_k − t_{k−1} (see :mod:`fdi_replay.observers`):
@@ -53,10 +55,8 @@ def observer_kernel(  # noqa: PLR0917
     lo: np.ndarray,
     hi: np.ndarray,
     a_ptr: np.ndarray,
-    a_col: np.ndarray,
     a_par: np.ndarray,
     p_ptr: np.ndarray,
-    p_col: np.ndarray,
     p_par: np.ndarray,
     adapt: bool,
     adapt_p: bool,
@@ -104,10 +104,10 @@ def observer_kernel(  # noqa: PLR0917
         for i in range(n):
             ph = 0.0
             for m in range(p_ptr[i], p_ptr[i + 1]):
-                ph += Yp[0, i, p_col[m]] * theta[p_par[m]]
+                ph += Yp[0, m] * theta[p_par[m]]
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
-                ah += Ya[0, i, a_col[m]] * theta[a_par[m]]
+                ah += Ya[0, m] * theta[a_par[m]]
             integ[i] = ph  # r(0) = 0: the integral starts at p̂(0)
             r[i] = 0.0
             g[i] = u[0, i] - 0.5 * ah
@@ -137,10 +137,10 @@ def observer_kernel(  # noqa: PLR0917
         for i in range(n):
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
-                ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
+                ah += Ya[k, m] * theta[a_par[m]]
             ph = 0.0
             for m in range(p_ptr[i], p_ptr[i + 1]):
-                ph += Yp[k, i, p_col[m]] * theta[p_par[m]]
+                ph += Yp[k, m] * theta[p_par[m]]
             # (4)/(7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p], i.e. (5)
             # ṙ = −K r + K (u − α̂ − dp̂/dt), exact over the sample for u held,
             # α̂ at its trapezoid mean and p̂ linear in time
@@ -160,7 +160,7 @@ def observer_kernel(  # noqa: PLR0917
             for i in range(n):
                 r0[i] = r[i]
                 for m in range(a_ptr[i], a_ptr[i + 1]):
-                    W[i, a_par[m]] = Ya[k, i, a_col[m]]
+                    W[i, a_par[m]] = Ya[k, m]
             if coupled:
                 for i in range(n):
                     for c in range(n):
@@ -185,11 +185,11 @@ def observer_kernel(  # noqa: PLR0917
                 # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
                 for m in range(a_ptr[i], a_ptr[i + 1]):
                     j = a_par[m]
-                    theta[j] += gamma[j] * Ya[k, i, a_col[m]] * w
+                    theta[j] += gamma[j] * Ya[k, m] * w
                 if adapt_p:  # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
                     for m in range(p_ptr[i], p_ptr[i + 1]):
                         j = p_par[m]
-                        theta[j] += gamma[j] * D[k, i, p_col[m]] * w
+                        theta[j] += gamma[j] * D[k, m] * w
             for j in range(P):  # projection onto [lo, hi]
                 if theta[j] < lo[j]:
                     theta[j] = lo[j]
@@ -208,7 +208,7 @@ def observer_kernel(  # noqa: PLR0917
         for i in range(n):
             ah = 0.0
             for m in range(a_ptr[i], a_ptr[i + 1]):
-                ah += Ya[k, i, a_col[m]] * theta[a_par[m]]
+                ah += Ya[k, m] * theta[a_par[m]]
             g[i] = u[k, i] - 0.5 * ah
         if store_theta:
             if until == 0:

@@ -16,7 +16,7 @@ from fdi_replay.observers.layout import IntArray, Layout, build_layout
 from fdi_replay.observers.settings import ObserverSettings
 from fdi_replay.parallel import core_cap
 from fdi_replay.results import SCHEMES, ResidualResult, Scheme
-from fdi_replay.robots.base import FloatArray, RobotModel, regressors
+from fdi_replay.robots.base import FloatArray, RobotModel, packed_regressors
 
 __all__ = [
     "BLOCK_BYTES",
@@ -40,11 +40,12 @@ Backend = Literal["numba", "reference"]
 DEFAULT_BLOCK = 1 << 13
 #: fewest samples per automatic block (below it the per-block Python work shows)
 MIN_BLOCK = 1 << 10
-#: a block's regressors (Y_p, Y_α and D of (12)) made at most this large by the
-#: automatic size: freed blocks of this size are reused by the allocator, where larger
-#: ones are mapped afresh and zeroed page by page by the kernel for each block (on a
-#: 7-joint arm, 7.4 kB a sample, 8192-sample blocks took a sixth of the observers' time
-#: in page faults), and the blocks made ahead stay nearer the cache
+#: a block's regressors (the entries of Y_p, Y_α and D of (12) the kernel reads) made at
+#: most this large by the automatic size: freed blocks of this size are reused by the
+#: allocator, where larger ones are mapped afresh and zeroed page by page by the kernel
+#: for each block (a 7-joint arm's whole regressors, 7.4 kB a sample, in 8192-sample
+#: blocks took a sixth of the observers' time in page faults), and the blocks made ahead
+#: stay nearer the cache
 BLOCK_BYTES = 8 << 20
 #: blocks whose regressors may be made ahead of the one the observer loop is on
 _AHEAD = 2
@@ -118,7 +119,7 @@ def run_observer(
     _check_monotonic(t, segs)
     layout = build_layout(model, scheme, settings)
     if block_size is None:
-        block_size = auto_block(model)
+        block_size = auto_block(layout)
     stride = _theta_stride(theta_stride, t.shape[0], layout.theta0.shape[0])
     K = settings.K_vector(model.joint_names)
     h = sample_period(t)  # once: the default T and the rate check both take it
@@ -169,12 +170,12 @@ def run_observer(
     )
 
 
-def auto_block(model: RobotModel) -> int:
+def auto_block(layout: Layout) -> int:
     """Samples per block: the largest power of two from :data:`MIN_BLOCK` to
-    :data:`DEFAULT_BLOCK` whose regressors (Y_p, Y_α and D, 8 bytes a value) take at
-    most :data:`BLOCK_BYTES` (8192 for the Pendubot, 1024 for a 7-joint arm)."""
-    n = len(model.joint_names)
-    per_sample = 8 * n * (2 * len(model.theta_p_names) + len(model.theta_alpha_names))
+    :data:`DEFAULT_BLOCK` whose regressors as the kernel reads them (the entries of Y_p,
+    Y_α and D its rows use, 8 bytes a value) take at most :data:`BLOCK_BYTES` (8192 for
+    the Pendubot, 2048 for a 7-joint arm)."""
+    per_sample = 8 * (2 * layout.p_col.size + layout.a_col.size)
     block = DEFAULT_BLOCK
     while block > MIN_BLOCK and block * per_sample > BLOCK_BYTES:
         block //= 2
@@ -219,16 +220,20 @@ def _compiled_run(
     adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
     coupled = layout.coupled
 
+    # the entries of Y_p and Y_α the rows read, in the kernel's order (packed)
+    p_entries = (np.repeat(np.arange(n), np.diff(layout.p_ptr)), layout.p_col)
+    a_entries = (np.repeat(np.arange(n), np.diff(layout.a_ptr)), layout.a_col)
+
     def inputs(s0: int, a: int, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Y_p, Y_α and D of samples a..b−1 (of the segment starting at s0)."""
+        """Y_p, Y_α and D of samples a..b−1 (of the segment starting at s0), packed."""
         if adapt_p:
             j = lag_index(t, T, s0, a, b)
             j0 = int(j.min())
-            Yp_ext, Ya_ext = regressors(model, q[j0:b], qd[j0:b])
+            Yp_ext, Ya_ext = packed_regressors(model, q[j0:b], qd[j0:b], p_entries, a_entries)
             Yp, Ya = Yp_ext[a - j0 :], Ya_ext[a - j0 :]
             return Yp, Ya, finite_difference(t, Yp, Yp_ext[j - j0], a, j)
         # D only feeds θ̂_p (12)/(15), which stays put when Γ_p = 0
-        Yp, Ya = regressors(model, q[a:b], qd[a:b])
+        Yp, Ya = packed_regressors(model, q[a:b], qd[a:b], p_entries, a_entries)
         return Yp, Ya, Yp
 
     blocks = [(s0, a, min(a + block_size, s1)) for s0, s1 in segs
@@ -240,8 +245,7 @@ def _compiled_run(
             Yp, Ya, D = ahead.next()
             observer_kernel(
                 t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
-                layout.a_ptr, layout.a_col, layout.a_par,
-                layout.p_ptr, layout.p_col, layout.p_par,
+                layout.a_ptr, layout.a_par, layout.p_ptr, layout.p_par,
                 layout.adapt, adapt_p, coupled, a == s0, integ, r, g, theta, tprev,
                 r_out[a:b], th_out, store, a, stride,
             )  # fmt: skip
@@ -363,7 +367,7 @@ def finite_difference(
     """(12) (Y_p(t_k) − Y_p(t_j)) / (t_k − t_j); zero where t_j = t_k."""
     dt = t[a : a + Yp.shape[0]] - t[j]
     inv = np.divide(1.0, dt, out=np.zeros_like(dt), where=dt > 0)
-    out: FloatArray = (Yp - Yp_lag) * inv[:, None, None]
+    out: FloatArray = (Yp - Yp_lag) * inv.reshape(-1, *(1,) * (Yp.ndim - 1))
     return out
 
 

@@ -22,14 +22,18 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DynamicsModel",
+    "Entries",
     "FloatArray",
     "RobotModel",
     "RowColumns",
     "nonzero_columns",
+    "packed_regressors",
     "regressors",
 ]
 
 FloatArray = NDArray[np.float64]
+#: entries of an (N, n, C) regressor: their rows and their columns, (M,) each
+Entries = tuple[NDArray[np.int64], NDArray[np.int64]]
 
 
 @dataclass(frozen=True)
@@ -145,6 +149,29 @@ def nonzero_columns(
         p=tuple(int(k) for k in np.flatnonzero(yp > tol)),
         alpha=tuple(int(k) for k in np.flatnonzero(ya > tol)),
     )
+
+
+def packed_regressors(
+    model: RobotModel, q: FloatArray, qd: FloatArray, p: Entries, a: Entries
+) -> tuple[FloatArray, FloatArray]:
+    """``(Y_p[:, rows_p, cols_p], Y_α[:, rows_α, cols_α])``, (N, M) each: the entries
+    ``p = (rows_p, cols_p)`` and ``a`` of the regressors (what an observer reads of
+    them, in its order), written so by a model that can (a URDF arm's kernel), else
+    taken from :func:`regressors`."""
+    own = getattr(model, "packed_regressors", None)
+    if callable(own):
+        Yp, Ya = own(q, qd, p, a)
+        return np.asarray(Yp, dtype=np.float64), np.asarray(Ya, dtype=np.float64)
+    Yp, Ya = regressors(model, q, qd)
+    return _take(Yp, p), _take(Ya, a)
+
+
+def _take(Y: FloatArray, entries: Entries) -> FloatArray:
+    """``Y[:, rows, cols]`` of an (N, n, C) regressor, C-contiguous."""
+    rows, cols = entries
+    N, _, C = Y.shape
+    out: FloatArray = np.ascontiguousarray(Y).reshape(N, -1)[:, rows * C + cols]
+    return out
 
 
 def regressors(model: RobotModel, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fdi_replay.errors import ModelError, SignalError, UsageError
-from fdi_replay.observers import ObserverSettings, build_layout, run_observer
+from fdi_replay.observers import Layout, ObserverSettings, build_layout, run_observer
 from fdi_replay.observers.core import lag_index
 from fdi_replay.results import SCHEMES, Scheme
-from fdi_replay.robots import PlanarTwoR, load_robot, pendubot
+from fdi_replay.robots import PlanarTwoR, RobotModel, load_robot, pendubot
 
 GEARED = load_robot("dfki_pendubot")  # rotor coupling: a6 ≠ 0 (negative)
 
@@ -141,45 +141,73 @@ def test_blocked_equals_unblocked_exactly(scheme: Scheme) -> None:
             np.testing.assert_array_equal(part.theta[name], whole.theta[name])
 
 
-def _regressor_bytes(model: object, block: int) -> int:
-    """Bytes of one block's Y_p, Y_α and D (12) (D has Y_p's shape), 8 a value."""
-    from fdi_replay.robots.base import RobotModel
+def _regressor_bytes(model: RobotModel, block: int) -> int:
+    """Bytes of one block's regressors as the kernel reads them: the entries of Y_p,
+    Y_α and D (12) (D has Y_p's) that the rows of adapt-and-detect use, 8 a value."""
+    n_p = n_a = 0
+    for i in range(len(model.joint_names)):
+        cols = model.row_columns(i)
+        n_p, n_a = n_p + len(cols.p), n_a + len(cols.alpha)
+    return 8 * block * (2 * n_p + n_a)
 
-    assert isinstance(model, RobotModel)
-    n, p, a = len(model.joint_names), len(model.theta_p_names), len(model.theta_alpha_names)
-    return 8 * block * n * (2 * p + a)
+
+def _layout(model: RobotModel) -> Layout:
+    return build_layout(model, "adapt-detect", ObserverSettings())
 
 
 def test_the_automatic_block_keeps_a_blocks_regressors_within_the_budget() -> None:
     """The Pendubot's regressors are small: the largest block. A 7-joint arm's
-    (7.4 kB a sample) would be 61 MB a block at that size: the block is halved until
-    they fit BLOCK_BYTES, and no further."""
+    (3.8 kB a sample of entries its rows read) would be 31 MB a block at that size: the
+    block is halved until they fit BLOCK_BYTES, and no further."""
     from fdi_replay.observers import auto_block
     from fdi_replay.observers.core import BLOCK_BYTES, DEFAULT_BLOCK, MIN_BLOCK
     from fdi_replay.robots.urdf import panda_arm
 
-    assert auto_block(pendubot()) == DEFAULT_BLOCK
+    assert auto_block(_layout(pendubot())) == DEFAULT_BLOCK
     assert _regressor_bytes(pendubot(), DEFAULT_BLOCK) <= BLOCK_BYTES
     arm = panda_arm()
-    block = auto_block(arm)
+    block = auto_block(_layout(arm))
     assert MIN_BLOCK <= block < DEFAULT_BLOCK and block & (block - 1) == 0  # a power of two
     assert _regressor_bytes(arm, block) <= BLOCK_BYTES < _regressor_bytes(arm, 2 * block)
 
 
-def test_the_automatic_block_gives_the_same_results_and_is_recorded() -> None:
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_the_automatic_block_gives_the_same_results_and_is_recorded(scheme: Scheme) -> None:
     from fdi_replay.observers import auto_block
     from fdi_replay.robots.urdf import panda_arm
 
     arm = panda_arm()
-    N = 2 * auto_block(arm) + 37  # three blocks, the last one short
+    block = auto_block(build_layout(arm, scheme, ObserverSettings()))
+    N = 2 * block + 37  # three blocks, the last one short
     t = np.arange(N) * 1e-3
     w = np.linspace(0.5, 2.0, 7)
     q, qd = 0.5 * np.sin(w * t[:, None]), 0.5 * w * np.cos(w * t[:, None])
     u = np.random.default_rng(4).normal(size=(N, 7))
-    auto = run_observer(arm, t, q, qd, u, scheme="adapt-detect")
-    whole = run_observer(arm, t, q, qd, u, scheme="adapt-detect", block_size=10**6)
+    auto = run_observer(arm, t, q, qd, u, scheme=scheme)
+    whole = run_observer(arm, t, q, qd, u, scheme=scheme, block_size=10**6)
     np.testing.assert_array_equal(auto.r, whole.r)
-    assert auto.settings["block_size"] == auto_block(arm)
+    assert auto.settings["block_size"] == block
+
+
+def test_packed_regressors_are_the_entries_of_the_whole_ones() -> None:
+    """A URDF arm's kernel writes only the entries an observer reads; a model without
+    its own packing gets them taken from its whole regressors. Both are the same numbers
+    as the whole regressors' entries, bit for bit."""
+    from fdi_replay.robots.base import packed_regressors, regressors
+    from fdi_replay.robots.urdf import panda_arm
+
+    rng = np.random.default_rng(2)
+    for model in (panda_arm(), GEARED):
+        n = len(model.joint_names)
+        q, qd = rng.uniform(-2, 2, (50, n)), rng.uniform(-2, 2, (50, n))
+        lay = build_layout(model, "adapt-detect", ObserverSettings())
+        p = (np.repeat(np.arange(n), np.diff(lay.p_ptr)), lay.p_col)
+        a = (np.repeat(np.arange(n), np.diff(lay.a_ptr)), lay.a_col)
+        Yp, Ya = regressors(model, q, qd)
+        Pp, Pa = packed_regressors(model, q, qd, p, a)
+        assert Pp.shape == (50, p[0].size) and Pa.shape == (50, a[0].size)
+        np.testing.assert_array_equal(Pp, Yp[:, p[0], p[1]])
+        np.testing.assert_array_equal(Pa, Ya[:, a[0], a[1]])
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)

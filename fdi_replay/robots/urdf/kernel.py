@@ -65,17 +65,22 @@ def regressor_kernel(  # noqa: PLR0917
     cols_a: np.ndarray,
     theta_p: np.ndarray,
     theta_a: np.ndarray,
+    rows_p: np.ndarray,
+    std_p: np.ndarray,
+    rows_a: np.ndarray,
+    std_a: np.ndarray,
     out_p: np.ndarray,
     out_a: np.ndarray,
     want_p: bool,
     want_a: bool,
     dot: bool,
 ) -> None:
-    """Fill ``out_p``/``out_a`` for all samples of ``q``, ``qd`` (N, n).
+    """Fill ``out_p``/``out_a`` (N, ·) for all samples of ``q``, ``qd`` (N, n).
 
     Columns are of the standard vector (10 per link, then F_v, then F_c per
-    joint). With ``dot`` false, ``out_*[s, i, c] = Y_std[s, i, cols_*[c]]``;
-    with ``dot`` true, ``out_*[s, i, 0] = Σ_c Y_std[s, i, cols_*[c]] θ_*[c]``.
+    joint). With ``dot`` false, ``out_*[s, m] = Y_std[s, rows_*[m], std_*[m]]`` (every
+    row and base column in order, or only the entries an observer reads); with ``dot``
+    true, ``out_*[s, i] = Σ_c Y_std[s, i, cols_*[c]] θ_*[c]``.
     """
     N, n = q.shape
     R = np.empty((n, 3, 3))
@@ -178,22 +183,22 @@ def regressor_kernel(  # noqa: PLR0917
                 x = qd[s, i]
                 Ba[i, 11 * n + i] = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)  # F_c sign q̇_i
         # --- scatter or contract
-        for i in range(n):
-            if want_p:
-                if dot:
+        if dot:
+            for i in range(n):
+                if want_p:
                     acc = 0.0
                     for c in range(cols_p.shape[0]):
                         acc += Bp[i, cols_p[c]] * theta_p[c]
-                    out_p[s, i, 0] = acc
-                else:
-                    for c in range(cols_p.shape[0]):
-                        out_p[s, i, c] = Bp[i, cols_p[c]]
-            if want_a:
-                if dot:
+                    out_p[s, i] = acc
+                if want_a:
                     acc = 0.0
                     for c in range(cols_a.shape[0]):
                         acc += Ba[i, cols_a[c]] * theta_a[c]
-                    out_a[s, i, 0] = acc
-                else:
-                    for c in range(cols_a.shape[0]):
-                        out_a[s, i, c] = Ba[i, cols_a[c]]
+                    out_a[s, i] = acc
+        else:
+            if want_p:
+                for m in range(rows_p.shape[0]):
+                    out_p[s, m] = Bp[rows_p[m], std_p[m]]
+            if want_a:
+                for m in range(rows_a.shape[0]):
+                    out_a[s, m] = Ba[rows_a[m], std_a[m]]

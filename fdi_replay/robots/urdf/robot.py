@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from fdi_replay.errors import ModelError
-from fdi_replay.robots.base import FloatArray, RowColumns
+from fdi_replay.robots.base import Entries, FloatArray, RowColumns
 from fdi_replay.robots.urdf.chain import (
     PHI_NAMES,
     Chain,
@@ -22,6 +22,11 @@ from fdi_replay.robots.urdf.reduce import Reduced, random_states, reduce_columns
 #: samples per block where dynamics over a whole log go through the standard regressor
 #: or the kinematics of every sample (which for a long log would not fit in memory)
 _BLOCK = 1 << 13
+
+
+def _every(n: int, width: int) -> Entries:
+    """The (row, base column) of every entry of an (n, width) regressor, row by row."""
+    return np.repeat(np.arange(n), width), np.tile(np.arange(width), n)
 
 
 def _in_blocks(fn: Callable[..., FloatArray], *args: FloatArray) -> FloatArray:
@@ -186,32 +191,55 @@ class UrdfRobot:
         """(Y_p, Y_α) in one pass (they share the kinematics)."""
         return self._run(q, qd, want_p=True, want_a=True, dot=False)
 
+    def packed_regressors(
+        self, q: FloatArray, qd: FloatArray, p: Entries, a: Entries
+    ) -> tuple[FloatArray, FloatArray]:
+        """``Y_p[:, rows, cols]`` and ``Y_α[:, rows, cols]`` of the entries ``p`` and ``a``
+        (:func:`fdi_replay.robots.base.packed_regressors`), (N, M) each, written so by the
+        kernel: the zero entries of the rows are never stored."""
+        return self._run(q, qd, want_p=True, want_a=True, dot=False, entries=(p, a))
+
     def _base(self, q: FloatArray, qd: FloatArray, *, alpha: bool) -> FloatArray:
         return self._run(q, qd, want_p=not alpha, want_a=alpha, dot=False)[1 if alpha else 0]
 
     def _run(
-        self, q: FloatArray, qd: FloatArray, *, want_p: bool, want_a: bool, dot: bool
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        *,
+        want_p: bool,
+        want_a: bool,
+        dot: bool,
+        entries: tuple[Entries, Entries] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """Compiled kernel over all samples; ``dot``: contract with the nominal θ."""
+        """Compiled kernel over all samples; ``dot``: contract with the nominal θ;
+        ``entries``: only those (rows, base columns) of Y_p and Y_α, (N, M) each."""
         from fdi_replay.robots.urdf.kernel import regressor_kernel
 
+        packed = entries is not None
         q, qd = self._as2(q), self._as2(qd)
         N, n = q.shape
         c = self.chain
         cp = np.asarray(self._p.cols, dtype=np.int64)
         ca = np.asarray(self._a.cols, dtype=np.int64)
-        shape_p = (N, n, 1 if dot else cp.size) if want_p else (0, n, 1)
-        shape_a = (N, n, 1 if dot else ca.size) if want_a else (0, n, 1)
-        out_p, out_a = np.empty(shape_p), np.empty(shape_a)
+        if entries is None:  # every row's every base column, row by row
+            entries = (_every(n, cp.size), _every(n, ca.size))
+        (rows_p, base_p), (rows_a, base_a) = entries
+        width_p, width_a = (n, n) if dot else (rows_p.size, rows_a.size)
+        out_p = np.empty((N, width_p) if want_p else (0, 1))
+        out_a = np.empty((N, width_a) if want_a else (0, 1))
         regressor_kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd),
             np.asarray(c.parents, dtype=np.int64), np.asarray(c.prismatic, dtype=np.bool_),
             c.axes, c.R0, c.p0, c.gravity, cp, ca, self._p.theta, self._a.theta,
+            np.asarray(rows_p, dtype=np.int64), cp[base_p],
+            np.asarray(rows_a, dtype=np.int64), ca[base_a],
             out_p, out_a, want_p, want_a, dot,
         )  # fmt: skip
-        if dot:
-            return out_p[:, :, 0], out_a[:, :, 0]
-        return out_p, out_a
+        if dot or packed:
+            return out_p, out_a
+        # the whole regressors, (N, n, P) and (N, n, A): the rows were written in order
+        return out_p.reshape(-1, n, cp.size), out_a.reshape(-1, n, ca.size)
 
     def row_columns(self, i: int) -> RowColumns:
         """Base columns row ``i`` depends on and can identify (13)."""
