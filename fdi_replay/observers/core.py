@@ -41,11 +41,12 @@ DEFAULT_BLOCK = 1 << 13
 #: fewest samples per automatic block (below it the per-block Python work shows)
 MIN_BLOCK = 1 << 10
 #: a block's regressors (the entries of Y_p, Y_α and D of (12) the kernel reads) made at
-#: most this large by the automatic size: freed blocks of this size are reused by the
-#: allocator, where larger ones are mapped afresh and zeroed page by page by the kernel
-#: for each block (a 7-joint arm's whole regressors, 7.4 kB a sample, in 8192-sample
-#: blocks took a sixth of the observers' time in page faults), and the blocks made ahead
-#: stay nearer the cache
+#: most this large by the automatic size: freed blocks of this size stay with the
+#: allocator and are reused, where glibc hands larger ones back to the system after each
+#: block (unmapped, or trimmed off the heap) and the next block faults them in again,
+#: zeroed page by page by the kernel (a 7-joint arm's whole regressors, 7.4 kB a sample,
+#: in 8192-sample blocks took a sixth of the observers' time so), and the blocks made
+#: ahead stay nearer the cache
 BLOCK_BYTES = 8 << 20
 #: blocks whose regressors may be made ahead of the one the observer loop is on
 _AHEAD = 2
