@@ -71,9 +71,7 @@ def split_timing(
         np.zeros(1),
     )
     t_reg = t_core = 0.0
-    # the entries of the rows the kernel reads, packed as run_observer packs them
-    p_entries = (np.repeat(np.arange(n), np.diff(lay.p_ptr)), lay.p_col)
-    a_entries = (np.repeat(np.arange(n), np.diff(lay.a_ptr)), lay.a_col)
+    p_entries, a_entries = lay.p_entries, lay.a_entries  # packed as run_observer reads them
     for a in range(0, N, block):
         b = min(a + block, N)
         c0 = time.thread_time()

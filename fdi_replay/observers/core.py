@@ -221,9 +221,7 @@ def _compiled_run(
     adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
     coupled = layout.coupled
 
-    # the entries of Y_p and Y_α the rows read, in the kernel's order (packed)
-    p_entries = (np.repeat(np.arange(n), np.diff(layout.p_ptr)), layout.p_col)
-    a_entries = (np.repeat(np.arange(n), np.diff(layout.a_ptr)), layout.a_col)
+    p_entries, a_entries = layout.p_entries, layout.a_entries  # what the kernel reads
 
     def inputs(s0: int, a: int, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Y_p, Y_α and D of samples a..b−1 (of the segment starting at s0), packed."""
@@ -365,10 +363,11 @@ def lag_index(t: FloatArray, T: float, s0: int, a: int, b: int) -> IntArray:
 def finite_difference(
     t: FloatArray, Yp: FloatArray, Yp_lag: FloatArray, a: int, j: IntArray
 ) -> FloatArray:
-    """(12) (Y_p(t_k) − Y_p(t_j)) / (t_k − t_j); zero where t_j = t_k."""
+    """(12) (Y_p(t_k) − Y_p(t_j)) / (t_k − t_j) of packed Y_p rows (N, M); zero where
+    t_j = t_k."""
     dt = t[a : a + Yp.shape[0]] - t[j]
     inv = np.divide(1.0, dt, out=np.zeros_like(dt), where=dt > 0)
-    out: FloatArray = (Yp - Yp_lag) * inv.reshape(-1, *(1,) * (Yp.ndim - 1))
+    out: FloatArray = (Yp - Yp_lag) * inv[:, None]
     return out
 
 

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from fdi_replay.errors import UsageError
 from fdi_replay.observers.settings import Gain, ObserverSettings
 from fdi_replay.results import Scheme
-from fdi_replay.robots.base import FloatArray, RobotModel
+from fdi_replay.robots.base import Entries, FloatArray, RobotModel
 
 __all__ = ["Layout", "build_layout"]
 
@@ -61,6 +61,16 @@ class Layout:
     def adapt(self) -> bool:
         """Whether the estimates are updated (not for the nominal scheme)."""
         return self.scheme != "nominal"
+
+    @property
+    def p_entries(self) -> Entries:
+        """(row, column) of each Y_p entry the rows read, in the kernel's order (m)."""
+        return np.repeat(np.arange(self.p_ptr.size - 1), np.diff(self.p_ptr)), self.p_col
+
+    @property
+    def a_entries(self) -> Entries:
+        """(row, column) of each Y_α entry the rows read, in the kernel's order (m)."""
+        return np.repeat(np.arange(self.a_ptr.size - 1), np.diff(self.a_ptr)), self.a_col
 
     @property
     def coupled(self) -> bool:

@@ -201,8 +201,7 @@ def test_packed_regressors_are_the_entries_of_the_whole_ones() -> None:
         n = len(model.joint_names)
         q, qd = rng.uniform(-2, 2, (50, n)), rng.uniform(-2, 2, (50, n))
         lay = build_layout(model, "adapt-detect", ObserverSettings())
-        p = (np.repeat(np.arange(n), np.diff(lay.p_ptr)), lay.p_col)
-        a = (np.repeat(np.arange(n), np.diff(lay.a_ptr)), lay.a_col)
+        p, a = lay.p_entries, lay.a_entries
         Yp, Ya = regressors(model, q, qd)
         Pp, Pa = packed_regressors(model, q, qd, p, a)
         assert Pp.shape == (50, p[0].size) and Pa.shape == (50, a[0].size)
