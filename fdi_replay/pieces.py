@@ -36,7 +36,14 @@ from numpy.typing import NDArray
 
 from fdi_replay.errors import SignalError, UsageError
 from fdi_replay.heap import release_free_memory
-from fdi_replay.results import DetectionView, Event, JointMismatch, ResidualResult, SchemeOutcome
+from fdi_replay.results import (
+    DetectionView,
+    Event,
+    JointMismatch,
+    PackedFit,
+    ResidualResult,
+    SchemeOutcome,
+)
 from fdi_replay.signals import FindingKind, QualityFinding, Signals
 
 if TYPE_CHECKING:
@@ -173,10 +180,11 @@ def thin_indices(
 
 class _EventStore:
     """The events of the pieces so far, held as columns (a day of the nominal scheme's
-    warnings is 0.76 M events: as objects, each with its fit, about 0.7 kB apiece, and
-    small objects that outlive a piece scatter its heap); made into events again, their
-    times in seconds from the log's first sample, by :meth:`unpack`. An event any of
-    whose fit values is not a float is held as it is."""
+    warnings is 0.76 M events: as objects, each with its fit dict, about 1.2 kB apiece,
+    and small objects that outlive a piece scatter its heap); made into events again,
+    their times in seconds from the log's first sample, by :meth:`unpack`, each fit a
+    :class:`~fdi_replay.results.PackedFit` read from the columns (0.4 kB an event). An
+    event any of whose fit values is not a float is held as it is."""
 
     _TEXT = ("joint", "level", "kind", "scheme", "candidate")
 
@@ -226,19 +234,17 @@ class _EventStore:
         """The events, their times in seconds from ``t0_ns``."""
         out: list[Event] = []
         for ns, nums, text, flat, sizes in self.parts:
-            bounds = np.concatenate(([0], np.cumsum(sizes))).tolist()
-            vals = flat.tolist()
-            for k, ((a, b, sign), (peak, mean), codes) in enumerate(
-                zip(ns.tolist(), nums.tolist(), text.tolist(), strict=True)
+            starts = (np.cumsum(sizes) - sizes).tolist()
+            for at, (a, b, sign), (peak, mean), codes in zip(
+                starts, ns.tolist(), nums.tolist(), text.tolist(), strict=True
             ):
                 joint, level, kind, scheme, candidate, keys = (self.values[c] for c in codes)
                 out.append(
                     Event(
                         joint=joint, start_s=(a - t0_ns) * 1e-9, end_s=(b - t0_ns) * 1e-9,
                         start_ns=a, end_ns=b, peak=peak, mean=mean, sign=sign, level=level,
-                        kind=kind, fit=dict(zip(keys, vals[bounds[k] : bounds[k + 1]],
-                                                strict=True)),
-                        scheme=scheme, candidate=candidate,
+                        kind=kind, fit=PackedFit(keys, flat, at), scheme=scheme,
+                        candidate=candidate,
                     )
                 )  # fmt: skip
         out += [_shifted(e, t0_ns, offset_s) for e, offset_s in self.whole]

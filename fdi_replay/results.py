@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import ItemsView, Iterator, Mapping, ValuesView
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
@@ -41,6 +41,7 @@ __all__ = [
     "FaultScore",
     "JointMismatch",
     "Metrics",
+    "PackedFit",
     "ResidualResult",
     "Scheme",
     "SchemeOutcome",
@@ -140,7 +141,57 @@ def gains_per_joint(raw: Any, joints: tuple[str, ...]) -> tuple[float, ...]:
     return tuple(k if math.isfinite(k) and k > 0 else DEFAULT_K for k in ks)
 
 
-@dataclass(frozen=True)
+class PackedFit(Mapping[str, float]):
+    """An event's fit read from a column shared by many events (its values
+    ``values[at : at + len(keys)]``, its keys a tuple shared too): a mapping of Python
+    floats like the fit dict it was made from, in 56 bytes instead of 0.9 kB for 17
+    values (a day's 0.76 M warnings of a pieced log). Pickled and copied as that dict."""
+
+    __slots__ = ("_at", "_keys", "_values")
+
+    def __init__(self, keys: tuple[str, ...], values: FloatArray, at: int) -> None:
+        self._keys, self._values, self._at = keys, values, at
+
+    def as_dict(self) -> dict[str, float]:
+        """The fit as a dict (its values as the floats they were)."""
+        at = self._at
+        return dict(zip(self._keys, self._values[at : at + len(self._keys)].tolist(), strict=True))
+
+    def __getitem__(self, key: str) -> float:
+        try:
+            k = self._keys.index(key)
+        except ValueError:
+            raise KeyError(key) from None
+        return float(self._values[self._at + k])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._keys
+
+    def items(self) -> ItemsView[str, float]:  # one slice, not a lookup per key
+        return self.as_dict().items()
+
+    def values(self) -> ValuesView[float]:
+        return self.as_dict().values()
+
+    def __eq__(self, other: object) -> bool:
+        return self.as_dict() == other if isinstance(other, Mapping) else NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]  # as a dict's
+
+    def __repr__(self) -> str:
+        return repr(self.as_dict())
+
+    def __reduce__(self) -> tuple[type[dict[str, float]], tuple[dict[str, float]]]:
+        return dict, (self.as_dict(),)
+
+
+@dataclass(frozen=True, slots=True)
 class Event:
     """One threshold event: residual of ``joint`` beyond its threshold.
 
@@ -160,7 +211,7 @@ class Event:
     sign: int
     level: str
     kind: FaultKind = "unknown"
-    fit: dict[str, float] = field(default_factory=dict)
+    fit: Mapping[str, float] = field(default_factory=dict)
     scheme: str = ""
     #: the best-fitting candidate type when ``kind`` is ``"unknown"`` (its R² in
     #: ``fit["r2"]`` was below the evidence bar), else ``""``

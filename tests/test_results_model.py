@@ -117,3 +117,35 @@ def test_every_toml_file_reports_a_syntax_error_alike(tmp_path: Path, kind: str)
     msg = str(err.value)
     assert msg.startswith(f"{p}:2: not valid TOML (line 2, key 'duration_s'): ")
     assert "\n" not in msg
+
+
+def test_a_packed_fit_reads_as_the_dict_it_was_made_from() -> None:
+    import copy
+    import pickle
+
+    from fdi_replay.report.events_json import _event_dict, _line
+    from fdi_replay.results import PackedFit
+
+    fit = {"b": 0.05, "c": 1.0 / 3.0, "r2": 0.98, "confirm_s": 61.234}
+    keys = tuple(fit)
+    column = np.array([7.0, *fit.values(), -1.0])  # other events' values on both sides
+    packed = PackedFit(keys, column, 1)
+    assert packed == fit and fit == packed and dict(packed) == fit
+    assert list(packed) == list(fit) and len(packed) == 4 and "r2" in packed
+    assert "rms" not in packed and packed.get("rms") is None
+    assert all(type(v) is float for v in packed.values())
+    assert list(packed.items()) == list(fit.items())
+    with pytest.raises(KeyError):
+        packed["rms"]
+    assert type(pickle.loads(pickle.dumps(packed))) is dict  # not the whole column
+    assert copy.deepcopy(packed) == fit
+    assert packed != {**fit, "b": 0.06}
+    with pytest.raises(TypeError):
+        hash(packed)
+    event = Event("joint1", 60.0, 62.0, 60_000_000_000, 62_000_000_000, 0.1, 0.05, 1,
+                  "fault", "bias", fit, "nominal")  # fmt: skip
+    as_packed = Event("joint1", 60.0, 62.0, 60_000_000_000, 62_000_000_000, 0.1, 0.05, 1,
+                      "fault", "bias", packed, "nominal")  # fmt: skip
+    assert as_packed == event and as_packed.to_dict() == event.to_dict()
+    # the same line of events.json
+    assert _line(_event_dict(as_packed, "")) == _line(_event_dict(event, ""))

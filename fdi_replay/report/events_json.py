@@ -90,6 +90,8 @@ def _event_dict(e: Event, fallback: str) -> dict[str, Any]:
     """``e`` as ``Event.to_dict`` has it (its values as they are, not copied), its
     scheme ``fallback`` where it names none."""
     d = dict(zip(_EVENT_KEYS, _event_values(e), strict=True))
+    if type(e.fit) is not dict:  # a packed fit (a pieced log's): the encoder takes dicts
+        d["fit"] = dict(e.fit.items())
     if not d["scheme"]:
         d["scheme"] = fallback
     return d
