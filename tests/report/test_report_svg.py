@@ -124,3 +124,16 @@ def test_an_html_report_draws_nothing_with_matplotlib(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
     assert (tmp_path / "synthetic.html").stat().st_size > 0
+
+
+def test_a_path_holds_each_finite_point_to_a_tenth_of_a_pixel_with_gaps_at_nans() -> None:
+    from fdi_replay.report.svg import Chart
+
+    panel = Chart(400.0, 200.0, prefix="t", label="t").panel(
+        (10.0, 20.0, 300.0, 100.0), (0.0, 3.0), (-1.0, 1.0)
+    )
+    x = np.array([0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
+    y = np.array([0.0, 0.5, np.nan, -0.35, 1.0, -1.0, 0.125, 0.05])
+    d = panel._path(panel.px(x), panel.py(y))
+    # x → 10 + 100·x px, y → 20 + 100 − 50·(y + 1) px; "M" after the NaN, ".0" dropped
+    assert d == "M10 70L35 45M110 87.5L160 20L210 120L260 63.8L310 67.5"
