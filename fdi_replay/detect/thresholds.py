@@ -68,6 +68,11 @@ def envelope_of(
     return {j: float(peak[i]) for i, j in enumerate(joints)}
 
 
+#: −x beyond which exp(x) is 0 in doubles (it is below half the least subnormal, 2⁻¹⁰⁷⁵,
+#: from x < −745.14 on)
+_EXP_UNDERFLOW = 750.0
+
+
 def _decay(
     t_s: FloatArray, segments: Sequence[tuple[int, int]], blank_s: float, tau_s: float
 ) -> FloatArray:
@@ -79,12 +84,16 @@ def _decay(
         if stop <= start:
             continue
         tb = t_s[start] + blank_s
-        # exp(−clip(t − t_b, 0)/τ), the steps in one temporary (an hour's (N,) is 29 MB)
+        # exp(−clip(t − t_b, 0)/τ), the steps in one temporary (an hour's (N,) is 29 MB);
+        # exp is taken only where it is not 0 in doubles (past 745 τ it underflows, and
+        # with τ_a = 1 s that is most of a long log: exp is the costly step)
         x = np.subtract(t_s[start:stop], tb)
         np.clip(x, 0.0, None, out=x)
         np.negative(x, out=x)
         np.divide(x, tau_s, out=x)
-        np.exp(x, out=w[start:stop])
+        seg = w[start:stop]
+        seg.fill(0.0)
+        np.exp(x, out=seg, where=np.greater(x, -_EXP_UNDERFLOW))
         del x
     return w
 

@@ -703,3 +703,19 @@ def test_baseline_follower_holds_during_an_offset_and_takes_the_warning_level_as
     assert np.max(np.abs(given_h_w[during, 0] - given_h_w[np.searchsorted(t, 10.0) - 1, 0])) < 1e-3
     assert np.max(np.abs(given_h_w[5000:, 1] - level[5000:])) < 0.002  # follows the slow level
     assert np.all(given_h_w[:100] == 0.0)  # 0 while blanked
+
+
+def test_the_threshold_decay_is_exp_of_the_time_after_blanking_to_the_last_bit() -> None:
+    from fdi_replay.detect.thresholds import _decay
+
+    # two segments of a 1 kHz log, long past where exp(−t/τ) underflows to 0
+    t = np.arange(2_000_000) * 1e-3
+    segments = [(0, 1_200_000), (1_200_000, 2_000_000)]
+    for tau in (1.0, 0.3, 50.0):
+        w = _decay(t, segments, 0.5, tau)
+        for a, b in segments:
+            want = np.exp(-np.clip(t[a:b] - (t[a] + 0.5), 0.0, None) / tau)
+            assert np.array_equal(w[a:b], want)
+        assert w[0] == 1.0 and w[1_200_000] == 1.0  # 1 up to each segment's t_b
+        assert (w[1_199_999] == 0.0) == (1199.5 / tau > 746.0)  # 1 199.5 s after t_b
+    assert np.array_equal(_decay(t, segments, 0.5, math.inf), np.ones(t.shape[0]))
