@@ -303,10 +303,30 @@ def profile_threshold(
     return h
 
 
+@njit(cache=True, nogil=True)
+def _mean_squares(u: FloatArray, sel: BoolArray) -> FloatArray:  # pragma: no cover - compiled
+    """Per column the mean of u² over the rows ``sel`` picks, summed row after row as
+    ``np.mean(u[sel] ** 2, axis=0)`` sums a C-ordered array (without its copy: an hour
+    of a 7-joint arm is 200 MB)."""
+    n, m = u.shape
+    acc = np.zeros(m)
+    rows = 0
+    for k in range(n):
+        if sel[k]:
+            rows += 1
+            for j in range(m):
+                acc[j] += u[k, j] * u[k, j]
+    for j in range(m):
+        acc[j] /= rows
+    return acc
+
+
 def _torque_floor(u: FloatArray, sel: BoolArray) -> list[float]:
     """1 % of each joint's torque scale (RMS of u; the largest joint's if u is 0)."""
-    x = u[sel] if sel.any() else u.copy()
-    rms = np.sqrt(np.mean(np.multiply(x, x, out=x), axis=0)) if x.size else np.zeros(u.shape[1])
+    if not sel.any():
+        sel = np.ones(u.shape[0], dtype=bool)
+    c = np.ascontiguousarray(u, dtype=np.float64)
+    rms = np.sqrt(_mean_squares(c, sel)) if u.size else np.zeros(u.shape[1])
     top = float(rms.max()) if rms.size else 0.0
     return [max(0.01 * (float(v) if v > 0 else top), 1e-9) for v in rms]
 

@@ -719,3 +719,18 @@ def test_the_threshold_decay_is_exp_of_the_time_after_blanking_to_the_last_bit()
         assert w[0] == 1.0 and w[1_200_000] == 1.0  # 1 up to each segment's t_b
         assert (w[1_199_999] == 0.0) == (1199.5 / tau > 746.0)  # 1 199.5 s after t_b
     assert np.array_equal(_decay(t, segments, 0.5, math.inf), np.ones(t.shape[0]))
+
+
+def test_the_torque_floor_is_a_hundredth_of_each_joints_rms_command_off_blanking() -> None:
+    from fdi_replay.detect.thresholds import _torque_floor
+
+    rng = np.random.default_rng(7)
+    u = rng.normal(size=(200_000, 3)) * np.array([2.0, 0.05, 0.0])  # the last joint idle
+    u[:1000] = 100.0  # blanked samples do not count
+    sel = np.ones(u.shape[0], dtype=bool)
+    sel[:1000] = False
+    rms = np.sqrt(np.mean(u[sel] ** 2, axis=0))
+    assert _torque_floor(u, sel) == [0.01 * rms[0], 0.01 * rms[1], 0.01 * rms[0]]
+    assert abs(rms[0] - 2.0) < 0.02 and abs(rms[1] - 0.05) < 5e-4
+    everything = np.sqrt(np.mean(u**2, axis=0))  # nothing left: the whole log
+    assert _torque_floor(u, np.zeros(u.shape[0], dtype=bool))[:2] == list(0.01 * everything[:2])
