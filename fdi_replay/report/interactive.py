@@ -19,6 +19,7 @@ import base64
 import hashlib
 import json
 import math
+from collections.abc import Sequence
 from importlib import resources
 from typing import Any
 
@@ -36,10 +37,13 @@ from fdi_replay.report.style import (
     series_style,
     time_range,
 )
+from fdi_replay.report.svg import merge_spans
 from fdi_replay.results import ResidualResult, SchemeOutcome
 
 __all__ = [
     "COLUMNS",
+    "MAX_SPANS",
+    "bounded_spans",
     "chart_data",
     "chart_indices",
     "json_for_html",
@@ -54,6 +58,10 @@ FloatArray = NDArray[np.float64]
 COLUMNS = 400
 #: samples per chart of smooth series (parameter estimates θ̂: no spikes to keep)
 SMOOTH_POINTS = 300
+#: event bars of one kind a chart holds as they are (beyond: :func:`bounded_spans`)
+MAX_SPANS = 2 * COLUMNS
+#: the order the kinds of bars are drawn in once joined (later ones on top)
+_SPAN_ORDER = {"truth": 0, "warning": 1, "fault": 2}
 
 
 def _asset(name: str) -> str:
@@ -166,12 +174,19 @@ DETAIL_S = 0.25
 MAX_DETAIL = 20
 
 
-def _detail(t: FloatArray, outcome: SchemeOutcome, joint: str) -> NDArray[np.intp]:
+def _detail_windows(outcome: SchemeOutcome, joint: str) -> list[tuple[float, float]]:
+    """The times [s] a chart of ``joint`` holds at full resolution: around the onsets
+    of its first :data:`MAX_DETAIL` fault events."""
     faults = [e for e in outcome.detection.events if e.joint == joint and e.level == "fault"]
+    first = sorted(faults, key=lambda e: e.start_s)[:MAX_DETAIL]
+    return [(e.start_s - DETAIL_S, e.start_s + DETAIL_S) for e in first]
+
+
+def _detail(t: FloatArray, windows: list[tuple[float, float]]) -> NDArray[np.intp]:
     parts = []
-    for e in sorted(faults, key=lambda e: e.start_s)[:MAX_DETAIL]:
-        a = int(np.searchsorted(t, e.start_s - DETAIL_S))
-        b = int(np.searchsorted(t, e.start_s + DETAIL_S, side="right"))
+    for lo, hi in windows:
+        a = int(np.searchsorted(t, lo))
+        b = int(np.searchsorted(t, hi, side="right"))
         parts.append(np.arange(a, b, dtype=np.intp))
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
 
@@ -188,6 +203,38 @@ def _event_spans(outcome: SchemeOutcome, joint: str) -> list[list[Any]]:
         for e in outcome.detection.events
         if e.joint == joint
     ]
+
+
+def bounded_spans(
+    spans: list[list[Any]], t: FloatArray, keep: Sequence[tuple[float, float]] = ()
+) -> list[list[Any]]:
+    """``spans`` ([start, end, kind]) as a chart over the times ``t`` draws them: as
+    they are while each kind has at most :data:`MAX_SPANS`. Else, kind by kind (truth,
+    warnings, then faults over them), those of a kind with more are joined where they
+    lie within half a column of the chart (:data:`COLUMNS` over the log) of each other,
+    at most two a column, except those that overlap a window of ``keep`` (where the
+    chart holds its series at full resolution). The page redraws every bar at each zoom
+    and pan, and a day's warnings are 0.76 M of them; joined, the bars have the
+    resolution of the decimated series they sit under."""
+    kinds: dict[str, list[list[Any]]] = {}
+    for sp in spans:
+        kinds.setdefault(sp[2], []).append(sp)
+    if all(len(v) <= MAX_SPANS for v in kinds.values()):
+        return spans
+    per_column = (float(t[-1] - t[0]) if t.shape[0] > 1 else 1.0) / COLUMNS
+    out: list[list[Any]] = []
+    for kind in sorted(kinds, key=lambda k: _SPAN_ORDER.get(k, len(_SPAN_ORDER))):
+        got = kinds[kind]
+        if len(got) > MAX_SPANS:
+            ab = np.array([sp[:2] for sp in got], dtype=np.float64)
+            held = np.zeros(len(got), dtype=bool)
+            for lo, hi in keep:
+                held |= (ab[:, 0] <= hi) & (ab[:, 1] >= lo)
+            rest = [(a, b) for (a, b), h in zip(ab.tolist(), held.tolist(), strict=True) if not h]
+            near = [sp for sp, h in zip(got, held.tolist(), strict=True) if h]
+            got = [[a, b, kind] for a, b in merge_spans(rest, per_column, 0.0)] + near
+        out += got
+    return out
 
 
 def _segments(data: ReportInput, n: int) -> list[tuple[int, int]]:
@@ -227,7 +274,8 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 # drawn at ±h: the page mirrors it (half the data)
                 style = {"color": color, "dash": dash, "width": 1, "mirror": True}
                 series.append((f"±{label}", h, style))
-        spans = _truth_spans(data, name) + _event_spans(o, name)
+        windows = _detail_windows(o, name)
+        spans = bounded_spans(_truth_spans(data, name) + _event_spans(o, name), t, windows)
         charts.append(
             _chart(
                 f"{name} (r{j + 1})",
@@ -237,7 +285,7 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 spans=spans,
                 segments=segs,
                 key=key,
-                detail=_detail(t, o, name),
+                detail=_detail(t, windows),
                 y_range=y_range,
             )
         )

@@ -82,3 +82,39 @@ def test_full_resolution_around_each_fault_onset_and_y_focused_on_filtered_r() -
     assert x.size < 0.05 * data.signals.n_samples  # and few elsewhere
     # y range: ±1.25 × max(|filtered r|, fault threshold) = ±1.25 × 0.025 N·m
     assert chart["yr"] == pytest.approx([-1.25 * 0.025, 1.25 * 0.025], rel=1e-3)
+
+
+def _covered(spans: list[list[object]], x: float) -> bool:
+    return any(float(a) <= x <= float(b) for a, b, _ in spans)  # type: ignore[arg-type]
+
+
+def test_a_flood_of_event_bars_is_joined_to_the_charts_columns_and_kept_near_faults() -> None:
+    from fdi_replay.report.interactive import MAX_SPANS, bounded_spans
+
+    t = np.arange(0.0, 3600.0, 0.001)
+    column = 3600.0 / COLUMNS
+    few = [[10.0, 10.5, "truth"], [10.1, 10.3, "fault"], [20.0, 20.1, "warning"]]
+    assert bounded_spans(few, t) is few  # an ordinary log's bars: as they are
+    # a flood: a 20 ms warning every 0.5 s in the first half hour, one every 4 columns
+    # in the second, a fault and a lone warning beside it in a window kept whole
+    early = [[k * 0.5, k * 0.5 + 0.02, "warning"] for k in range(3600)]
+    late = [[1800.0 + 4 * k * column, 1800.0 + 4 * k * column + 0.02, "warning"]
+            for k in range(1, COLUMNS // 8)]  # fmt: skip
+    near = [2988.5, 2988.52, "warning"]  # 0.5 s after a late one (at 1800 + 132 columns)
+    spans = [*early, *late, [2988.7, 2989.0, "fault"], near, [5.0, 7.0, "truth"]]
+    got = bounded_spans(spans, t, [(2988.45, 2988.95)])
+    warnings = [s for s in got if s[2] == "warning"]
+    assert len(early) > MAX_SPANS and len(warnings) <= 2 * COLUMNS + 1
+    # beside a fault onset, where the chart holds full resolution: not joined to the
+    # warning before it
+    assert near in warnings and [2988.0, 2988.02, "warning"] in warnings
+    assert [s for s in got if s[2] != "warning"] == [[5.0, 7.0, "truth"], [2988.7, 2989.0, "fault"]]
+    kinds = [s[2] for s in got]
+    assert kinds.index("truth") < kinds.index("warning") < kinds.index("fault")  # faults on top
+    # every warning's time still under a bar; the half hour of warnings 0.5 s apart one
+    # bar (gaps under half a column join), the late ones 4 columns apart each its own
+    for a, b, _ in early + late:
+        assert _covered(warnings, a) and _covered(warnings, b)
+    assert [s for s in warnings if s[0] < 1800.0] == [[0.0, 1799.52, "warning"]]
+    assert len([s for s in warnings if s[0] >= 1800.0 and s != near]) == len(late)
+    assert not _covered(warnings, 1800.0 + 6 * column)  # a gap of columns stays a gap
