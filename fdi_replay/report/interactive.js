@@ -43,7 +43,8 @@
         ctx.fillRect(x0, b.top, w, b.height);
       } else {
         var h = b.height * (s[2] === "fault" ? 0.08 : 0.04);
-        ctx.globalAlpha = 0.9; ctx.fillStyle = doc.colors[s[2]];
+        ctx.globalAlpha = s.length > 3 ? 0.45 : 0.9;  // paler: a bar joining several events
+        ctx.fillStyle = doc.colors[s[2]];
         ctx.fillRect(x0, b.top + b.height - h, w, h);
       }
     });
@@ -92,6 +93,12 @@
     title.className = "chart-title";
     title.textContent = chart.title;
     box.appendChild(title);
+    if (chart.note) {
+      var note = document.createElement("div");
+      note.className = "chart-note";
+      note.textContent = chart.note;
+      box.appendChild(note);
+    }
     parent.appendChild(box);
     var series = [{ label: "t [s]", value: function (u, v) { return v == null ? "—" : v.toFixed(4); } }];
     var data = [chart.x];

@@ -37,7 +37,6 @@ from fdi_replay.report.style import (
     series_style,
     time_range,
 )
-from fdi_replay.report.svg import merge_spans
 from fdi_replay.results import ResidualResult, SchemeOutcome
 
 __all__ = [
@@ -206,35 +205,61 @@ def _event_spans(outcome: SchemeOutcome, joint: str) -> list[list[Any]]:
 
 
 def bounded_spans(
-    spans: list[list[Any]], t: FloatArray, keep: Sequence[tuple[float, float]] = ()
-) -> list[list[Any]]:
-    """``spans`` ([start, end, kind]) as a chart over the times ``t`` draws them: as
-    they are while each kind has at most :data:`MAX_SPANS`. Else, kind by kind (truth,
-    warnings, then faults over them), those of a kind with more are joined where they
-    lie within half a column of the chart (:data:`COLUMNS` over the log) of each other,
-    at most two a column, except those that overlap a window of ``keep`` (where the
-    chart holds its series at full resolution). The page redraws every bar at each zoom
-    and pan, and a day's warnings are 0.76 M of them; joined, the bars have the
-    resolution of the decimated series they sit under."""
+    spans: list[list[Any]], keep: Sequence[tuple[float, float]] = ()
+) -> tuple[list[list[Any]], dict[str, tuple[int, int]]]:
+    """``spans`` ([start, end, kind]) as a chart draws them, and per kind whose bars
+    were joined (its events, the bars drawn). A kind of at most :data:`MAX_SPANS` bars
+    is drawn as it is. One with more (a flood of warnings: a day's are 0.76 M, and the
+    page redraws every bar at each zoom and pan) has them joined across its shortest
+    gaps, as few as keep it to :data:`MAX_SPANS` bars, except those that overlap a window
+    of ``keep`` (where the chart holds its series at full resolution); a joined bar is
+    [start, end, kind, events in it]. Kinds are drawn truth, warnings, then faults over
+    them."""
     kinds: dict[str, list[list[Any]]] = {}
     for sp in spans:
         kinds.setdefault(sp[2], []).append(sp)
     if all(len(v) <= MAX_SPANS for v in kinds.values()):
-        return spans
-    per_column = (float(t[-1] - t[0]) if t.shape[0] > 1 else 1.0) / COLUMNS
+        return spans, {}
     out: list[list[Any]] = []
+    joined: dict[str, tuple[int, int]] = {}
     for kind in sorted(kinds, key=lambda k: _SPAN_ORDER.get(k, len(_SPAN_ORDER))):
         got = kinds[kind]
         if len(got) > MAX_SPANS:
-            ab = np.array([sp[:2] for sp in got], dtype=np.float64)
-            held = np.zeros(len(got), dtype=bool)
-            for lo, hi in keep:
-                held |= (ab[:, 0] <= hi) & (ab[:, 1] >= lo)
-            rest = [(a, b) for (a, b), h in zip(ab.tolist(), held.tolist(), strict=True) if not h]
-            near = [sp for sp, h in zip(got, held.tolist(), strict=True) if h]
-            got = [[a, b, kind] for a, b in merge_spans(rest, per_column, 0.0)] + near
+            bars = _joined(got, kind, keep)
+            joined[kind] = (len(got), len(bars))
+            got = bars
         out += got
-    return out
+    return out, joined
+
+
+def _joined(
+    spans: list[list[Any]], kind: str, keep: Sequence[tuple[float, float]]
+) -> list[list[Any]]:
+    """The bars of :func:`bounded_spans` for one kind's ``spans`` (more than
+    :data:`MAX_SPANS`)."""
+    ab = np.array([sp[:2] for sp in spans], dtype=np.float64)
+    held = np.zeros(len(spans), dtype=bool)
+    for lo, hi in keep:
+        held |= (ab[:, 0] <= hi) & (ab[:, 1] >= lo)
+    near = [sp for sp, h in zip(spans, held.tolist(), strict=True) if h]
+    rest = ab[~held]
+    rest = rest[np.argsort(rest[:, 0], kind="stable")]
+    n = rest.shape[0]
+    budget = MAX_SPANS - len(near)
+    if n <= max(budget, 1):
+        return [[a, b, kind] for a, b in rest.tolist()] + near
+    # the gap before each bar from the end of all before it (overlapping ones: ≤ 0)
+    gaps = rest[1:, 0] - np.maximum.accumulate(rest[:-1, 1])
+    # the largest budget − 1 gaps stay gaps; the rest are joined (ties: joined too)
+    cut = np.partition(gaps, n - 1 - budget)[n - 1 - budget] if budget > 1 else np.inf
+    starts = np.flatnonzero(np.concatenate(([True], gaps > cut)))
+    ends = np.concatenate((starts[1:], [n]))
+    top = np.maximum.reduceat(rest[:, 1], starts)
+    bars: list[list[Any]] = []
+    for a, b, k0, k1 in zip(rest[starts, 0].tolist(), top.tolist(), starts.tolist(),
+                            ends.tolist(), strict=True):  # fmt: skip
+        bars.append([a, b, kind] if k1 - k0 == 1 else [a, b, kind, k1 - k0])
+    return bars + near
 
 
 def _segments(data: ReportInput, n: int) -> list[tuple[int, int]]:
@@ -275,7 +300,7 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 style = {"color": color, "dash": dash, "width": 1, "mirror": True}
                 series.append((f"±{label}", h, style))
         windows = _detail_windows(o, name)
-        spans = bounded_spans(_truth_spans(data, name) + _event_spans(o, name), t, windows)
+        spans, joined = bounded_spans(_truth_spans(data, name) + _event_spans(o, name), windows)
         charts.append(
             _chart(
                 f"{name} (r{j + 1})",
@@ -289,6 +314,12 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 y_range=y_range,
             )
         )
+        if joined:
+            charts[-1]["note"] = "; ".join(
+                f"{events:,} {kind} events in {bars:,} bars, the paler ones each joining "
+                "several (every event is in events.json, --format json)"
+                for kind, (events, bars) in joined.items()
+            )
     return {"title": f"Residuals, {o.scheme} scheme", "charts": charts}
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import re
 from pathlib import Path
@@ -84,37 +85,58 @@ def test_full_resolution_around_each_fault_onset_and_y_focused_on_filtered_r() -
     assert chart["yr"] == pytest.approx([-1.25 * 0.025, 1.25 * 0.025], rel=1e-3)
 
 
-def _covered(spans: list[list[object]], x: float) -> bool:
-    return any(float(a) <= x <= float(b) for a, b, _ in spans)  # type: ignore[arg-type]
-
-
-def test_a_flood_of_event_bars_is_joined_to_the_charts_columns_and_kept_near_faults() -> None:
+def test_a_flood_of_event_bars_is_joined_across_its_shortest_gaps_and_kept_near_faults() -> None:
     from fdi_replay.report.interactive import MAX_SPANS, bounded_spans
 
-    t = np.arange(0.0, 3600.0, 0.001)
-    column = 3600.0 / COLUMNS
     few = [[10.0, 10.5, "truth"], [10.1, 10.3, "fault"], [20.0, 20.1, "warning"]]
-    assert bounded_spans(few, t) is few  # an ordinary log's bars: as they are
-    # a flood: a 20 ms warning every 0.5 s in the first half hour, one every 4 columns
-    # in the second, a fault and a lone warning beside it in a window kept whole
-    early = [[k * 0.5, k * 0.5 + 0.02, "warning"] for k in range(3600)]
-    late = [[1800.0 + 4 * k * column, 1800.0 + 4 * k * column + 0.02, "warning"]
-            for k in range(1, COLUMNS // 8)]  # fmt: skip
-    near = [2988.5, 2988.52, "warning"]  # 0.5 s after a late one (at 1800 + 132 columns)
-    spans = [*early, *late, [2988.7, 2989.0, "fault"], near, [5.0, 7.0, "truth"]]
-    got = bounded_spans(spans, t, [(2988.45, 2988.95)])
-    warnings = [s for s in got if s[2] == "warning"]
-    assert len(early) > MAX_SPANS and len(warnings) <= 2 * COLUMNS + 1
-    # beside a fault onset, where the chart holds full resolution: not joined to the
-    # warning before it
-    assert near in warnings and [2988.0, 2988.02, "warning"] in warnings
-    assert [s for s in got if s[2] != "warning"] == [[5.0, 7.0, "truth"], [2988.7, 2989.0, "fault"]]
-    kinds = [s[2] for s in got]
-    assert kinds.index("truth") < kinds.index("warning") < kinds.index("fault")  # faults on top
-    # every warning's time still under a bar; the half hour of warnings 0.5 s apart one
-    # bar (gaps under half a column join), the late ones 4 columns apart each its own
-    for a, b, _ in early + late:
-        assert _covered(warnings, a) and _covered(warnings, b)
-    assert [s for s in warnings if s[0] < 1800.0] == [[0.0, 1799.52, "warning"]]
-    assert len([s for s in warnings if s[0] >= 1800.0 and s != near]) == len(late)
-    assert not _covered(warnings, 1800.0 + 6 * column)  # a gap of columns stays a gap
+    assert bounded_spans(few) == (few, {})  # an ordinary log's bars: as they are
+    rng = np.random.default_rng(3)
+    starts = np.cumsum(rng.exponential(2.0, 5000))  # warnings 2 s apart on average
+    flood = [
+        [a, a + d, "warning"]
+        for a, d in zip(starts.tolist(), rng.uniform(0.01, 0.5, 5000).tolist(), strict=True)
+    ]
+    k = 2500  # a fault right after one of them, the chart at full resolution around it
+    fault = [flood[k][1] + 0.05, flood[k][1] + 0.3, "fault"]
+    window = (fault[0] - 0.25, fault[0] + 0.25)
+    near = [sp for sp in flood if sp[0] <= window[1] and sp[1] >= window[0]]
+    got, joined = bounded_spans([[0.0, 5.0, "truth"], *flood, fault], [window])
+    bars = [sp for sp in got if sp[2] == "warning"]
+    assert joined == {"warning": (5000, len(bars))} and len(bars) <= MAX_SPANS
+    assert [sp[2] for sp in got if sp[2] != "warning"] == ["truth", "fault"]
+    assert got[0][2] == "truth" and got[-1] == fault  # faults drawn over the warnings
+    assert all(sp in bars for sp in near)  # near the fault onset: each as it is
+    # every warning under a bar that starts and ends where events do; a joined bar
+    # counts its events, and the gaps left are the widest ones
+    rest = sorted(sp for sp in flood if sp not in near)
+    joined_bars = sorted(sp for sp in bars if sp not in near)
+    assert sum(sp[3] if len(sp) > 3 else 1 for sp in joined_bars) == len(rest)
+    edges = {x for sp in rest for x in sp[:2]}
+    assert all(sp[0] in edges and sp[1] in edges for sp in joined_bars)
+    at, inside = 0, []  # inside: the gaps between events that went into one bar
+    for bar in joined_bars:
+        n = bar[3] if len(bar) > 3 else 1
+        group = rest[at : at + n]
+        assert all(bar[0] <= a and b <= bar[1] for a, b, _ in group)
+        ends = itertools.accumulate((sp[1] for sp in group), max)  # all before it ended
+        inside += [b[0] - end for end, b in zip(ends, group[1:], strict=False)]
+        at += n
+    between = [b[0] - a[1] for a, b in itertools.pairwise(joined_bars)]
+    assert inside and min(between) >= max(inside)
+
+
+def test_a_chart_with_a_flood_of_warnings_draws_bounded_bars_and_says_so() -> None:
+    from fdi_replay.report.interactive import MAX_SPANS
+    from fdi_replay.results import Event
+
+    data = synthetic_input()
+    starts = np.linspace(0.0, 5.9, 20_000)
+    data.outcomes[0].detection.events = [
+        Event("joint1", float(a), float(a) + 1e-4, 0, 0, 0.1, 0.1, 1, "warning", "bias", {},
+              "adapt-detect")
+        for a in starts
+    ]  # fmt: skip
+    first, second = chart_data(data)["groups"][0]["charts"]
+    bars = [sp for sp in first["spans"] if sp[2] == "warning"]
+    assert len(bars) <= MAX_SPANS and "20,000 warning events in" in first["note"]
+    assert "note" not in second  # its bars are as they are
