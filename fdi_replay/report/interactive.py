@@ -57,8 +57,9 @@ FloatArray = NDArray[np.float64]
 COLUMNS = 400
 #: samples per chart of smooth series (parameter estimates θ̂: no spikes to keep)
 SMOOTH_POINTS = 300
-#: event bars of one kind a chart holds as they are (beyond: :func:`bounded_spans`)
-MAX_SPANS = 2 * COLUMNS
+#: event bars of one kind a chart holds as they are (beyond: :func:`bounded_spans`); the
+#: page draws about a million a second, and redraws each chart's at every zoom and pan
+MAX_SPANS = 2000
 #: the order the kinds of bars are drawn in once joined (later ones on top)
 _SPAN_ORDER = {"truth": 0, "warning": 1, "fault": 2}
 
@@ -315,10 +316,13 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
             )
         )
         if joined:
-            charts[-1]["note"] = "; ".join(
-                f"{events:,} {kind} events in {bars:,} bars, the paler ones each joining "
-                "several (every event is in events.json, --format json)"
+            counts = " and ".join(
+                f"{events:,} {kind} events in {bars:,} bars"
                 for kind, (events, bars) in joined.items()
+            )
+            charts[-1]["note"] = (
+                f"{counts}; a paler bar joins several (every event is in events.json, "
+                "--format json)"
             )
     return {"title": f"Residuals, {o.scheme} scheme", "charts": charts}
 
