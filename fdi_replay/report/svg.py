@@ -37,12 +37,6 @@ def _n(v: float) -> str:
     return s[:-2] if s.endswith(".0") else s
 
 
-def _ns(values: list[float]) -> list[str]:
-    """:func:`_n` of each of ``values``."""
-    text = [f"{v:.1f}" for v in values]
-    return [t[:-2] if t.endswith(".0") else t for t in text]
-
-
 def nice_ticks(lo: float, hi: float, target: int = 6) -> list[float]:
     """Round tick values within ``[lo, hi]``: steps of 1, 2, 2.5 or 5 × 10^k, about
     ``target`` of them."""
@@ -120,9 +114,9 @@ class Panel:
         ys = np.clip(ys, self.y - 4 * self.h, self.y + 5 * self.h)
         start = ok & ~np.concatenate(([False], ok[:-1]))
         cmd = np.where(start[ok], "M", "L").tolist()
-        # _n of each coordinate, formatted from Python floats (4× faster than from NumPy
-        # scalars: a page has tens of thousands of points)
-        px, py = _ns(xs[ok].tolist()), _ns(ys[ok].tolist())
+        # each coordinate formatted from a Python float (3× faster than from a NumPy
+        # scalar: a page has tens of thousands of points)
+        px, py = map(_n, xs[ok].tolist()), map(_n, ys[ok].tolist())
         return "".join(map("{}{} {}".format, cmd, px, py))
 
     def line(
