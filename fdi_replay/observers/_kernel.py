@@ -72,6 +72,7 @@ def observer_kernel(  # noqa: PLR0917
     store_theta: bool,
     k0: int,
     stride: int,
+    separate: bool = False,
 ) -> None:
     """Run samples ``0..L-1`` of one piece, updating the state arrays in place.
 
@@ -84,6 +85,10 @@ def observer_kernel(  # noqa: PLR0917
     the coupled step's matrix is diagonal and each joint's r_k is solved on its own.
     ``th_out`` (P, ⌈N/stride⌉) gets θ̂ at every global sample index ``k0 + k`` that is
     a multiple of ``stride``.
+    ``separate``: nothing adapts (nominal), or every θ̂ entry is read by one packed entry
+    of one joint's rows and θ̂ lies within [lo, hi] (:attr:`Layout.separate`,
+    adapt-and-detect). Each joint's sample is then two passes over its entries, with
+    the same operations in the same order as the coupled loop, so the same numbers.
     """
     L = t.shape[0]
     n = u.shape[1]
@@ -91,6 +96,7 @@ def observer_kernel(  # noqa: PLR0917
     om = np.empty(n)  # 1 − e^{−K h} per joint
     A = np.empty((n, n))  # the coupled step's matrix
     r0 = np.empty(n)  # r_k with θ̂_{k−1}
+    wk = np.zeros(n)  # h K_i r_k of each joint (the separate loop's θ̂_p step)
     W = np.zeros((n, P))  # row i of Y_α,k on θ̂'s indices (zero elsewhere)
     th_old = np.empty(P)
     # a, 1 − a and c per joint for the last _HS distinct sample periods hs
@@ -134,82 +140,134 @@ def observer_kernel(  # noqa: PLR0917
                 ta[s, i] = math.exp(-x)
                 tom[s, i] = -math.expm1(-x)
                 tc[s, i] = 1.0 if x == 0.0 else tom[s, i] / x  # (1 − e^{−Kh})/(Kh)
-        for i in range(n):
-            ah = 0.0
-            for m in range(a_ptr[i], a_ptr[i + 1]):
-                ah += Ya[k, m] * theta[a_par[m]]
-            ph = 0.0
-            for m in range(p_ptr[i], p_ptr[i + 1]):
-                ph += Yp[k, m] * theta[p_par[m]]
-            # (4)/(7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p], i.e. (5)
-            # ṙ = −K r + K (u − α̂ − dp̂/dt), exact over the sample for u held,
-            # α̂ at its trapezoid mean and p̂ linear in time
-            a = ta[s, i]
-            om[i] = tom[s, i]
-            c = tc[s, i]
-            S = integ[i] + h * (g[i] - 0.5 * ah)  # I_{k−1} + ∫(u − α̂)dt
-            e = r[i] / K[i]  # = I_{k−1} − p̂_{k−1}
-            ek = a * e + c * (S - ph - e)  # S − p̂_k − e = h w̄ − (p̂_k − p̂_{k−1})
-            integ[i] = ph + ek  # I_k = p̂_k + r_k/K
-            rk = K[i] * ek
-            r[i] = rk
-            r_out[k, i] = rk
-        if adapt:
-            # (9)/(15) implicit in θ̂_α: r_k = r⁰_k − (1 − e^{−Kh}) Y_α,k (θ̂_k − θ̂_{k−1})_α
-            # with θ̂_k − θ̂_{k−1} = h Γ (Y_α,kᵀ; D_kᵀ) K r_k, i.e. (I + C Y_α hΓ_α Y_αᵀ K) r_k = r⁰_k
+        if separate:  # each joint on its own: two passes over its entries
             for i in range(n):
-                r0[i] = r[i]
+                ah = 0.0
+                acc = 0.0  # Y_α,k Γ_α Y_α,kᵀ of row i, the implicit step's diagonal
                 for m in range(a_ptr[i], a_ptr[i + 1]):
-                    W[i, a_par[m]] = Ya[k, m]
-            if coupled:
+                    y = Ya[k, m]
+                    j = a_par[m]
+                    ah += y * theta[j]
+                    acc += y * gamma[j] * y
+                ph = 0.0
+                for m in range(p_ptr[i], p_ptr[i + 1]):
+                    ph += Yp[k, m] * theta[p_par[m]]
+                # (5) over the sample, as in the coupled loop below
+                S = integ[i] + h * (g[i] - 0.5 * ah)
+                e = r[i] / K[i]
+                ek = ta[s, i] * e + tc[s, i] * (S - ph - e)
+                integ[i] = ph + ek
+                rk = K[i] * ek
+                if adapt:
+                    r0i = rk
+                    omi = tom[s, i]
+                    rk = rk / (omi * h * acc * K[i] + 1.0)  # (9)/(15) implicit in θ̂_α
+                    w = h * K[i] * rk
+                    wk[i] = w
+                    ad = 0.0
+                    ah = 0.0
+                    for m in range(a_ptr[i], a_ptr[i + 1]):
+                        y = Ya[k, m]
+                        j = a_par[m]
+                        old = theta[j]
+                        x = old + gamma[j] * y * w  # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
+                        x = lo[j] if x < lo[j] else x  # projection onto [lo, hi], as
+                        x = hi[j] if x > hi[j] else x  # selects (no branch to mispredict)
+                        theta[j] = x
+                        ad += y * (x - old)
+                        ah += y * x  # α̂ with θ̂_k, for g_k
+                    rk = r0i - omi * ad  # r_k of the projected θ̂_k
+                    integ[i] += (rk - r0i) / K[i]
+                r[i] = rk
+                r_out[k, i] = rk
+                g[i] = u[k, i] - 0.5 * ah
+            if adapt_p:  # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r, projected
                 for i in range(n):
-                    for c in range(n):
+                    w = wk[i]
+                    for m in range(p_ptr[i], p_ptr[i + 1]):
+                        j = p_par[m]
+                        x = theta[j] + gamma[j] * D[k, m] * w
+                        x = lo[j] if x < lo[j] else x
+                        x = hi[j] if x > hi[j] else x
+                        theta[j] = x
+        else:
+            for i in range(n):
+                ah = 0.0
+                for m in range(a_ptr[i], a_ptr[i + 1]):
+                    ah += Ya[k, m] * theta[a_par[m]]
+                ph = 0.0
+                for m in range(p_ptr[i], p_ptr[i + 1]):
+                    ph += Yp[k, m] * theta[p_par[m]]
+                # (4)/(7)/(14) r = K[∫(u − Y_α θ̂_α − r)dt − Y_p θ̂_p], i.e. (5)
+                # ṙ = −K r + K (u − α̂ − dp̂/dt), exact over the sample for u held,
+                # α̂ at its trapezoid mean and p̂ linear in time
+                a = ta[s, i]
+                om[i] = tom[s, i]
+                c = tc[s, i]
+                S = integ[i] + h * (g[i] - 0.5 * ah)  # I_{k−1} + ∫(u − α̂)dt
+                e = r[i] / K[i]  # = I_{k−1} − p̂_{k−1}
+                ek = a * e + c * (S - ph - e)  # S − p̂_k − e = h w̄ − (p̂_k − p̂_{k−1})
+                integ[i] = ph + ek  # I_k = p̂_k + r_k/K
+                rk = K[i] * ek
+                r[i] = rk
+                r_out[k, i] = rk
+            if adapt:
+                # (9)/(15) implicit in θ̂_α: r_k = r⁰_k − (1 − e^{−Kh}) Y_α,k (θ̂_k − θ̂_{k−1})_α
+                # with θ̂_k − θ̂_{k−1} = h Γ (Y_α,kᵀ; D_kᵀ) K r_k,
+                # i.e. (I + C Y_α hΓ_α Y_αᵀ K) r_k = r⁰_k
+                for i in range(n):
+                    r0[i] = r[i]
+                    for m in range(a_ptr[i], a_ptr[i + 1]):
+                        W[i, a_par[m]] = Ya[k, m]
+                if coupled:
+                    for i in range(n):
+                        for c in range(n):
+                            acc = 0.0
+                            for m in range(a_ptr[i], a_ptr[i + 1]):
+                                j = a_par[m]
+                                acc += W[i, j] * gamma[j] * W[c, j]
+                            A[i, c] = om[i] * h * acc * K[c]
+                        A[i, i] += 1.0
+                    _solve(A, r, n)
+                else:  # A is diagonal: the same sums, its off-diagonal entries are zero
+                    for i in range(n):
                         acc = 0.0
                         for m in range(a_ptr[i], a_ptr[i + 1]):
                             j = a_par[m]
-                            acc += W[i, j] * gamma[j] * W[c, j]
-                        A[i, c] = om[i] * h * acc * K[c]
-                    A[i, i] += 1.0
-                _solve(A, r, n)
-            else:  # A is diagonal: the same sums, its off-diagonal entries are zero
+                            acc += W[i, j] * gamma[j] * W[i, j]
+                        r[i] = r[i] / (om[i] * h * acc * K[i] + 1.0)
+                for j in range(P):
+                    th_old[j] = theta[j]
                 for i in range(n):
-                    acc = 0.0
+                    w = h * K[i] * r[i]
+                    # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
                     for m in range(a_ptr[i], a_ptr[i + 1]):
                         j = a_par[m]
-                        acc += W[i, j] * gamma[j] * W[i, j]
-                    r[i] = r[i] / (om[i] * h * acc * K[i] + 1.0)
-            for j in range(P):
-                th_old[j] = theta[j]
+                        theta[j] += gamma[j] * Ya[k, m] * w
+                    if adapt_p:  # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
+                        for m in range(p_ptr[i], p_ptr[i + 1]):
+                            j = p_par[m]
+                            theta[j] += gamma[j] * D[k, m] * w
+                for j in range(P):  # projection onto [lo, hi]
+                    if theta[j] < lo[j]:
+                        theta[j] = lo[j]
+                    elif theta[j] > hi[j]:
+                        theta[j] = hi[j]
+                for i in range(n):  # r_k of the projected θ̂_k (the same r_k if none was hit)
+                    ad = 0.0
+                    for m in range(a_ptr[i], a_ptr[i + 1]):
+                        j = a_par[m]
+                        ad += W[i, j] * (theta[j] - th_old[j])
+                        W[i, j] = 0.0
+                    rk = r0[i] - om[i] * ad
+                    integ[i] += (rk - r0[i]) / K[i]
+                    r[i] = rk
+                    r_out[k, i] = rk
             for i in range(n):
-                w = h * K[i] * r[i]
-                # (9)/(15) θ̇_α = Γ_α Y_αᵀ K r
+                ah = 0.0
                 for m in range(a_ptr[i], a_ptr[i + 1]):
-                    j = a_par[m]
-                    theta[j] += gamma[j] * Ya[k, m] * w
-                if adapt_p:  # (12)/(15) θ̇_p = Γ_p (Y_p(t) − Y_p(t−T))ᵀ/T K r
-                    for m in range(p_ptr[i], p_ptr[i + 1]):
-                        j = p_par[m]
-                        theta[j] += gamma[j] * D[k, m] * w
-            for j in range(P):  # projection onto [lo, hi]
-                if theta[j] < lo[j]:
-                    theta[j] = lo[j]
-                elif theta[j] > hi[j]:
-                    theta[j] = hi[j]
-            for i in range(n):  # r_k of the projected θ̂_k (the same r_k if none was hit)
-                ad = 0.0
-                for m in range(a_ptr[i], a_ptr[i + 1]):
-                    j = a_par[m]
-                    ad += W[i, j] * (theta[j] - th_old[j])
-                    W[i, j] = 0.0
-                rk = r0[i] - om[i] * ad
-                integ[i] += (rk - r0[i]) / K[i]
-                r[i] = rk
-                r_out[k, i] = rk
-        for i in range(n):
-            ah = 0.0
-            for m in range(a_ptr[i], a_ptr[i + 1]):
-                ah += Ya[k, m] * theta[a_par[m]]
-            g[i] = u[k, i] - 0.5 * ah
+                    ah += Ya[k, m] * theta[a_par[m]]
+                g[i] = u[k, i] - 0.5 * ah
         if store_theta:
             if until == 0:
                 for j in range(P):

@@ -191,6 +191,15 @@ def _theta_stride(given: int | None, N: int, P: int) -> int:
     return given
 
 
+def _separate(layout: Layout) -> bool:
+    """Whether the kernel may take each joint's sample on its own (its ``separate``
+    loop): nothing adapts, or no θ̂ entry is shared and θ̂(0) lies within its bounds
+    (so projecting only the entries a sample updates keeps every entry projected)."""
+    th = layout.theta0
+    inside = bool(np.all((layout.lo <= th) & (th <= layout.hi)))
+    return not layout.adapt or (layout.separate and inside)
+
+
 def _compiled_run(
     model: RobotModel,
     *,
@@ -220,6 +229,7 @@ def _compiled_run(
     held = 0  # samples before `held` have their θ̂ written
     adapt_p = layout.adapt and bool(np.any(layout.gamma[layout.p_par] != 0.0))
     coupled = layout.coupled
+    separate = _separate(layout)
 
     p_entries, a_entries = layout.p_entries, layout.a_entries  # what the kernel reads
 
@@ -246,7 +256,7 @@ def _compiled_run(
                 t[a:b], u[a:b], Ya, Yp, D, K, layout.gamma, layout.lo, layout.hi,
                 layout.a_ptr, layout.a_par, layout.p_ptr, layout.p_par,
                 layout.adapt, adapt_p, coupled, a == s0, integ, r, g, theta, tprev,
-                r_out[a:b], th_out, store, a, stride,
+                r_out[a:b], th_out, store, a, stride, separate,
             )  # fmt: skip
             if progress is not None:
                 progress.update(float(b - a))

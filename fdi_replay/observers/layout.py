@@ -84,6 +84,15 @@ class Layout:
                     return True
         return False
 
+    @property
+    def separate(self) -> bool:
+        """Whether every θ̂ entry is read by exactly one packed entry of one joint's rows
+        (adapt-and-detect's copies (13)–(15)), so that a joint's update and projection
+        touch no other joint's entries."""
+        used = np.concatenate([self.a_par, self.p_par])
+        P = self.theta0.shape[0]
+        return used.size == P and np.unique(used).size == P
+
     def describe(self) -> dict[str, dict[str, object]]:
         """Per result name: group, model parameter, owning joint (for reports)."""
         return {

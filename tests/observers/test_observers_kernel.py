@@ -235,12 +235,14 @@ def test_the_per_joint_step_of_adapt_detect_equals_the_coupled_solve(
 ) -> None:
     """Adapt-and-detect's per-joint copies make the step's matrix diagonal: the kernel
     divides per joint instead of eliminating, with the same result to the bit."""
+    from fdi_replay.observers import core
     from fdi_replay.observers.layout import Layout
 
     s = ObserverSettings(gamma_alpha=5.0, gamma_p=2.0, bounds=(0.7, 1.2))  # bounds are met
     assert not build_layout(model, "adapt-detect", s).coupled
     assert build_layout(model, "adaptive", s).coupled  # one θ̂ shared by both rows
     t, q, qd, u = _synthetic(2500, seed=6, jitter=0.1)
+    monkeypatch.setattr(core, "_separate", lambda layout: False)  # the joint loop below
     own = run_observer(model, t, q, qd, u, scheme="adapt-detect", settings=s)
     monkeypatch.setattr(Layout, "coupled", property(lambda self: True))
     solved = run_observer(model, t, q, qd, u, scheme="adapt-detect", settings=s)
@@ -248,6 +250,57 @@ def test_the_per_joint_step_of_adapt_detect_equals_the_coupled_solve(
     for name in own.theta:
         np.testing.assert_array_equal(own.theta[name], solved.theta[name])
     assert np.nanmax(np.abs(own.r)) > 1e-4
+
+
+def _panda() -> RobotModel:
+    from fdi_replay.robots.urdf import panda_arm
+
+    return panda_arm()
+
+
+@pytest.mark.parametrize(
+    "model", [pendubot, lambda: GEARED, _panda], ids=["pendubot", "geared", "panda"]
+)
+@pytest.mark.parametrize(
+    ("scheme", "gamma_p"), [("adapt-detect", 2.0), ("adapt-detect", 0.0), ("nominal", 0.0)]
+)
+def test_each_joint_on_its_own_gives_the_joint_loops_numbers_to_the_bit(
+    model: object, scheme: Scheme, gamma_p: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where no θ̂ entry is shared (adapt-and-detect) or none adapts (nominal), the
+    kernel takes each joint's sample in two passes over its own entries, projecting
+    each entry as it is updated; the general loop (every joint's update, then one
+    projection of all) gives the same residuals and estimates bit for bit, with Γ_p on
+    and off and with the bounds hit."""
+    from fdi_replay.observers import core
+
+    robot = model()  # type: ignore[operator]
+    n = len(robot.joint_names)
+    s = ObserverSettings(gamma_alpha=5.0, gamma_p=gamma_p, bounds=(0.7, 1.2))
+    layout = build_layout(robot, scheme, s)
+    assert core._separate(layout)
+    N = 2000
+    rng = np.random.default_rng(11)
+    t = np.concatenate([[0.0], np.cumsum(1e-3 * (1.0 + 0.1 * rng.uniform(-1, 1, N - 1)))])
+    w = rng.uniform(0.5, 2.5, n)
+    q = 0.6 * np.sin(w * t[:, None] + rng.uniform(0, np.pi, n))
+    qd = 0.6 * w * np.cos(w * t[:, None] + rng.uniform(0, np.pi, n))
+    u = 2.0 * np.sin(3.0 * t[:, None] + np.arange(n)) + 0.05 * rng.standard_normal((N, n))
+    run = lambda: run_observer(robot, t, q, qd, u, scheme=scheme, settings=s)  # noqa: E731
+    own = run()
+    monkeypatch.setattr(core, "_separate", lambda layout: False)
+    joint_loop = run()
+    np.testing.assert_array_equal(own.r, joint_loop.r)
+    for name in own.theta:
+        np.testing.assert_array_equal(own.theta[name], joint_loop.theta[name])
+    assert np.nanmax(np.abs(own.r)) > 1e-3
+    if scheme == "adapt-detect":  # the projection was at work
+        th = np.stack([own.theta[name] for name in own.theta])
+        at_bound = np.isclose(th, layout.lo[:, None]) | np.isclose(th, layout.hi[:, None])
+        assert at_bound[:, -1].any()
+        moved = np.abs(th[:, -1] - layout.theta0) > 0
+        p_moved = moved[[g == "p" for g in layout.groups]].any()
+        assert p_moved == (gamma_p > 0)
 
 
 def test_theta_names_and_result_shape() -> None:
