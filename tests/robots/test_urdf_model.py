@@ -171,6 +171,32 @@ def test_compiled_kernel_matches_numpy_reference(panda9) -> None:  # type: ignor
     np.testing.assert_array_equal(panda9.Y_alpha(q, qd), Ya)
 
 
+def test_any_entries_asked_are_the_whole_regressors_entries(panda9) -> None:  # type: ignore[no-untyped-def]
+    """The kernel computes only the (joint, link) blocks whose entries are asked for and
+    writes each entry where it goes: any subset of entries, in any order, is the whole
+    regressors' entries bit for bit; an entry no term reaches (a link the joint does not
+    carry, another joint's friction) is 0; an entry asked for twice is refused."""
+    q, qd, _ = _states(9, 300, 8)
+    qd[:5] = 0.0  # sign(q̇) = 0
+    qd[5, 2] = -0.0
+    Yp, Ya = panda9.regressors(q, qd)
+    rng = np.random.default_rng(3)
+    for frac in (0.03, 0.3, 1.0):
+        (rp, cp), (ra, ca) = (np.nonzero(rng.random(Y.shape[1:]) < frac) for Y in (Yp, Ya))
+        kp, ka = rng.permutation(rp.size), rng.permutation(ra.size)
+        Pp, Pa = panda9.packed_regressors(q, qd, (rp[kp], cp[kp]), (ra[ka], ca[ka]))
+        np.testing.assert_array_equal(Pp, Yp[:, rp[kp], cp[kp]])
+        np.testing.assert_array_equal(Pa, Ya[:, ra[ka], ca[ka]])
+    # the reference's entries that are 0 at every state are exactly 0 here
+    for Y, ref in ((Yp, panda9.Y_p_standard(q, qd)[:, :, panda9._p.cols]),
+                   (Ya, panda9.Y_alpha_standard(q, qd)[:, :, panda9._a.cols])):  # fmt: skip
+        never = np.all(ref == 0, axis=0)
+        assert never.sum() > 10
+        assert np.all(Y[:, never] == 0)
+    with pytest.raises(ValueError, match="distinct"):
+        panda9.packed_regressors(q, qd, (np.array([0, 0]), np.array([1, 1])), (ra, ca))
+
+
 def test_base_parameters_reproduce_the_standard_ones(arm) -> None:  # type: ignore[no-untyped-def]
     """Y_std θ_std = Y_base θ_base on fresh states, and the base columns are independent."""
     q, qd, _ = _states(7, 300, 7)

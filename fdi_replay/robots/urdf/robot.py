@@ -214,7 +214,7 @@ class UrdfRobot:
     ) -> tuple[FloatArray, FloatArray]:
         """Compiled kernel over all samples; ``dot``: contract with the nominal θ;
         ``entries``: only those (rows, base columns) of Y_p and Y_α, (N, M) each."""
-        from fdi_replay.robots.urdf.kernel import regressor_kernel
+        from fdi_replay.robots.urdf.kernel import entry_maps, regressor_kernel
 
         packed = entries is not None
         q, qd = self._as2(q), self._as2(qd)
@@ -228,13 +228,14 @@ class UrdfRobot:
         width_p, width_a = (n, n) if dot else (rows_p.size, rows_a.size)
         out_p = np.empty((N, width_p) if want_p else (0, 1))
         out_a = np.empty((N, width_a) if want_a else (0, 1))
+        parents = np.asarray(c.parents, dtype=np.int64)
+        at_p, zero_p = entry_maps(n, parents, rows_p, cp[base_p], alpha=False)
+        at_a, zero_a = entry_maps(n, parents, rows_a, ca[base_a], alpha=True)
         regressor_kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd),
-            np.asarray(c.parents, dtype=np.int64), np.asarray(c.prismatic, dtype=np.bool_),
+            parents, np.asarray(c.prismatic, dtype=np.bool_),
             c.axes, c.R0, c.p0, c.gravity, cp, ca, self._p.theta, self._a.theta,
-            np.asarray(rows_p, dtype=np.int64), cp[base_p],
-            np.asarray(rows_a, dtype=np.int64), ca[base_a],
-            out_p, out_a, want_p, want_a, dot,
+            at_p, at_a, zero_p, zero_a, out_p, out_a, want_p, want_a, dot,
         )  # fmt: skip
         if dot or packed:
             return out_p, out_a
