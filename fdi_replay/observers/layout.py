@@ -91,7 +91,7 @@ class Layout:
         touch no other joint's entries."""
         used = np.concatenate([self.a_par, self.p_par])
         P = self.theta0.shape[0]
-        return used.size == P and np.unique(used).size == P
+        return bool(used.size == P and np.unique(used).size == P)
 
     def describe(self) -> dict[str, dict[str, object]]:
         """Per result name: group, model parameter, owning joint (for reports)."""
