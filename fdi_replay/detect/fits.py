@@ -198,6 +198,39 @@ def _smoothed_lag(  # noqa: PLR0917
     _smoothed(work[1:], a_lp, use_lp, m, skip, col)
 
 
+#: filter chains run side by side in the scans: each sample of the lag and the moving
+#: average depends on the one before, so one chain at a time waits on every step;
+#: columns of this many interleaved keep the arithmetic units busy (and vectorise)
+_LANES = 16
+
+
+@njit(cache=True, nogil=True)
+def _smoothed_lag_lanes(
+    F: FloatArray, a_lag: FloatArray, a_lp: FloatArray, use_lp: bool, m: int
+) -> None:  # pragma: no cover - compiled
+    """Each column of ``F`` (n + 1, c), holding [0; f], ← [0; S·L[f]] in place: the lag,
+    the moving average and the low-pass of :func:`_smoothed_lag`, column by column the
+    same operations in the same order (the same numbers), the columns interleaved."""
+    n1, c = F.shape
+    for k in range(1, n1):  # the lag, _lowpass_loop of each column
+        ak = a_lag[k - 1]
+        for j in range(c):
+            F[k, j] = F[k - 1, j] + ak * (F[k, j] - F[k - 1, j])
+    if m > 1:  # _moving_average_columns of F[1:], in place: running sums, then means
+        for k in range(2, n1):
+            for j in range(c):
+                F[k, j] = F[k - 1, j] + F[k, j]
+        for k in range(n1 - 1, 0, -1):
+            i = k - 1  # the sample's index in F[1:]
+            for j in range(c):
+                F[k, j] = F[k, j] / (i + 1) if i < m else (F[k, j] - F[k - m, j]) / m
+    if use_lp:  # _lowpass_loop of each column of F[1:]
+        for k in range(2, n1):
+            ak = a_lp[k - 2]
+            for j in range(c):
+                F[k, j] = F[k - 1, j] + ak * (F[k, j] - F[k - 1, j])
+
+
 @njit(cache=True, nogil=True)
 def _onset_scan(  # noqa: PLR0917
     a_lag: FloatArray,
@@ -211,29 +244,36 @@ def _onset_scan(  # noqa: PLR0917
     skip: int,
     out: FloatArray,
 ) -> None:  # pragma: no cover - compiled
+    """``out[g]`` ← the rms of the fit of ``y`` on S·L[1{i ≥ k}], S·L[u·1{i ≥ k}] and the
+    free response, for each onset ``k = ks[g]``; the onsets' filters in lanes."""
     n = u.shape[0]
     ny = n - skip
+    G = ks.shape[0]
+    per = _LANES // 2  # onsets per pass: two columns each
+    F = np.empty((n + 1, 2 * per))
     A = np.empty((ny, 3))
-    f = np.empty(n)
-    work = np.empty(n + 1)
-    col = np.empty(ny)
     M = np.empty((ny, 3))
     b = np.empty(ny)
     perm = np.empty(3, dtype=np.int64)
     c = np.empty(3)
     coef = np.empty(3)
-    for g in range(ks.shape[0]):
-        k = ks[g]
-        for i in range(n):
-            f[i] = 1.0 if i >= k else 0.0
-        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
-        A[:, 0] = col
-        for i in range(n):
-            f[i] = (1.0 if i >= k else 0.0) * u[i]
-        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
-        A[:, 1] = col
-        A[:, 2] = free
-        out[g] = _fit_one(A, y, M, b, perm, c, coef)
+    for g0 in range(0, G, per):
+        g1 = min(g0 + per, G)
+        for j in range(per):
+            k = ks[min(g0 + j, G - 1)]  # a last, short pass repeats its last onset
+            F[0, 2 * j] = 0.0
+            F[0, 2 * j + 1] = 0.0
+            for i in range(n):
+                F[i + 1, 2 * j] = 1.0 if i >= k else 0.0
+                F[i + 1, 2 * j + 1] = (1.0 if i >= k else 0.0) * u[i]
+        _smoothed_lag_lanes(F, a_lag, a_lp, use_lp, m)
+        for g in range(g0, g1):
+            j = g - g0
+            for i in range(ny):
+                A[i, 0] = F[1 + skip + i, 2 * j]
+                A[i, 1] = F[1 + skip + i, 2 * j + 1]
+                A[i, 2] = free[i]
+            out[g] = _fit_one(A, y, M, b, perm, c, coef)
 
 
 @njit(cache=True, nogil=True)
@@ -250,32 +290,39 @@ def _saturation_scan(  # noqa: PLR0917
     skip: int,
     out: FloatArray,
 ) -> None:  # pragma: no cover - compiled
+    """``out[g]`` ← the rms of ``y − S·L[(u − clip(u, ±s))·h_on]`` less its free-response
+    share, for each level ``s = levels[g]``; the levels' filters in lanes."""
     n = u.shape[0]
     ny = n - skip
-    f = np.empty(n)
-    work = np.empty(n + 1)
+    G = levels.shape[0]
+    F = np.empty((n + 1, _LANES))
     col = np.empty(ny)
     ff = 0.0
     for i in range(ny):
         ff += free[i] * free[i]
-    for g in range(levels.shape[0]):
-        s = levels[g]
-        for i in range(n):
-            f[i] = _beyond(u[i], s) * h_on[i]
-        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, work, col)
-        for i in range(ny):
-            col[i] = y[i] - col[i]
-        if ff > 0.0:  # the free response's share removed (r₀ in closed form)
-            fe = 0.0
+    for g0 in range(0, G, _LANES):
+        g1 = min(g0 + _LANES, G)
+        for j in range(_LANES):
+            s = levels[min(g0 + j, G - 1)]
+            F[0, j] = 0.0
+            for i in range(n):
+                F[i + 1, j] = _beyond(u[i], s) * h_on[i]
+        _smoothed_lag_lanes(F, a_lag, a_lp, use_lp, m)
+        for g in range(g0, g1):
+            j = g - g0
             for i in range(ny):
-                fe += free[i] * col[i]
-            r0 = fe / ff
+                col[i] = y[i] - F[1 + skip + i, j]
+            if ff > 0.0:  # the free response's share removed (r₀ in closed form)
+                fe = 0.0
+                for i in range(ny):
+                    fe += free[i] * col[i]
+                r0 = fe / ff
+                for i in range(ny):
+                    col[i] -= free[i] * r0
+            ss = 0.0
             for i in range(ny):
-                col[i] -= free[i] * r0
-        ss = 0.0
-        for i in range(ny):
-            ss += col[i] * col[i]
-        out[g] = math.sqrt(ss / ny)
+                ss += col[i] * col[i]
+            out[g] = math.sqrt(ss / ny)
 
 
 @njit(cache=True, nogil=True)
@@ -359,6 +406,22 @@ def _fit_one(  # noqa: PLR0917
 
     ``M``, ``b``, ``perm``, ``c`` are work arrays of A's, y's, p's and p's shape.
     """
+    if A.shape[1] == 3:
+        return _fit_three(A, y, M, b, perm, c, coef)
+    return _fit_general(A, y, M, b, perm, c, coef)
+
+
+@njit(cache=True, nogil=True)
+def _fit_general(  # noqa: PLR0917
+    A: FloatArray,
+    y: FloatArray,
+    M: FloatArray,
+    b: FloatArray,
+    perm: IntArray,
+    c: FloatArray,
+    coef: FloatArray,
+) -> float:  # pragma: no cover - compiled
+    """:func:`_fit_one` of any ``A`` (n, p): Householder QR with column pivoting."""
     n, p = A.shape
     tol = np.finfo(np.float64).eps * max(n, p)
     M[:, :] = A
@@ -420,5 +483,107 @@ def _fit_one(  # noqa: PLR0917
         e = y[i]
         for j in range(p):
             e -= A[i, j] * coef[j]
+        ss += e * e
+    return math.sqrt(ss / n)
+
+
+@njit(cache=True, nogil=True)
+def _fit_three(  # noqa: PLR0917
+    A: FloatArray,
+    y: FloatArray,
+    M: FloatArray,
+    b: FloatArray,
+    perm: IntArray,
+    c: FloatArray,
+    coef: FloatArray,
+) -> float:  # pragma: no cover - compiled
+    """:func:`_fit_one` of a three-column ``A``, the same numbers: each pass over the
+    rows makes every sum that step needs side by side (the column norms; the
+    reflection's dot products with the other columns and ``b``), each sum still taken
+    row after row, where the general loop makes them one after the other and waits on
+    each add of each."""
+    n = A.shape[0]
+    tol = np.finfo(np.float64).eps * max(n, 3)
+    for i in range(n):
+        M[i, 0], M[i, 1], M[i, 2] = A[i, 0], A[i, 1], A[i, 2]
+        b[i] = y[i]
+    perm[0], perm[1], perm[2] = 0, 1, 2
+    rank = 0
+    norm0 = 0.0
+    for k in range(3):
+        s0 = s1 = s2 = 0.0  # the norms of the columns k.. over rows k..
+        for i in range(k, n):
+            x0, x1, x2 = M[i, 0], M[i, 1], M[i, 2]
+            s0 += x0 * x0
+            s1 += x1 * x1
+            s2 += x2 * x2
+        best, jb = -1.0, k  # pivot: the remaining column of largest norm
+        for j in range(k, 3):
+            sj = s0 if j == 0 else (s1 if j == 1 else s2)
+            if sj > best:
+                best, jb = sj, j
+        if jb != k:
+            for i in range(n):
+                M[i, k], M[i, jb] = M[i, jb], M[i, k]
+            perm[k], perm[jb] = perm[jb], perm[k]
+        norm = math.sqrt(best)
+        if k == 0:
+            norm0 = norm
+        if norm == 0.0 or norm <= tol * norm0 or k >= n:
+            break
+        # Householder reflection of M[k:, k] onto ±norm·e_k, applied to the rest and b
+        alpha = -norm if M[k, k] >= 0.0 else norm
+        v0 = M[k, k] - alpha
+        vv = v0 * v0 + best - M[k, k] * M[k, k]
+        if vv > 0.0:
+            j1, j2 = k + 1, k + 2  # the columns after k (j2 = 3: none)
+            d1 = v0 * M[k, j1] if j1 < 3 else 0.0
+            d2 = v0 * M[k, j2] if j2 < 3 else 0.0
+            db = v0 * b[k]
+            if j2 < 3:
+                for i in range(k + 1, n):
+                    mk = M[i, k]
+                    d1 += mk * M[i, j1]
+                    d2 += mk * M[i, j2]
+                    db += mk * b[i]
+            elif j1 < 3:
+                for i in range(k + 1, n):
+                    mk = M[i, k]
+                    d1 += mk * M[i, j1]
+                    db += mk * b[i]
+            else:
+                for i in range(k + 1, n):
+                    db += M[i, k] * b[i]
+            f1 = 2.0 * d1 / vv
+            f2 = 2.0 * d2 / vv
+            fb = 2.0 * db / vv
+            if j1 < 3:
+                M[k, j1] -= f1 * v0
+            if j2 < 3:
+                M[k, j2] -= f2 * v0
+            b[k] -= fb * v0
+            for i in range(k + 1, n):
+                mk = M[i, k]
+                if j1 < 3:
+                    M[i, j1] -= f1 * mk
+                if j2 < 3:
+                    M[i, j2] -= f2 * mk
+                b[i] -= fb * mk
+        M[k, k] = alpha
+        rank += 1
+    for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
+        s = b[k]
+        for j in range(k + 1, rank):
+            s -= M[k, j] * c[j]
+        c[k] = s / M[k, k]
+    coef[0] = coef[1] = coef[2] = 0.0
+    for k in range(rank):
+        coef[perm[k]] = c[k]
+    ss = 0.0  # the residual y − A·coef on the original design
+    for i in range(n):
+        e = y[i]
+        e -= A[i, 0] * coef[0]
+        e -= A[i, 1] * coef[1]
+        e -= A[i, 2] * coef[2]
         ss += e * e
     return math.sqrt(ss / n)

@@ -445,3 +445,84 @@ def test_one_joints_columns_are_held_at_a_time_while_its_events_are_classified(
 
     truth = load_truth(log.with_suffix(".truth.json"))
     assert {e.joint for e in result.events if e.level == "fault"} >= {f.joint for f in truth.faults}
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 40, 700])
+def test_the_three_column_fit_is_the_general_one_to_the_bit(n: int) -> None:
+    """The least squares the scans make (three columns: its sums side by side) gives the
+    coefficients and rms of the general pivoted QR bit for bit, also rank-deficient."""
+    from fdi_replay.detect.fits import _fit_general, _fit_three
+
+    rng = np.random.default_rng(n)
+    designs = [rng.normal(size=(n, 3)) for _ in range(4)]
+    designs[1][:, 1] = 0.0  # a zero column (the total-failure fit's padding)
+    designs[2][:, 2] = -3.0 * designs[2][:, 0]  # collinear
+    designs[3][:, 0] = 1.0  # a constant next to two others
+    designs.append(np.zeros((n, 3)))
+    designs.append(np.column_stack([rng.normal(size=n), np.zeros(n), np.zeros(n)]))
+    for A in designs:
+        y = rng.normal(size=n) + A @ np.array([0.5, -2.0, 1.0])
+        out = []
+        for fit in (_fit_three, _fit_general):
+            coef = np.full(3, np.nan)
+            rms = fit(A, y, np.empty((n, 3)), np.empty(n), np.empty(3, np.int64),
+                      np.empty(3), coef)  # fmt: skip
+            out.append((rms, coef))
+        assert out[0][0] == out[1][0] or (math.isnan(out[0][0]) and math.isnan(out[1][0]))
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+@pytest.mark.parametrize(("m", "tau", "n"), [(1, 0.0, 50), (9, 0.0, 300), (9, 0.004, 301)])
+def test_the_scans_filters_in_lanes_are_the_one_chain_filters_to_the_bit(
+    m: int, tau: float, n: int
+) -> None:
+    """The onset and saturation scans run their candidates' lag, moving average and
+    low-pass as interleaved columns; each candidate's rms is what one filter chain and
+    the general fit give, bit for bit (31 onsets and 36 levels: short last passes)."""
+    from fdi_replay.detect.fits import (
+        _beyond,
+        _fit_general,
+        _onset_scan,
+        _saturation_scan,
+        _smoothed,
+        _smoothed_lag,
+    )
+    from fdi_replay.detect.numeric import decay, gains
+
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, n))
+    u = 2.0 * rng.normal(size=n) + 0.5
+    r = rng.normal(size=n) * 0.01 + 0.1 * (np.arange(n) > n // 5)
+    K = 50.0
+    skip = min(m - 1 + math.ceil(3 * tau / 1e-3), n - 10)
+    ny = n - skip
+    a_lag = gains(t, True, 1.0 / K)
+    use_lp = tau > 0
+    a_lp = gains(t, False, tau) if use_lp else np.zeros(0)
+    y, free = np.empty(ny), np.empty(ny)
+    _smoothed(r.copy(), a_lp, use_lp, m, skip, y)
+    _smoothed(decay(t, K), a_lp, use_lp, m, skip, free)
+
+    def chain(f: np.ndarray) -> np.ndarray:
+        col = np.empty(ny)
+        _smoothed_lag(f, a_lag, a_lp, use_lp, m, skip, np.empty(n + 1), col)
+        return col
+
+    ks = np.unique(np.linspace(0, n // 3, 31).astype(np.int64))
+    got = np.empty(ks.shape[0])
+    _onset_scan(a_lag, a_lp, use_lp, u, y, free, ks, m, skip, got)
+    for g, k in enumerate(ks):
+        h = (np.arange(n) >= k).astype(np.float64)
+        A = np.column_stack([chain(h), chain(h * u), free])
+        want = _fit_general(A, y, np.empty((ny, 3)), np.empty(ny), np.empty(3, np.int64),
+                            np.empty(3), np.empty(3))  # fmt: skip
+        assert got[g] == want, g
+    h_on = (np.arange(n) >= ks[len(ks) // 2]).astype(np.float64)
+    levels = np.quantile(np.abs(u), np.linspace(0.02, 0.98, 36))
+    got = np.empty(levels.shape[0])
+    _saturation_scan(a_lag, a_lp, use_lp, u, h_on, y, free, levels, m, skip, got)
+    for g, s in enumerate(levels):
+        z = y - chain(np.array([_beyond(x, s) for x in u]) * h_on)
+        ff = float(sum(x * x for x in free))  # row after row, as the scan sums
+        z = z - free * (sum(a * b for a, b in zip(free, z, strict=True)) / ff)
+        assert got[g] == math.sqrt(sum(x * x for x in z) / ny), g
