@@ -64,11 +64,12 @@ def _moving_average_columns(
     """:func:`moving_average` of each column of a 2-D ``x`` (the running sum in ``out``;
     ``out`` may be ``x`` itself)."""
     n, c = x.shape
-    for j in range(c):
-        s = 0.0
-        for k in range(n):
-            s += x[k, j]
-            out[k, j] = s
+    if n:  # the running sums, row after row (each column's sum in its order)
+        for j in range(c):
+            out[0, j] = 0.0 + x[0, j]
+    for k in range(1, n):
+        for j in range(c):
+            out[k, j] = out[k - 1, j] + x[k, j]
     for k in range(n - 1, -1, -1):  # from the end: S_{k−m} is still the running sum
         for j in range(c):
             out[k, j] = out[k, j] / (k + 1) if k < m else (out[k, j] - out[k - m, j]) / m
