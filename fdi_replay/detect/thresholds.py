@@ -73,6 +73,27 @@ def envelope_of(
 _EXP_UNDERFLOW = 750.0
 
 
+@njit(cache=True, nogil=True)
+def _adaptive_column(  # noqa: PLR0917
+    h: FloatArray,
+    i: int,
+    base: float,
+    level: bool,
+    gain: FloatArray,
+    margin: FloatArray,
+    eps_w: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """Column ``i`` of h_f ← (h_∞ if ``level`` else the model's h(t) it holds) ·
+    (1 + (β − 1) w(t)) [+ |ū − r̄| · ε w_ε(t) where ``margin`` is given], sample by
+    sample: the same products and sum as the whole-column NumPy steps, in one pass."""
+    with_margin = margin.shape[0] > 0
+    for k in range(h.shape[0]):
+        x = (base if level else h[k, i]) * gain[k]
+        if with_margin:
+            x += abs(margin[k]) * eps_w[k]
+        h[k, i] = x
+
+
 def _decay(
     t_s: FloatArray, segments: Sequence[tuple[int, int]], blank_s: float, tau_s: float
 ) -> FloatArray:
@@ -506,26 +527,24 @@ def fault_thresholds(
                 slow_k=settings.slow_k,
             )
         rec.update(h_inf=base, floor=floor[i])
-        if base_t is None:
+        level = base_t is None  # h[:, i] is h_∞ (else it holds the model's h(t))
+        del base_t
+        if mode != "adaptive" and level:
             h[:, i] = base
-        del base_t  # h[:, i] holds the level, h_∞ or the model's h(t)
         if mode == "adaptive":
             # h_f(t) = h_∞ (1 + (β − 1) w(t)) + ε w_ε(t) |ū(t)|, w = exp(−(t − t_b)/τ_a)
             if gain_t is None:  # in place: 1 + (β − 1) w, w's array reused
                 gain_t = _decay(t_s, segments, settings.blank_s, settings.adapt_tau_s)
                 np.multiply(gain_t, settings.adapt_gain - 1.0, out=gain_t)
                 np.add(gain_t, 1.0, out=gain_t)
-            np.multiply(h[:, i], gain_t, out=h[:, i])
+            margin = eps_w = gain_t[:0]  # (none)
             if eps > 0:
                 if eps_t is None:
                     eps_t = _decay(t_s, segments, settings.blank_s, eps_tau)
                     np.multiply(eps_t, eps, out=eps_t)
-                margin = applied_of(i)
-                # |ū − r̄| in place where it was made for this (a column of a given array
-                # is not the caller's to change)
-                margin = np.abs(margin, out=margin) if callable(applied) else np.abs(margin)
-                h[:, i] += np.multiply(margin, eps_t, out=margin)
-                del margin
+                margin, eps_w = np.ascontiguousarray(applied_of(i)), eps_t
+            _adaptive_column(h, i, base, level, gain_t, margin, eps_w)
+            del margin, eps_w
             rec.update(
                 adapt_gain=settings.adapt_gain,
                 adapt_tau_s=settings.adapt_tau_s,
