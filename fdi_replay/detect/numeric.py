@@ -29,6 +29,7 @@ __all__ = [
     "gradient",
     "mean",
     "median",
+    "median_large",
     "pairwise_sum",
     "quantiles",
     "search_right",
@@ -250,3 +251,77 @@ def gradient(f: FloatArray, x: FloatArray) -> FloatArray:  # pragma: no cover - 
         out[0, j] = (f[1, j] - f[0, j]) / dx[0]
         out[n - 1, j] = (f[n - 1, j] - f[n - 2, j]) / dx[n - 2]
     return out
+
+
+_ALL = np.uint64(0xFFFF_FFFF_FFFF_FFFF)
+_SIGN = np.uint64(1 << 63)
+_ABS = np.uint64((1 << 63) - 1)
+_INF = np.uint64(0x7FF0_0000_0000_0000)  # |bits| above it: NaN
+_TOP = np.uint64(48)  # the first 16 bits of a key
+_NEXT = np.uint64(32)  # and the next 16
+_LOW16 = np.uint64(0xFFFF)
+#: from this length on, :func:`median_large` picks the middle by its bits (below it
+#: NumPy's partition is as fast)
+RADIX_MIN = 1 << 16
+
+
+@njit(cache=True, inline="always")
+def _key(b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    # a float's bits as an unsigned key in the floats' order (−0 just below +0)
+    return b ^ _ALL if b & _SIGN else b | _SIGN
+
+
+@njit(cache=True, nogil=True)
+def _middle_bins(x: FloatArray, lo: int, hi: int) -> tuple[int, FloatArray]:  # pragma: no cover
+    """The values of ``x`` in the bins of ranks ``lo`` ≤ ``hi`` (0-based) of the first 16
+    bits of their keys, and the rank of the first of them (−1: ``x`` holds a NaN)."""
+    n = x.shape[0]
+    bits = x.view(np.uint64)
+    hist = np.zeros(1 << 16, dtype=np.int64)
+    for i in range(n):
+        b = bits[i]
+        if b & _ABS > _INF:
+            return -1, np.empty(0)
+        hist[_key(b) >> _TOP] += 1
+    before = 0
+    first = 0
+    b_lo = -1
+    b_hi = -1
+    for b in range(1 << 16):
+        c = hist[b]
+        if b_lo < 0 and before + c > lo:
+            b_lo, first = b, before
+        if before + c > hi:
+            b_hi = b
+            break
+        before += c
+    size = hist[b_lo] + (hist[b_hi] if b_hi != b_lo else 0)
+    buf = np.empty(size)
+    m = 0
+    for i in range(n):
+        t = np.int64(_key(bits[i]) >> _TOP)
+        if t in (b_lo, b_hi):
+            buf[m] = x[i]
+            m += 1
+    return first, buf
+
+
+def median_large(x: FloatArray) -> float:
+    """``float(np.median(x))`` of a 1-D float64 array. A long ``x`` has its middle order
+    statistics picked from the few values that share their leading bits
+    (:func:`_middle_bins`, two passes), not by partitioning all of it; where those are
+    many (a signal of few distinct values), NumPy's own median."""
+    n = x.shape[0]
+    if n < RADIX_MIN:
+        return float(np.median(x))
+    lo, hi = (n - 1) // 2, n // 2
+    first, buf = _middle_bins(np.ascontiguousarray(x, dtype=np.float64), lo, hi)
+    if first < 0:
+        return math.nan
+    if buf.shape[0] > n // 8:
+        return float(np.median(x))
+    part = np.partition(buf, [lo - first, hi - first])
+    a, b = part[lo - first], part[hi - first]
+    if n % 2:
+        return float(a)
+    return float((a + b) / 2.0)

@@ -10,7 +10,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fdi_replay.detect.filters import filter_signal
-from fdi_replay.detect.numeric import gradient
+from fdi_replay.detect.numeric import gradient, median_large
 from fdi_replay.detect.settings import DetectSettings, per_joint
 from fdi_replay.errors import UsageError
 from fdi_replay.parallel import thread_map
@@ -192,15 +192,15 @@ def robust_scale(x: FloatArray) -> float:
     |x − median x|, which a quantized signal cannot collapse to 0."""
     if x.size == 0:
         return 0.0
-    med = float(np.median(x))
+    med = median_large(x)
     dev = np.subtract(x, med)
     np.abs(dev, out=dev)
     # the MAD collapses to 0 on a quantized or mostly constant signal (more than half
     # of the deviations exactly 0); the mean absolute deviation (×√(π/2), Gaussian-
-    # consistent) then keeps the scale of the rest. The mean first: the median may then
-    # reorder dev in place (no copy of it)
+    # consistent) then keeps the scale of the rest. (median_large: NumPy's median, its
+    # middle found by the values' bits on a long log)
     mean_ad = float(np.mean(dev))
-    mad = float(np.median(dev, overwrite_input=True))
+    mad = median_large(dev)
     return max(_MAD_TO_SIGMA * mad, _MEAN_AD_TO_SIGMA * mean_ad)
 
 

@@ -526,3 +526,31 @@ def test_the_scans_filters_in_lanes_are_the_one_chain_filters_to_the_bit(
         ff = float(sum(x * x for x in free))  # row after row, as the scan sums
         z = z - free * (sum(a * b for a, b in zip(free, z, strict=True)) / ff)
         assert got[g] == math.sqrt(sum(x * x for x in z) / ny), g
+
+
+def test_a_long_logs_median_by_its_values_bits_is_numpys() -> None:
+    """The noise scales' medians of a whole log pick the middle order statistics from the
+    values that share their leading bits; the result is NumPy's median, also with ties,
+    signed zeros, infinities, a NaN, values over many binades and few distinct values."""
+    from fdi_replay.detect.numeric import RADIX_MIN, median_large
+
+    rng = np.random.default_rng(5)
+    big = RADIX_MIN * 3
+    cases = [
+        rng.normal(size=big) * 1e-3,
+        rng.normal(size=big + 1),
+        np.abs(rng.normal(size=big)),
+        np.round(rng.normal(size=big) * 3) / 3,  # few distinct values: NumPy's own
+        np.full(big, 0.25),
+        np.concatenate([np.zeros(big // 2), -np.zeros(big // 2 + 1), rng.normal(size=9)]),
+        np.concatenate([rng.normal(size=big), np.full(big // 2, np.inf), [-np.inf]]),
+        np.concatenate([rng.normal(size=big), [np.nan]]),
+        np.exp(rng.normal(size=big) * 30),  # values over many binades
+        rng.normal(size=RADIX_MIN - 1),
+        np.concatenate([-np.ones(big), np.ones(big)]),  # the middle two in two bins
+    ]
+    for x in cases:
+        want = float(np.median(x))
+        got = median_large(x)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (got, want)
+        assert median_large(x[::-1].copy()) == got or math.isnan(got)
