@@ -547,7 +547,8 @@ def test_a_long_logs_median_by_its_values_bits_is_numpys() -> None:
         np.concatenate([rng.normal(size=big), [np.nan]]),
         np.exp(rng.normal(size=big) * 30),  # values over many binades
         rng.normal(size=RADIX_MIN - 1),
-        np.concatenate([-np.ones(big), np.ones(big)]),  # the middle two in two bins
+        np.concatenate([-np.ones(big), np.ones(big)]),  # two values: NumPy's own
+        np.concatenate([-1 - rng.random(big), 1 + rng.random(big)]),  # the middle in two bins
     ]
     for x in cases:
         want = float(np.median(x))
