@@ -12,6 +12,7 @@ declared size out of bounds is a :class:`LogReadError`.
 
 from __future__ import annotations
 
+import functools
 import io
 import struct
 import zlib
@@ -19,7 +20,7 @@ from collections import deque
 from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO
+from typing import TYPE_CHECKING, BinaryIO, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,6 +75,71 @@ if TYPE_CHECKING:
     )
 
 
+class _Summary(NamedTuple):
+    """What an MCAP summary section says, as :meth:`McapReader._read_summary` uses it."""
+
+    schemas: dict[int, tuple[str, str, bytes]]
+    channels: dict[int, tuple[str, int, str]]
+    #: (first log time, chunk record offset, channel ids) per chunk, sorted
+    chunk_index: tuple[tuple[int, int, frozenset[int]], ...]
+    counts: dict[int, int]  # messages per channel id
+    bounds: dict[int, tuple[int, int]]  # first and last log time per channel id
+    span: tuple[int, int]  # the statistics' first and last log time
+
+
+@functools.lru_cache(maxsize=2)
+def _parse_summary(data: bytes) -> _Summary | None:
+    """The summary section ``data`` (through the footer) parsed by ``mcap``'s record
+    types; None when it is unusable. Kept for the same bytes: one command opens a log
+    more than once (to plan its pieces, then to read it), and an hour's summary of a
+    few thousand chunk indexes takes a third of a second to parse. Callers copy what
+    they keep (the dicts are shared)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, ChunkIndex, Footer, Schema, Statistics
+    from mcap.stream_reader import StreamReader
+
+    records = StreamReader(
+        io.BytesIO(data), skip_magic=True, emit_chunks=True, record_size_limit=len(data)
+    ).records
+    stats: Statistics | None = None
+    schemas: dict[int, tuple[str, str, bytes]] = {}
+    channels: dict[int, tuple[str, int, str]] = {}
+    chunk_index: list[tuple[int, int, frozenset[int]]] = []
+    bounds: dict[int, list[int]] = {}
+    try:
+        for rec in records:
+            if isinstance(rec, Footer):
+                break
+            if isinstance(rec, Schema):
+                schemas[rec.id] = (rec.name, rec.encoding, bytes(rec.data))
+            elif isinstance(rec, Channel):
+                channels[rec.id] = (rec.topic, rec.schema_id, rec.message_encoding)
+            elif isinstance(rec, Statistics):
+                stats = rec
+            elif isinstance(rec, ChunkIndex):
+                t0, t1 = rec.message_start_time, rec.message_end_time
+                chunk_index.append(
+                    (t0, rec.chunk_start_offset, frozenset(rec.message_index_offsets))
+                )
+                for cid in rec.message_index_offsets:
+                    lo_hi = bounds.setdefault(cid, [t0, t1])
+                    lo_hi[0] = min(lo_hi[0], t0)
+                    lo_hi[1] = max(lo_hi[1], t1)
+    except (McapError, struct.error, UnicodeDecodeError, ValueError):
+        return None  # a damaged summary: the scan reads the data section instead
+    if stats is None:
+        return None
+    chunk_index.sort()
+    return _Summary(
+        schemas,
+        channels,
+        tuple(chunk_index),
+        dict(stats.channel_message_counts),
+        {cid: (lo, hi) for cid, (lo, hi) in bounds.items()},
+        (stats.message_start_time, stats.message_end_time),
+    )
+
+
 class McapReader(BaseReader):
     """Read an MCAP file (ROS 2 CDR, ROS 1 or JSON message encodings)."""
 
@@ -119,10 +185,6 @@ class McapReader(BaseReader):
     def _read_summary(self) -> bool:
         """Topics, counts and times from the summary section, parsed by ``mcap``'s own
         record types; False when there is none or it is unusable (the scan reads then)."""
-        from mcap.exceptions import McapError
-        from mcap.records import Channel, ChunkIndex, Footer, Schema, Statistics
-        from mcap.stream_reader import StreamReader
-
         if self.size < 8 + _FOOTER_LEN + 8:
             return False
         footer_at = self.size - 8 - _FOOTER_LEN
@@ -135,47 +197,16 @@ class McapReader(BaseReader):
             return False
         self._fh.seek(summary_start)
         # the summary and the footer after it, read once (no declared size is trusted)
-        data = self._fh.read(self.size - summary_start)
-        records = StreamReader(
-            io.BytesIO(data), skip_magic=True, emit_chunks=True, record_size_limit=len(data)
-        ).records
-        stats: Statistics | None = None
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        chunk_bounds: dict[int, list[int]] = {}
-        try:
-            for rec in records:
-                if isinstance(rec, Footer):
-                    break
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                elif isinstance(rec, Statistics):
-                    stats = rec
-                elif isinstance(rec, ChunkIndex):
-                    t0, t1 = rec.message_start_time, rec.message_end_time
-                    chans = frozenset(rec.message_index_offsets)
-                    self._chunk_index.append((t0, rec.chunk_start_offset, chans))
-                    for cid in rec.message_index_offsets:
-                        lo_hi = chunk_bounds.setdefault(cid, [t0, t1])
-                        lo_hi[0] = min(lo_hi[0], t0)
-                        lo_hi[1] = max(lo_hi[1], t1)
-        except (McapError, struct.error, UnicodeDecodeError, ValueError):
-            return False  # a damaged summary: the scan reads the data section instead
-        if stats is None:
-            self._chunk_index = []
+        summary = _parse_summary(self._fh.read(self.size - summary_start))
+        if summary is None:
             return False
-        self._chunk_index.sort()
+        self._chunk_index = list(summary.chunk_index)
         self.has_summary = True
-        for sid, sch in schemas.items():
-            self._schemas[sid] = (sch.name, sch.encoding, bytes(sch.data))
-        for cid, ch in channels.items():
-            self._channels[cid] = (ch.topic, ch.schema_id, ch.message_encoding)
-        counts = stats.channel_message_counts
+        self._schemas.update(summary.schemas)
+        self._channels.update(summary.channels)
         for cid, (topic, schema_id, enc) in self._channels.items():
-            n = counts.get(cid, 0)
-            lo, hi = chunk_bounds.get(cid, [stats.message_start_time, stats.message_end_time])
+            n = summary.counts.get(cid, 0)
+            lo, hi = summary.bounds.get(cid, summary.span)
             self._merge_topic(
                 topic, schema_id, enc, n, int(lo) if n else None, int(hi) if n else None
             )

@@ -158,3 +158,25 @@ def test_a_bad_chunk_fails_when_the_caller_reaches_it(
     assert sum(got) == before  # the chunks before it, read ahead or joined, came out first
     with pytest.raises(LogReadError, match="CRC"):
         load_signals(p)
+
+
+def test_a_summary_is_parsed_once_for_the_same_bytes(tmp_path: Path) -> None:
+    """A command opens a log twice (to plan its pieces, then to read it): the second
+    open takes the parsed summary of the same bytes; a log whose summary differs gets
+    its own; what each reader holds is its own copy."""
+    a = _log(tmp_path / "a.mcap")
+    b = _log(tmp_path / "b.mcap", compression="lz4")
+    mf._parse_summary.cache_clear()
+    with open_log(a) as r1:
+        first = (dict(r1.topics), _chunk_starts(r1))
+        r1._chunk_index.clear()  # a reader's own list: the next one is not changed
+        r1._channels.clear()
+    with open_log(a) as r2:
+        assert (dict(r2.topics), _chunk_starts(r2)) == first
+    info = mf._parse_summary.cache_info()
+    assert (info.hits, info.misses) == (1, 1)
+    with open_log(b) as r3:
+        assert len(r3._chunk_index) > 1
+    assert mf._parse_summary.cache_info().misses == 2
+    sig_a = load_signals(a)
+    assert sig_a.n_samples == N
