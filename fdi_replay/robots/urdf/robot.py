@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from fdi_replay.errors import ModelError
 from fdi_replay.robots.base import Entries, FloatArray, RowColumns
@@ -19,6 +20,8 @@ from fdi_replay.robots.urdf.chain import (
 )
 from fdi_replay.robots.urdf.reduce import Reduced, random_states, reduce_columns, row_basis
 
+IntArray = NDArray[np.int64]
+
 #: samples per block where dynamics over a whole log go through the standard regressor
 #: or the kinematics of every sample (which for a long log would not fit in memory)
 _BLOCK = 1 << 13
@@ -27,6 +30,30 @@ _BLOCK = 1 << 13
 def _every(n: int, width: int) -> Entries:
     """The (row, base column) of every entry of an (n, width) regressor, row by row."""
     return np.repeat(np.arange(n), width), np.tile(np.arange(width), n)
+
+
+def _maps(
+    n: int, parents: IntArray, rows: IntArray, std: IntArray, *, alpha: bool
+) -> tuple[IntArray, IntArray]:
+    """:func:`~fdi_replay.robots.urdf.kernel.entry_maps` of these entries, made once: an
+    observer asks for the same entries block after block (on an hour, 1 758 blocks)."""
+    key = (n, parents.tobytes(), np.asarray(rows, np.int64).tobytes(),
+           np.asarray(std, np.int64).tobytes(), alpha)  # fmt: skip
+    hit = _MAPS.get(key)
+    if hit is None:
+        from fdi_replay.robots.urdf.kernel import entry_maps
+
+        hit = entry_maps(n, parents, rows, std, alpha=alpha)
+        for a in hit:
+            a.flags.writeable = False
+        if len(_MAPS) >= 16:
+            _MAPS.pop(next(iter(_MAPS)))
+        _MAPS[key] = hit
+    return hit
+
+
+#: entry maps made (see :func:`_maps`), by their entries
+_MAPS: dict[tuple[object, ...], tuple[IntArray, IntArray]] = {}
 
 
 def _in_blocks(fn: Callable[..., FloatArray], *args: FloatArray) -> FloatArray:
@@ -214,7 +241,7 @@ class UrdfRobot:
     ) -> tuple[FloatArray, FloatArray]:
         """Compiled kernel over all samples; ``dot``: contract with the nominal θ;
         ``entries``: only those (rows, base columns) of Y_p and Y_α, (N, M) each."""
-        from fdi_replay.robots.urdf.kernel import entry_maps, regressor_kernel
+        from fdi_replay.robots.urdf.kernel import regressor_kernel
 
         packed = entries is not None
         q, qd = self._as2(q), self._as2(qd)
@@ -229,8 +256,8 @@ class UrdfRobot:
         out_p = np.empty((N, width_p) if want_p else (0, 1))
         out_a = np.empty((N, width_a) if want_a else (0, 1))
         parents = np.asarray(c.parents, dtype=np.int64)
-        at_p, zero_p = entry_maps(n, parents, rows_p, cp[base_p], alpha=False)
-        at_a, zero_a = entry_maps(n, parents, rows_a, ca[base_a], alpha=True)
+        at_p, zero_p = _maps(n, parents, rows_p, cp[base_p], alpha=False)
+        at_a, zero_a = _maps(n, parents, rows_a, ca[base_a], alpha=True)
         regressor_kernel(
             np.ascontiguousarray(q), np.ascontiguousarray(qd),
             parents, np.asarray(c.prismatic, dtype=np.bool_),
