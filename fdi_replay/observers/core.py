@@ -48,8 +48,10 @@ MIN_BLOCK = 1 << 10
 #: in 8192-sample blocks took a sixth of the observers' time so), and the blocks made
 #: ahead stay nearer the cache
 BLOCK_BYTES = 8 << 20
-#: blocks whose regressors may be made ahead of the one the observer loop is on
-_AHEAD = 2
+#: blocks whose regressors may be made ahead of the one the observer loop is on (4, not
+#: 2: the Panda's hour 4.4 s, not 4.9, in six alternated runs of each; a block there is
+#: 2048 samples, 5 MB)
+_AHEAD = 4
 #: with ``theta_stride=None``, θ̂ is stored every k-th sample so that the stored
 #: estimates hold at most this many values (64 MB, about what the residuals of an hour
 #: of the Pendubot take): every sample for the Pendubot up to 10 minutes at 1 kHz, every

@@ -502,9 +502,12 @@ def test_an_error_in_a_blocks_regressors_surfaces_and_leaves_no_thread(fail_at: 
     model = _FailingRegressors(GEARED, fail_at, q)
     with pytest.raises(ModelError, match=f"block {fail_at} cannot"):
         run_observer(model, t, q, qd, u, scheme="adaptive", block_size=100)  # type: ignore[arg-type]
-    # blocks are made in order, at most one past the one the loop is on
+    # blocks are made in order, at most _AHEAD − 1 past the one the loop is on (the
+    # failed one, where it stopped)
+    from fdi_replay.observers import core
+
     assert sorted(model.blocks) == list(range(len(model.blocks)))
-    assert max(model.blocks) <= fail_at + 1
+    assert max(model.blocks) <= fail_at + core._AHEAD - 1
     assert _helper_threads() == []
 
 
