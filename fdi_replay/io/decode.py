@@ -395,7 +395,10 @@ def _assemble(
     log_ns = np.empty(total, np.int64)
     header_ns = np.empty(total, np.int64)
     kept = [(k, f) for k, f in enumerate(FIELDS) if keep[k]]
-    values = {f: np.full((total, nj), np.nan) for _, f in kept}
+    # NaN where a message has no value: the rows of a part that does not fill all of
+    # them are set to NaN before its values go in (in the usual log every message names
+    # every joint in one order, and no row is filled twice)
+    values = {f: np.empty((total, nj)) for _, f in kept}
     has = {f: np.zeros((total, nj), bool) for _, f in kept}
     row = 0
     n_fast = 0
@@ -414,6 +417,9 @@ def _assemble(
         )
         for k, f in kept:
             v = p.values[k]
+            whole = isinstance(at, slice) and v.shape[1] == nj
+            if not whole:
+                values[f][sl] = np.nan
             if v.shape[1] and cols:
                 values[f][sl, at] = v
                 has[f][sl, at] = True

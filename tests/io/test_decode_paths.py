@@ -95,3 +95,38 @@ def test_gather_takes_exactly_the_messages_whose_fixed_bytes_match() -> None:
     ok, rows = gather_matching(buf, offsets, byte_runs(fixed), template[fixed], spans)
     np.testing.assert_array_equal(ok, ~spoil)
     np.testing.assert_array_equal(rows, np.hstack([msgs[~spoil, 4:12], msgs[~spoil, 20:36]]))
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_joint_or_field_a_message_lacks_is_nan_and_not_had(tmp_path: Path, fast: bool) -> None:
+    """Messages in the union's order are copied whole; a message naming its joints in
+    another order, naming fewer of them, or carrying no positions leaves NaN (and
+    has = False) exactly where it has nothing, and its values where it has them."""
+    t0, dt = 1_700_000_000_000_000_000, 1_000_000
+    msgs = []
+    want_p = np.full((200, 2), np.nan)
+    want_e = np.full((200, 2), np.nan)
+    for k in range(200):
+        p, e = (0.01 * k, -0.02 * k), (0.5 + k, 1.5 + k)
+        if k < 80:  # the union's order
+            msgs.append(JS(t0 + k * dt, ("j1", "j2"), position=p, effort=e))
+            want_p[k], want_e[k] = p, e
+        elif k < 120:  # reversed
+            msgs.append(JS(t0 + k * dt, ("j2", "j1"), position=p, effort=e))
+            want_p[k], want_e[k] = p[::-1], e[::-1]
+        elif k < 160:  # one joint
+            msgs.append(JS(t0 + k * dt, ("j2",), position=p[:1], effort=e[:1]))
+            want_p[k, 1], want_e[k, 1] = p[0], e[0]
+        else:  # no positions
+            msgs.append(JS(t0 + k * dt, ("j1", "j2"), effort=e))
+            want_e[k] = e
+    path = write_mcap(tmp_path / "v.mcap", {"/js": msgs}, compression="zstd", chunk_size=2000)
+    with open_log(path) as r:
+        js = r.load_joint_states(["/js"], fast=fast)["/js"]
+    assert sorted(js.names) == ["j1", "j2"]
+    col = [js.names.index(j) for j in ("j1", "j2")]  # the union's order, as first met
+    np.testing.assert_array_equal(js.values["position"][:, col], want_p)
+    np.testing.assert_array_equal(js.values["effort"][:, col], want_e)
+    np.testing.assert_array_equal(js.has["position"][:, col], ~np.isnan(want_p))
+    np.testing.assert_array_equal(js.has["effort"][:, col], ~np.isnan(want_e))
+    assert np.isnan(js.values["velocity"]).all() and not js.has["velocity"].any()
