@@ -436,7 +436,9 @@ def fault_thresholds(
     # 1 + (β − 1) w(t) and ε w_ε(t), w = exp(−(t − t_b)/τ) after blanking (``_decay``)
     gain_t: FloatArray | None = None
     eps_t: FloatArray | None = None
-    h = np.empty((N, n))
+    # each joint's column contiguous (an (N, n) view of an (n, N) array): h_f is made,
+    # and read by detection and the report, one joint's column at a time
+    h = np.empty((n, N)).T
     info: dict[str, Any] = {}
 
     def envelope_for(joint: str) -> float | None:

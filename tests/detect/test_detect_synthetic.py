@@ -630,6 +630,8 @@ def test_thresholds_from_functions_are_those_from_arrays(
     got, info = fault_thresholds(t, rf_fn, applied_fn, JOINTS, **kw)  # type: ignore[arg-type]
     assert np.array_equal(got, want)
     assert info == want_info
+    # (N, n), each joint's column contiguous: made and read a joint at a time
+    assert got.shape == (n, 2) and all(got[:, j].flags.c_contiguous for j in range(2))
     assert set(calls) == needs
     assert calls.count("r") in (0, 2) and calls.count("applied") in (0, 2)
     if levels is not None:  # a caller that keeps no other use for them lets them go
