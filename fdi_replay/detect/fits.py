@@ -439,9 +439,7 @@ def _fit_general(  # noqa: PLR0917
             if s > best:
                 best, jb = s, j
         if jb != k:
-            for i in range(n):
-                M[i, k], M[i, jb] = M[i, jb], M[i, k]
-            perm[k], perm[jb] = perm[jb], perm[k]
+            _swap_columns(M, perm, k, jb)
         norm = math.sqrt(best)
         if k == 0:
             norm0 = norm
@@ -469,22 +467,7 @@ def _fit_general(  # noqa: PLR0917
                 b[i] -= f * M[i, k]
         M[k, k] = alpha
         rank += 1
-    for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
-        s = b[k]
-        for j in range(k + 1, rank):
-            s -= M[k, j] * c[j]
-        c[k] = s / M[k, k]
-    for j in range(p):
-        coef[j] = 0.0
-    for k in range(rank):
-        coef[perm[k]] = c[k]
-    ss = 0.0  # the residual y − A·coef on the original design
-    for i in range(n):
-        e = y[i]
-        for j in range(p):
-            e -= A[i, j] * coef[j]
-        ss += e * e
-    return math.sqrt(ss / n)
+    return _solution(A, y, M, b, perm, c, coef, rank)
 
 
 @njit(cache=True, nogil=True)
@@ -523,9 +506,7 @@ def _fit_three(  # noqa: PLR0917
             if sj > best:
                 best, jb = sj, j
         if jb != k:
-            for i in range(n):
-                M[i, k], M[i, jb] = M[i, jb], M[i, k]
-            perm[k], perm[jb] = perm[jb], perm[k]
+            _swap_columns(M, perm, k, jb)
         norm = math.sqrt(best)
         if k == 0:
             norm0 = norm
@@ -571,19 +552,44 @@ def _fit_three(  # noqa: PLR0917
                 b[i] -= fb * mk
         M[k, k] = alpha
         rank += 1
+    return _solution(A, y, M, b, perm, c, coef, rank)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _swap_columns(M: FloatArray, perm: IntArray, k: int, jb: int) -> None:  # pragma: no cover
+    """The pivot of :func:`_fit_one`'s step k: columns k and jb of M swapped, and perm."""
+    for i in range(M.shape[0]):
+        M[i, k], M[i, jb] = M[i, jb], M[i, k]
+    perm[k], perm[jb] = perm[jb], perm[k]
+
+
+@njit(cache=True, nogil=True)
+def _solution(  # noqa: PLR0917
+    A: FloatArray,
+    y: FloatArray,
+    M: FloatArray,
+    b: FloatArray,
+    perm: IntArray,
+    c: FloatArray,
+    coef: FloatArray,
+    rank: int,
+) -> float:  # pragma: no cover - compiled
+    """The end of :func:`_fit_one`, from the reflected ``M`` (R above its diagonal) and
+    ``b`` (Qᵀ y) of ``rank`` steps: ``coef`` in A's column order, the rms returned."""
+    n, p = A.shape
     for k in range(rank - 1, -1, -1):  # R c = (Qᵀ b), back substitution
         s = b[k]
         for j in range(k + 1, rank):
             s -= M[k, j] * c[j]
         c[k] = s / M[k, k]
-    coef[0] = coef[1] = coef[2] = 0.0
+    for j in range(p):
+        coef[j] = 0.0
     for k in range(rank):
         coef[perm[k]] = c[k]
     ss = 0.0  # the residual y − A·coef on the original design
     for i in range(n):
         e = y[i]
-        e -= A[i, 0] * coef[0]
-        e -= A[i, 1] * coef[1]
-        e -= A[i, 2] * coef[2]
+        for j in range(p):
+            e -= A[i, j] * coef[j]
         ss += e * e
     return math.sqrt(ss / n)
