@@ -25,6 +25,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fdi_replay.detect.filters import (
+    _lowpass_columns,
     _lowpass_loop,
     _moving_average_columns,
     lowpass_gains,
@@ -209,26 +210,15 @@ def _smoothed_lag_lanes(
     F: FloatArray, a_lag: FloatArray, a_lp: FloatArray, use_lp: bool, m: int
 ) -> None:  # pragma: no cover - compiled
     """Each column of ``F`` (n + 1, c), holding [0; f], ← [0; S·L[f]] in place: the lag,
-    the moving average and the low-pass of :func:`_smoothed_lag`, column by column the
-    same operations in the same order (the same numbers), the columns interleaved."""
-    n1, c = F.shape
-    for k in range(1, n1):  # the lag, _lowpass_loop of each column
-        ak = a_lag[k - 1]
-        for j in range(c):
-            F[k, j] = F[k - 1, j] + ak * (F[k, j] - F[k - 1, j])
-    if m > 1:  # _moving_average_columns of F[1:], in place: running sums, then means
-        for k in range(2, n1):
-            for j in range(c):
-                F[k, j] = F[k - 1, j] + F[k, j]
-        for k in range(n1 - 1, 0, -1):
-            i = k - 1  # the sample's index in F[1:]
-            for j in range(c):
-                F[k, j] = F[k, j] / (i + 1) if i < m else (F[k, j] - F[k - m, j]) / m
-    if use_lp:  # _lowpass_loop of each column of F[1:]
-        for k in range(2, n1):
-            ak = a_lp[k - 2]
-            for j in range(c):
-                F[k, j] = F[k - 1, j] + ak * (F[k, j] - F[k - 1, j])
+    the moving average and the low-pass of :func:`_smoothed_lag`, by the row-major
+    column kernels of :mod:`fdi_replay.detect.filters` (each column the same operations
+    in the same order as one chain: the same numbers), the columns interleaved."""
+    _lowpass_columns(a_lag, F)  # the lag
+    x = F[1:]
+    if m > 1:
+        _moving_average_columns(x, m, x)
+    if use_lp:
+        _lowpass_columns(a_lp, x)
 
 
 @njit(cache=True, nogil=True)
