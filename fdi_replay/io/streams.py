@@ -10,7 +10,7 @@ its way through :meth:`fdi_replay.io.source.Source.read_streams`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +73,18 @@ def _stream(t: NDArray[np.int64], v: NDArray[np.float64], ok: NDArray[np.bool_])
     """The samples of one joint where ``ok``; with every sample there, ``t`` itself (the
     joints of one message then share their times, which alignment holds once)."""
     return Stream(t, v) if ok.all() else Stream(t[ok], v[ok])
+
+
+_T = TypeVar("_T", bound=np.generic)
+
+
+def _take_columns(a: NDArray[_T], cols: list[int]) -> NDArray[_T]:
+    """Columns ``cols`` of the (N, k) array ``a``, C-contiguous: ``a`` itself when they are
+    all of its columns in order (the usual log), else a copy. ``a[:, cols]`` would be a
+    strided copy, copied once more where the signals are made contiguous."""
+    if cols == list(range(a.shape[1])):
+        return a
+    return np.take(a, cols, axis=1)
 
 
 def _pick_times(
@@ -179,8 +191,8 @@ def message_streams(
     joints = _robot_joints(options, pos.names)
     cols = _columns(joints, options, pos.names, pos_t, "position")
     t_p = _pick_times(pos.log_ns, pos.header_ns, options.time_base, pos_t, quality)
-    q = pos.values["position"][:, cols]
-    has_q = pos.has["position"][:, cols]
+    q = _take_columns(pos.values["position"], cols)
+    has_q = _take_columns(pos.has["position"], cols)
     streams: list[Stream] = []
     if cmd_t in arrays:
         c = arrays[cmd_t]

@@ -265,3 +265,16 @@ def test_first_message_is_the_first_of_the_bulk_read(
             first = reader.first_message(topic)
             assert first is not None
             assert first == next(iter(reader.messages([topic])))
+
+
+def test_the_robots_columns_are_taken_once_and_contiguous() -> None:
+    from fdi_replay.io.streams import _take_columns
+
+    a = np.arange(24.0).reshape(6, 4)
+    assert _take_columns(a, [0, 1, 2, 3]) is a  # every column in order: no copy
+    for cols in ([2, 0], [3, 2, 1, 0], [1]):
+        got = _take_columns(a, cols)
+        assert got.flags.c_contiguous  # not the strided result of a[:, cols]
+        np.testing.assert_array_equal(got, a[:, cols])
+    has = a > 5
+    assert _take_columns(has, [1, 3]).dtype == np.bool_
