@@ -453,7 +453,7 @@ def run_stages(
 
 
 def run_command(args: list[str]) -> tuple[float, float | None]:
-    """Wall seconds and peak RSS [MB] of ``fdi-replay ARGS`` in a subprocess."""
+    """Wall seconds and peak RSS [MiB] of ``fdi-replay ARGS`` in a subprocess."""
     if Path("/usr/bin/time").exists():
         with tempfile.NamedTemporaryFile("r", suffix=".time") as rep:
             t0 = time.perf_counter()
@@ -490,9 +490,16 @@ def _row(what: str, seconds: float, base: float, rss: float | None = None) -> st
 
 
 def bench(
-    case: Case, cache: Path, minutes: float | None, out: Path, first_run_only: bool = False
+    case: Case,
+    cache: Path,
+    minutes: float | None,
+    out: Path,
+    *,
+    first_run_only: bool = False,
+    repeat: int = 3,
 ) -> list[str]:
-    """Make (or reuse) the case's log, measure everything, return its table rows."""
+    """Make (or reuse) the case's log, measure everything, return its table rows (the
+    whole command run ``repeat`` times: its median time, its largest peak RSS)."""
     mins = case.minutes if minutes is None else minutes
     log = cache / f"{case.name}-{mins:g}min.mcap"
     if not log.exists():
@@ -514,8 +521,17 @@ def bench(
             name = STAGE_LABEL.get(stage, stage) if beside else stage
             rows.append(_row(f"  {label}: {name}", st.seconds.get(stage, 0.0), base))
         rows.append(_row(f"  {label}: all stages (in process)", st.total, base))
-        wall, rss = run_command([str(log), *extra, "-o", str(out / "cmd"), "-q"])
-        rows.append(_row(f"  `fdi-replay LOG {' '.join(extra)}` (whole command)", wall, base, rss))
+        walls, peaks = [], []
+        for _ in range(repeat):
+            wall, rss = run_command([str(log), *extra, "-o", str(out / "cmd"), "-q"])
+            walls.append(wall)
+            if rss is not None:
+                peaks.append(rss)
+        # the median run, and the largest peak RSS of them all
+        what = f"  `fdi-replay LOG {' '.join(extra)}` (whole command"
+        if repeat > 1:
+            what += f", median of {repeat}: {min(walls):.2f}–{max(walls):.2f} s"
+        rows.append(_row(what + ")", float(np.median(walls)), base, max(peaks) if peaks else None))
     return rows
 
 
@@ -564,6 +580,11 @@ def main() -> int:
         "--first-run-only", action="store_true",
         help="time only the first command of each case (a quick check of the script)",
     )  # fmt: skip
+    ap.add_argument(
+        "--repeat", type=int, default=3, metavar="N",
+        help="runs of each whole command: the table gives the median time and the range "
+        "(one run's time varies by 10-15 %% on a shared machine) and the largest peak RSS",
+    )  # fmt: skip
     ap.add_argument("--no-short", action="store_true", help="skip the short-log table")
     ap.add_argument(
         "--day", type=float, metavar="HOURS", default=0.0,
@@ -581,7 +602,7 @@ def main() -> int:
     from fdi_replay.pipeline import analyze_log
     from fdi_replay.report import write_reports
 
-    rows = ["| what | time [s] | × faster than decode only | peak RSS [MB] |", "|---|---|---|---|"]
+    rows = ["| what | time [s] | × faster than decode only | peak RSS [MiB] |", "|---|---|---|---|"]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         for name in names:
@@ -598,7 +619,10 @@ def main() -> int:
             warm_result = analyze_log(warm, Settings(robot=case.robot, quiet=True,
                                       scheme=("nominal", "adaptive", "adapt-detect")))  # fmt: skip
             write_reports(warm_result.report_input(), out / "warm", ("html", "json"))
-            rows += bench(case, args.cache, args.minutes, out, args.first_run_only)
+            rows += bench(
+                case, args.cache, args.minutes, out,
+                first_run_only=args.first_run_only, repeat=max(1, args.repeat),
+            )  # fmt: skip
         if args.day > 0:
             rows += day_rows(args.cache, out, args.day)
         short = [] if args.no_short else ["", *short_rows(out)]

@@ -19,7 +19,10 @@ CASES = {
     "bench_observers.py": (["--seconds", "3", "--reference-samples", "300"], None),
     "bench_io.py": (["--minutes", "0.05"], None),
     "bench_urdf.py": (["--seconds", "2"], "pinocchio"),
-    "bench_end_to_end.py": (["--only", "10min", "--minutes", "0.1", "--first-run-only"], None),
+    "bench_end_to_end.py": (
+        ["--only", "10min", "--minutes", "0.1", "--first-run-only", "--repeat", "2"],
+        None,
+    ),
     "bench_classify.py": (["--repeat", "1", "--sample-logs", "2"], None),
 }
 
@@ -44,3 +47,5 @@ def test_benchmark_script_runs(script: str) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
     assert proc.stdout.strip()
+    if "--repeat" in args and script == "bench_end_to_end.py":
+        assert "(whole command, median of 2: " in proc.stdout  # each command run twice
