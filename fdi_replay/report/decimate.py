@@ -19,38 +19,48 @@ __all__ = [
     "finite_range",
     "minmax_decimate",
     "minmax_indices",
+    "minmax_indices_columns",
     "minmax_indices_numpy",
 ]
 
 
 @njit(cache=True, nogil=True)
-def _bin_extrema(y: NDArray[np.float64], per_bin: int) -> NDArray[np.intp]:  # pragma: no cover
-    """Per bin of ``per_bin`` samples (the last may be shorter), the indices of its first
-    minimum and first maximum (a NaN counts as +∞ for the minimum and −∞ for the
-    maximum, as ``numpy.argmin``/``argmax`` of :func:`minmax_indices_numpy` see it),
-    in increasing order, each once: one strided pass, no copy of ``y``."""
-    n = y.shape[0]
-    out = np.empty(2 * (-(-n // per_bin)), np.intp)
-    m = 0
+def _bin_extrema_columns(
+    y: NDArray[np.float64], per_bin: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:  # pragma: no cover
+    """Per column of the 2-D ``y`` and per bin of ``per_bin`` rows (the last may be
+    shorter), the indices of the bin's first minimum and first maximum (a NaN counts as
+    +∞ for the minimum and −∞ for the maximum, as ``numpy.argmin``/``argmax`` of
+    :func:`minmax_indices_numpy` see it), in increasing order, each once; column j's are
+    ``out[j, :count[j]]``. Bin after bin: a bin's rows of a C-ordered array (an hour's
+    9 000 rows of 7 joints are 0.5 MB) are fetched from memory for its first column and
+    read from the cache for the others, where each column on its own would fetch every
+    other column's bytes as well. No copy of ``y``."""
+    n, c = y.shape
+    out = np.empty((c, 2 * (-(-n // per_bin))), np.intp)
+    count = np.zeros(c, np.intp)
     for a in range(0, n, per_bin):
         b = min(a + per_bin, n)
-        lo = hi = a
-        vlo = vhi = y[a]
-        if math.isnan(vlo):
-            vlo, vhi = math.inf, -math.inf
-        for k in range(a + 1, b):
-            v = y[k]  # a NaN compares false: never a new minimum or maximum
-            if v < vlo:
-                vlo, lo = v, k
-            if v > vhi:
-                vhi, hi = v, k
-        first, second = min(lo, hi), max(lo, hi)
-        out[m] = first
-        m += 1
-        if second != first:
-            out[m] = second
+        for j in range(c):
+            lo = hi = a
+            vlo = vhi = y[a, j]
+            if math.isnan(vlo):
+                vlo, vhi = math.inf, -math.inf
+            for k in range(a + 1, b):
+                v = y[k, j]  # a NaN compares false: never a new minimum or maximum
+                if v < vlo:
+                    vlo, lo = v, k
+                if v > vhi:
+                    vhi, hi = v, k
+            first, second = min(lo, hi), max(lo, hi)
+            m = count[j]
+            out[j, m] = first
             m += 1
-    return out[:m]
+            if second != first:
+                out[j, m] = second
+                m += 1
+            count[j] = m
+    return out, count
 
 
 @njit(cache=True, nogil=True)
@@ -83,7 +93,19 @@ def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
     width = max(int(width), 1)
     if n <= 2 * width:
         return np.arange(n, dtype=np.intp)
-    return _bin_extrema(y, -(-n // width))
+    out, count = _bin_extrema_columns(y.reshape(n, 1), -(-n // width))  # a view
+    return out[0, : count[0]]
+
+
+def minmax_indices_columns(y: NDArray[np.float64], width: int) -> list[NDArray[np.intp]]:
+    """``[minmax_indices(y[:, j], width) for j in ...]`` of a 2-D ``y`` (each joint's
+    column of an (N, n) signal), the same indices, made bin by bin for every column."""
+    n, c = int(y.shape[0]), int(y.shape[1])
+    width = max(int(width), 1)
+    if n <= 2 * width:
+        return [np.arange(n, dtype=np.intp) for _ in range(c)]
+    out, count = _bin_extrema_columns(np.asarray(y, dtype=np.float64), -(-n // width))
+    return [out[j, : count[j]] for j in range(c)]
 
 
 def minmax_indices_numpy(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fdi_replay.report.decimate import minmax_indices
+from fdi_replay.report.decimate import minmax_indices, minmax_indices_columns
 from fdi_replay.report.model import ReportInput
 from fdi_replay.report.style import (
     FAULT_COLOR,
@@ -94,11 +94,23 @@ def json_for_html(value: Any) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-def chart_indices(series: list[FloatArray], n: int, columns: int = COLUMNS) -> NDArray[np.intp]:
-    """Sample indices that keep each series' min and max per column (union, sorted)."""
+def chart_indices(
+    series: list[FloatArray],
+    n: int,
+    columns: int = COLUMNS,
+    *,
+    indices: list[NDArray[np.intp]] | None = None,
+) -> NDArray[np.intp]:
+    """Sample indices that keep each series' min and max per column (union, sorted);
+    ``indices``: each series' own, when made already (:func:`minmax_indices_columns` of
+    every joint's column at once)."""
     if n <= 2 * columns:
         return np.arange(n, dtype=np.intp)
-    idx = [minmax_indices(np.asarray(y, dtype=np.float64), columns) for y in series]
+    idx = (
+        list(indices)
+        if indices is not None
+        else [minmax_indices(np.asarray(y, dtype=np.float64), columns) for y in series]
+    )
     idx.append(np.array([0, n - 1], dtype=np.intp))
     return np.unique(np.concatenate(idx))
 
@@ -138,10 +150,11 @@ def _chart(
     key: list[FloatArray],
     detail: NDArray[np.intp] | None = None,
     y_range: tuple[float, float] | None = None,
+    key_indices: list[NDArray[np.intp]] | None = None,
 ) -> dict[str, Any]:
     n = t.shape[0]
     if key:
-        idx = chart_indices(key, n)
+        idx = chart_indices(key, n, indices=key_indices)
     else:  # smooth series (parameter estimates): evenly spaced samples
         idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, SMOOTH_POINTS)).astype(np.intp))
     if detail is not None and detail.size:
@@ -277,10 +290,14 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
     t = res.t_s
     segs = _segments(data, t.shape[0])
     charts = []
+    # every joint's decimation at once, one pass over each (N, n) array
+    r_idx = minmax_indices_columns(res.r, COLUMNS)
+    rf_idx = minmax_indices_columns(det.r_filtered, COLUMNS) if det.r_filtered is not None else []
     for j, name in enumerate(res.joint_names):
         r = res.r[:, j]
         series: list[tuple[str, FloatArray, dict[str, Any]]] = []
         key = [r]
+        key_idx = [r_idx[j]]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
         h_f = det.threshold_fault[:, j] if det.threshold_fault is not None else None
         y_range = None
@@ -288,6 +305,7 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf, r]
+            key_idx = [rf_idx[j], r_idx[j]]
             lim, _ = focus_limit(rf, h_f)
             y_range = None if lim is None else (-lim, lim)
         else:
@@ -313,6 +331,7 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 key=key,
                 detail=_detail(t, windows),
                 y_range=y_range,
+                key_indices=key_idx,
             )
         )
         if joined:
@@ -335,6 +354,7 @@ def _signal_group(
     t = data.signals.t_s
     segs = _segments(data, t.shape[0])
     charts = []
+    every = minmax_indices_columns(values, COLUMNS)  # each joint's, in one pass
     for j, name in enumerate(data.joint_names):
         y = values[:, j]
         charts.append(
@@ -346,6 +366,7 @@ def _signal_group(
                 spans=_truth_spans(data, name),
                 segments=segs,
                 key=[y],
+                key_indices=[every[j]],
             )
         )
     return {"title": title, "charts": charts}

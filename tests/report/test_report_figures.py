@@ -11,6 +11,7 @@ from fdi_replay.report.decimate import (
     finite_range,
     minmax_decimate,
     minmax_indices,
+    minmax_indices_columns,
     minmax_indices_numpy,
 )
 from fdi_replay.report.figures import PIXELS, fig_positions, figure_png
@@ -91,6 +92,30 @@ def test_compiled_decimation_with_nan_inf_and_strided_columns() -> None:
         expect = minmax_indices_numpy(y.copy(), width)
         assert np.array_equal(minmax_indices(y, width), expect), (trial, n, width)
         assert np.array_equal(minmax_indices(table[:, 1], width), expect), (trial, n, width)
+
+
+def test_every_columns_decimation_at_once_is_each_columns_own() -> None:
+    """The bin-by-bin pass over all columns of a C-ordered (N, n) array gives each
+    column the indices of the NumPy reference, with NaN, ±∞, ties, whole NaN bins and
+    short last bins; other layouts and short series too."""
+    rng = np.random.default_rng(8)
+    special = np.array([np.nan, np.inf, -np.inf, 0.0, 1.0, -1.0])
+    for trial in range(120):
+        n, width, c = int(rng.integers(1, 900)), int(rng.integers(1, 80)), int(rng.integers(1, 8))
+        table = rng.standard_normal((n, c)) * 10.0 ** rng.integers(-3, 7)
+        if trial % 2:
+            mask = rng.random((n, c)) < 0.4
+            table[mask] = rng.choice(special, int(mask.sum()))
+        if trial % 3 == 0:
+            table[: n // 2, c // 2] = np.nan  # whole bins of NaN in one column
+        if trial % 4 == 0:
+            table = np.round(table)  # ties
+        for y in (table, np.asfortranarray(table), table[:, ::-1]):
+            got = minmax_indices_columns(y, width)
+            assert len(got) == c
+            for j in range(c):
+                expect = minmax_indices_numpy(np.ascontiguousarray(y[:, j]), width)
+                assert np.array_equal(got[j], expect), (trial, n, width, j)
 
 
 def test_finite_range_ignores_nan_and_inf() -> None:
