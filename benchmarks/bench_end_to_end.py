@@ -21,8 +21,12 @@ reader and rosbags' ``deserialize_cdr`` over every message), the tool's stages
 (read, differentiate, observers, detect, report: the functions ``analyze_log`` calls,
 each timed around its call, after a warm-up on a short log so compiled kernels are
 loaded), and the whole command as the user runs it (a subprocess, start-up included),
-each with its ratio to the baseline. Peak RSS of the command comes from
-``/usr/bin/time -v`` when present, else from ``getrusage`` of the children.
+each with its ratio to the baseline. The whole command runs ``--repeat`` times (3):
+its median, the range, and the largest peak RSS (MiB, from ``/usr/bin/time -v`` when
+present, else ``getrusage`` of the children). A baseline under a minute is taken again
+after the case's commands, and the ratios are to the mean of the two: this machine's
+speed moves by 10-30 % within minutes, and a ratio of a baseline taken before to
+commands run after would follow it.
 
 A second table (``--only`` any, skipped with ``--no-short``) times what a short log
 costs: ``fdi-replay --help`` as a whole command (the median and the slowest of seven
@@ -489,6 +493,12 @@ def _row(what: str, seconds: float, base: float, rss: float | None = None) -> st
     return f"| {what} | {seconds:.2f} | {ratio:.1f}× | {mem} |"
 
 
+#: a decode baseline shorter than this [s] is taken again after the case's commands: the
+#: ratios are to the mean of the two, so a change in the machine's speed while the case
+#: runs (10-30 % within minutes on a shared machine) moves both sides alike
+BASELINE_AGAIN_S = 60.0
+
+
 def bench(
     case: Case,
     cache: Path,
@@ -506,12 +516,11 @@ def bench(
         t0 = time.perf_counter()
         case.make(log, mins)
         print(f"# made {log} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    base, n_msgs = decode_baseline(log)
+    first, n_msgs = decode_baseline(log)
+    bases = [first]
     size = log.stat().st_size / 1e6
-    rows = [
-        f"| **{case.name}** ({mins:g} min, {n_msgs:,} messages, {size:.0f} MB) | | | |",
-        _row("decode only: mcap reader + rosbags deserialize_cdr", base, base),
-    ]
+    # (label, seconds, peak RSS): the rows, their ratios made once the baseline is known
+    measured: list[tuple[str, float, float | None]] = []
     for label, extra, schemes, formats in case.runs[:1] if first_run_only else case.runs:
         st = run_stages(log, case.robot, schemes, formats, out / "stages")
         beside = len(schemes) > 1
@@ -519,8 +528,8 @@ def bench(
             if stage == "wait" and not beside:
                 continue  # one scheme: its observer runs in the pipeline's thread
             name = STAGE_LABEL.get(stage, stage) if beside else stage
-            rows.append(_row(f"  {label}: {name}", st.seconds.get(stage, 0.0), base))
-        rows.append(_row(f"  {label}: all stages (in process)", st.total, base))
+            measured.append((f"  {label}: {name}", st.seconds.get(stage, 0.0), None))
+        measured.append((f"  {label}: all stages (in process)", st.total, None))
         walls, peaks = [], []
         for _ in range(repeat):
             wall, rss = run_command([str(log), *extra, "-o", str(out / "cmd"), "-q"])
@@ -531,7 +540,18 @@ def bench(
         what = f"  `fdi-replay LOG {' '.join(extra)}` (whole command"
         if repeat > 1:
             what += f", median of {repeat}: {min(walls):.2f}–{max(walls):.2f} s"
-        rows.append(_row(what + ")", float(np.median(walls)), base, max(peaks) if peaks else None))
+        measured.append((what + ")", float(np.median(walls)), max(peaks) if peaks else None))
+    if first < BASELINE_AGAIN_S:
+        bases.append(decode_baseline(log)[0])
+    base = float(np.mean(bases))
+    decode = "decode only: mcap reader + rosbags deserialize_cdr"
+    if len(bases) > 1:
+        decode += f" (mean of before and after: {first:.2f}, {bases[1]:.2f} s)"
+    rows = [
+        f"| **{case.name}** ({mins:g} min, {n_msgs:,} messages, {size:.0f} MB) | | | |",
+        _row(decode, base, base),
+    ]
+    rows += [_row(what, seconds, base, rss) for what, seconds, rss in measured]
     return rows
 
 

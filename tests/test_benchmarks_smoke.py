@@ -49,3 +49,4 @@ def test_benchmark_script_runs(script: str) -> None:
     assert proc.stdout.strip()
     if "--repeat" in args and script == "bench_end_to_end.py":
         assert "(whole command, median of 2: " in proc.stdout  # each command run twice
+        assert "(mean of before and after: " in proc.stdout  # a short baseline taken again
