@@ -165,7 +165,8 @@ def decode_same_layout(
     Returns ``(ok, stamp_ns, (position, velocity, effort))`` for the rows where
     the fixed bytes match the template (``ok``); the arrays hold only those rows.
     ``keep`` (per field, default all): a field not kept is not copied out and comes
-    back with no columns.
+    back with no columns. The value arrays are views of one gathered block (a row
+    apart: strided), for the caller to copy where it keeps them.
     """
     keep = keep if keep is not None else (True,) * len(layout.arrays)
     fixed_runs, fixed_val = layout.fixed_runs
@@ -194,5 +195,7 @@ def decode_same_layout(
             continue
         block = rows[:, col : col + 8 * count]
         col += 8 * count
-        values.append(block.view("<f8").reshape(rows.shape[0], count).astype(np.float64))
+        # a view of the gathered rows, not a copy: the caller copies it into its arrays
+        v = block.view("<f8").reshape(rows.shape[0], count)
+        values.append(v if v.dtype.isnative else v.astype(np.float64))
     return ok, stamp, tuple(values)
