@@ -105,17 +105,19 @@ def _decay(
         if stop <= start:
             continue
         tb = t_s[start] + blank_s
-        # exp(−clip(t − t_b, 0)/τ), the steps in one temporary (an hour's (N,) is 29 MB);
-        # exp is taken only where it is not 0 in doubles (past 745 τ it underflows, and
-        # with τ_a = 1 s that is most of a long log: exp is the costly step)
-        x = np.subtract(t_s[start:stop], tb)
-        np.clip(x, 0.0, None, out=x)
-        np.negative(x, out=x)
-        np.divide(x, tau_s, out=x)
+        # exp(−clip(t − t_b, 0)/τ), the steps in place in w's own rows (no temporary: an
+        # hour's (N,) is 29 MB, and this is made at detection's peak); exp is taken only
+        # where it is not 0 in doubles (past 745 τ it underflows, and with τ_a = 1 s that
+        # is most of a long log: exp is the costly step)
         seg = w[start:stop]
-        seg.fill(0.0)
-        np.exp(x, out=seg, where=np.greater(x, -_EXP_UNDERFLOW))
-        del x
+        np.subtract(t_s[start:stop], tb, out=seg)
+        np.clip(seg, 0.0, None, out=seg)
+        np.negative(seg, out=seg)
+        np.divide(seg, tau_s, out=seg)
+        under = np.less_equal(seg, -_EXP_UNDERFLOW)
+        np.exp(seg, out=seg, where=~under)
+        seg[under] = 0.0
+        del under
     return w
 
 
