@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from fdi_replay.detect.assemble import Found, JointFit, candidate, merge_fragments, mismatch_of
 from fdi_replay.detect.events import intervals
-from fdi_replay.detect.filters import filter_signal, median_dt, samples_for
+from fdi_replay.detect.filters import filter_signal, lowpass_gains, median_dt, samples_for
 from fdi_replay.detect.numeric import abs_argmax, count_beyond
 from fdi_replay.detect.settings import ADAPTIVE_WINDOW_S, DEFAULTS, DetectSettings
 from fdi_replay.detect.thresholds import (
@@ -287,6 +287,10 @@ def detect(
     tau_b = float(settings.baseline_tau_s or 0.0)
     tracked = tau_b > 0
 
+    # the slow level's low-pass gains, once for every joint's column (the noise-scale
+    # threads share them)
+    slow_gains = [lowpass_gains(t_s[s0:s1], tau_b) for s0, s1 in segs] if tracked else None
+
     def rf_scales(i: int) -> FloatArray:
         """Joint i's r̄ less its slow level when that is followed, whose noise scales a
         threshold (per segment: the slow level restarts where the observers do); made
@@ -294,7 +298,9 @@ def detect(
         if not tracked:
             return rf[:, i]
         col = rf[:, i : i + 1]
-        slow = filter_signal(t_s, col, window_s=0.0, lowpass_tau_s=tau_b, segments=segs)
+        slow = filter_signal(
+            t_s, col, window_s=0.0, lowpass_tau_s=tau_b, segments=segs, gains=slow_gains
+        )
         return np.subtract(col, slow, out=slow)[:, 0]
 
     h_f, info = fault_thresholds(
@@ -315,6 +321,7 @@ def detect(
         drop_levels=shared is None,  # kept for the next scheme only when there is one
     )
     del levels
+    slow_gains = None  # (the thresholds are made: rf_scales is not called again)
     # the warning level h_w = warning_fraction · h_f is made where it is used (per joint
     # below, per sample in the baseline follower), not held beside h_f
     wf = settings.warning_fraction

@@ -138,11 +138,13 @@ def filter_signal(
     lowpass_tau_s: float,
     segments: Sequence[tuple[int, int]],
     dts: Sequence[float] | None = None,
+    gains: Sequence[FloatArray] | None = None,
 ) -> FloatArray:
     """Moving average then low-pass, restarted at each segment (samples outside stay).
 
     ``dts``: each segment's :func:`median_dt`, when the caller has it (a detection
-    filters several signals on the same segments)."""
+    filters several signals on the same segments); ``gains``: each segment's
+    :func:`lowpass_gains` for ``lowpass_tau_s``, likewise (on an hour each is 29 MB)."""
     out = np.array(x, dtype=np.float64, copy=True)  # filtered in place, segment by segment
     for k, (start, stop) in enumerate(segments):
         if stop <= start:
@@ -154,7 +156,7 @@ def filter_signal(
             cols = seg.reshape(seg.shape[0], -1)
             _moving_average_columns(cols, m, cols)
         if lowpass_tau_s > 0 and seg.shape[0] >= 2:
-            a = lowpass_gains(ts, lowpass_tau_s)
+            a = lowpass_gains(ts, lowpass_tau_s) if gains is None else gains[k]
             if seg.ndim == 2:
                 _lowpass_columns(a, seg)
             else:

@@ -9,7 +9,13 @@ import pytest
 
 from fdi_replay.detect import DetectSettings, classify, detect, envelope, score
 from fdi_replay.detect.events import confirm_indices, hysteresis, intervals
-from fdi_replay.detect.filters import filter_signal, lowpass, median_dt, moving_average
+from fdi_replay.detect.filters import (
+    filter_signal,
+    lowpass,
+    lowpass_gains,
+    median_dt,
+    moving_average,
+)
 from fdi_replay.errors import UsageError
 from fdi_replay.results import ResidualResult, TrueFault, Truth
 
@@ -567,10 +573,24 @@ def test_filter_signal_restarts_its_two_filters_at_each_segment(
     for a, b in segs:
         m = max(1, round(0.02 / float(np.median(np.diff(t[a:b]))))) if b - a > 1 else 1
         want[a:b] = lowpass(t[a:b], moving_average(x[a:b], m), tau)
+    gains = [lowpass_gains(t[a:b], tau) for a, b in segs] if tau > 0 else None
     for dts in (None, [median_dt(t[a:b]) for a, b in segs]):
         got = filter_signal(t, x, window_s=0.02, lowpass_tau_s=tau, segments=segs, dts=dts)
         assert np.array_equal(got, want)
         assert np.array_equal(got[300:310], x[300:310])  # between segments: untouched
+        # each segment's low-pass gains given (made once for many signals): the same
+        given = filter_signal(
+            t, x, window_s=0.02, lowpass_tau_s=tau, segments=segs, dts=dts, gains=gains
+        )
+        assert np.array_equal(given, want)
+    if tau > 0:  # the gains given are the ones used (here those of 3τ)
+        slower = x.copy()
+        for a, b in segs:
+            m = max(1, round(0.02 / float(np.median(np.diff(t[a:b]))))) if b - a > 1 else 1
+            slower[a:b] = lowpass(t[a:b], moving_average(x[a:b], m), 3 * tau)
+        other = [lowpass_gains(t[a:b], 3 * tau) for a, b in segs]
+        got3 = filter_signal(t, x, window_s=0.02, lowpass_tau_s=tau, segments=segs, gains=other)
+        assert np.array_equal(got3, slower)
     if len(shape) == 2:  # detection filters one joint's column alone: the same numbers
         for j in range(shape[1]):
             col = filter_signal(t, x[:, j : j + 1], window_s=0.02, lowpass_tau_s=tau,
