@@ -64,8 +64,16 @@ def test_events_classified_side_by_side_are_the_serial_ones(
     threads: set[str] = set()
 
     def side_by_side(fn: Any, n: int, **kw: Any) -> list[Any]:
+        # the first two tasks handed out wait for each other: both run at once, so on two
+        # workers (a pool adds its second thread only while the first is busy, and a
+        # quick first task could otherwise leave it to take every task alone)
+        first = set(list(kw.get("order") or range(n))[:2])
+        meet = threading.Barrier(2, timeout=60) if n >= 2 else None
+
         def task(k: int) -> Any:
             threads.add(threading.current_thread().name)
+            if meet is not None and k in first:
+                meet.wait()
             return fn(k)
 
         return thread_map(task, n, **{**kw, "workers": 2})
