@@ -90,11 +90,7 @@ def minmax_indices(y: NDArray[np.float64], width: int) -> NDArray[np.intp]:
     :func:`minmax_indices_numpy`.
     """
     n = int(y.shape[0])
-    width = max(int(width), 1)
-    if n <= 2 * width:
-        return np.arange(n, dtype=np.intp)
-    out, count = _bin_extrema_columns(y.reshape(n, 1), -(-n // width))  # a view
-    return out[0, : count[0]]
+    return minmax_indices_columns(y.reshape(n, 1), width)[0]  # a view of y as one column
 
 
 def minmax_indices_columns(y: NDArray[np.float64], width: int) -> list[NDArray[np.intp]]:

@@ -94,25 +94,19 @@ def json_for_html(value: Any) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-def chart_indices(
-    series: list[FloatArray],
-    n: int,
-    columns: int = COLUMNS,
-    *,
-    indices: list[NDArray[np.intp]] | None = None,
-) -> NDArray[np.intp]:
-    """Sample indices that keep each series' min and max per column (union, sorted);
-    ``indices``: each series' own, when made already (:func:`minmax_indices_columns` of
-    every joint's column at once)."""
+def chart_indices(series: list[FloatArray], n: int, columns: int = COLUMNS) -> NDArray[np.intp]:
+    """Sample indices that keep each series' min and max per column (union, sorted)."""
+    return _kept(
+        [minmax_indices(np.asarray(y, dtype=np.float64), columns) for y in series], n, columns
+    )
+
+
+def _kept(indices: list[NDArray[np.intp]], n: int, columns: int = COLUMNS) -> NDArray[np.intp]:
+    """The union of the series' decimation ``indices`` and the first and last sample
+    (every sample of a series short enough to draw whole)."""
     if n <= 2 * columns:
         return np.arange(n, dtype=np.intp)
-    idx = (
-        list(indices)
-        if indices is not None
-        else [minmax_indices(np.asarray(y, dtype=np.float64), columns) for y in series]
-    )
-    idx.append(np.array([0, n - 1], dtype=np.intp))
-    return np.unique(np.concatenate(idx))
+    return np.unique(np.concatenate([*indices, np.array([0, n - 1], dtype=np.intp)]))
 
 
 def _digits(y: FloatArray) -> int:
@@ -147,14 +141,15 @@ def _chart(
     series: list[tuple[str, FloatArray, dict[str, Any]]],
     spans: list[list[Any]],
     segments: list[tuple[int, int]],
-    key: list[FloatArray],
+    key: list[NDArray[np.intp]],
     detail: NDArray[np.intp] | None = None,
     y_range: tuple[float, float] | None = None,
-    key_indices: list[NDArray[np.intp]] | None = None,
 ) -> dict[str, Any]:
+    """One chart's data; ``key``: the decimation indices of the series whose min and max
+    decide the samples drawn (:func:`minmax_indices_columns` of each joint's column)."""
     n = t.shape[0]
     if key:
-        idx = chart_indices(key, n, indices=key_indices)
+        idx = _kept(key, n)
     else:  # smooth series (parameter estimates): evenly spaced samples
         idx = np.unique(np.linspace(0, max(n - 1, 0), min(n, SMOOTH_POINTS)).astype(np.intp))
     if detail is not None and detail.size:
@@ -296,16 +291,14 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
     for j, name in enumerate(res.joint_names):
         r = res.r[:, j]
         series: list[tuple[str, FloatArray, dict[str, Any]]] = []
-        key = [r]
-        key_idx = [r_idx[j]]
+        key = [r_idx[j]]
         rf = det.r_filtered[:, j] if det.r_filtered is not None else None
         h_f = det.threshold_fault[:, j] if det.threshold_fault is not None else None
         y_range = None
         if rf is not None and not same_series(rf, r):
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
-            key = [rf, r]
-            key_idx = [rf_idx[j], r_idx[j]]
+            key = [rf_idx[j], r_idx[j]]
             lim, _ = focus_limit(rf, h_f)
             y_range = None if lim is None else (-lim, lim)
         else:
@@ -331,7 +324,6 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
                 key=key,
                 detail=_detail(t, windows),
                 y_range=y_range,
-                key_indices=key_idx,
             )
         )
         if joined:
@@ -365,8 +357,7 @@ def _signal_group(
                 series=[(f"{symbol}{j + 1}", y, {"color": SIGNAL_COLOR, "width": 1.3})],
                 spans=_truth_spans(data, name),
                 segments=segs,
-                key=[y],
-                key_indices=[every[j]],
+                key=[every[j]],
             )
         )
     return {"title": title, "charts": charts}
@@ -385,7 +376,7 @@ def parameter_group(data: ReportInput, res: ResidualResult) -> dict[str, Any] | 
     charts = []
     for group, names in groups.items():
         series = []
-        key: list[FloatArray] = []  # estimates are smooth: evenly spaced samples
+        key: list[NDArray[np.intp]] = []  # estimates are smooth: evenly spaced samples
         for k, name in enumerate(names):
             theta = np.asarray(res.theta[name], dtype=np.float64)
             th0 = res.theta0.get(name, float(theta[0]) if theta.size else 1.0)
