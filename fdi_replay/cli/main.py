@@ -15,7 +15,7 @@ import importlib
 import os
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol, cast
 
 from fdi_replay import __version__
@@ -74,19 +74,22 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise _Terminated
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI and return the exit code (SIGTERM is handled like SIGINT, exit 143)."""
+def main(argv: Sequence[str] | None = None, *, on_ready: Callable[[], None] | None = None) -> int:
+    """Run the CLI and return the exit code (SIGTERM is handled like SIGINT, exit 143).
+
+    ``on_ready`` is called once the command's modules are imported and its arguments
+    parsed, before it runs (:func:`console_main` ends its start-up there)."""
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread: leave signals alone
-        return _main(argv)
+        return _main(argv, on_ready)
     try:
-        return _main(argv)
+        return _main(argv, on_ready)
     finally:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _main(argv: Sequence[str] | None, on_ready: Callable[[], None] | None = None) -> int:
     from fdi_replay import budgets
 
     budgets.configure(None)  # no overrides left from an earlier call in this process
@@ -119,6 +122,8 @@ def _main(argv: Sequence[str] | None) -> int:
         )
         command.add_arguments(parser)
         ns = parser.parse_args(rest)
+        if on_ready is not None:
+            on_ready()
         return command.run(ns)
     except FdiReplayError as err:
         print(f"fdi-replay: error: {_one_line(str(err))}", file=sys.stderr)
@@ -156,13 +161,22 @@ def _clean(text: str) -> str:
     return "".join(c if c.isprintable() or c in " \t\n" else repr(c)[1:-1] for c in text)
 
 
+def _started() -> None:
+    gc.freeze()
+    gc.enable()
+
+
 def console_main() -> None:
     """Console-script entry point."""
     # the analysis runs threads of its own (reader, observers, classification) on every
     # core; OpenBLAS's workers would spin beside them after each matrix product. One BLAS
     # thread, unless the user set it (read when NumPy loads, which is after this line)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    code = main()
+    # start-up makes about 90k objects that live as long as the process (modules,
+    # numba's types): no collection runs while they are made, and once the command is
+    # ready they are frozen, out of every later collection's walk (about 0.07 s a run)
+    gc.disable()
+    code = main(on_ready=_started)
     # the process ends here, every output written: leave its objects to the OS instead of
     # a last collection and the finalizers of numba's compiled code (about 0.3 s at exit)
     gc.freeze()

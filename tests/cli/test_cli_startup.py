@@ -130,3 +130,42 @@ def test_the_console_entry_keeps_openblas_to_one_thread_unless_told(
         timeout=60, env=env,
     )  # fmt: skip
     assert done.stdout.split()[-2:] == ["False", expected]
+
+
+_GC_PROBE = """
+import gc, json, sys
+from fdi_replay.cli import console_main
+import fdi_replay.cli.analyze as analyze
+seen = {{}}
+run = analyze.run
+def spy(args):
+    seen["enabled"] = gc.isenabled()
+    seen["frozen"] = gc.get_freeze_count()
+    seen["numba"] = "numba" in sys.modules
+    return run(args)
+analyze.run = spy
+sys.argv = ["fdi-replay", {log!r}, "-q", "--scheme", "nominal", "--format", "json",
+            "--out", {out!r}]
+try:
+    console_main()
+except SystemExit as exit:
+    seen["code"] = exit.code
+print(json.dumps(seen))
+"""
+
+
+def test_the_console_entry_freezes_the_start_up_objects_and_then_collects(
+    tmp_path: Path,
+) -> None:
+    """The modules and numba's types made at start-up live as long as the process: the
+    console entry makes them with the garbage collector paused, then freezes them (out
+    of every later collection's walk) and turns it back on before the command runs."""
+    probe = _GC_PROBE.format(log=str(SAMPLES / "experiment1.mcap"), out=str(tmp_path))
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=120
+    )
+    seen = json.loads(done.stdout.splitlines()[-1])
+    assert seen["code"] == 0
+    assert seen["enabled"] is True  # the analysis runs with the collector on
+    assert seen["numba"] is True  # the heavy imports were made before the freeze
+    assert seen["frozen"] > 10_000  # ... and they are in the permanent generation
