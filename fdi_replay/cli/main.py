@@ -162,6 +162,10 @@ def _clean(text: str) -> str:
 
 
 def _started() -> None:
+    if "numba" in sys.modules:  # the command runs compiled code: numba's set-up too
+        from fdi_replay.compiled import prepare
+
+        prepare()
     gc.freeze()
     gc.enable()
 
@@ -172,9 +176,9 @@ def console_main() -> None:
     # core; OpenBLAS's workers would spin beside them after each matrix product. One BLAS
     # thread, unless the user set it (read when NumPy loads, which is after this line)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    # start-up makes about 90k objects that live as long as the process (modules,
-    # numba's types): no collection runs while they are made, and once the command is
-    # ready they are frozen, out of every later collection's walk (about 0.07 s a run)
+    # start-up makes about 155k objects that live as long as the process (modules,
+    # numba's registries): no collection runs while they are made, and once the command
+    # is ready they are frozen, out of every later collection's walk (0.07-0.1 s a run)
     gc.disable()
     code = main(on_ready=_started)
     # the process ends here, every output written: leave its objects to the OS instead of

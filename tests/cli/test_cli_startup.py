@@ -142,6 +142,8 @@ def spy(args):
     seen["enabled"] = gc.isenabled()
     seen["frozen"] = gc.get_freeze_count()
     seen["numba"] = "numba" in sys.modules
+    from fdi_replay.compiled import _nothing
+    seen["prepared"] = len(_nothing.signatures)
     return run(args)
 analyze.run = spy
 sys.argv = ["fdi-replay", {log!r}, "-q", "--scheme", "nominal", "--format", "json",
@@ -157,9 +159,10 @@ print(json.dumps(seen))
 def test_the_console_entry_freezes_the_start_up_objects_and_then_collects(
     tmp_path: Path,
 ) -> None:
-    """The modules and numba's types made at start-up live as long as the process: the
-    console entry makes them with the garbage collector paused, then freezes them (out
-    of every later collection's walk) and turns it back on before the command runs."""
+    """The modules and numba's registries made at start-up live as long as the process:
+    the console entry makes them with the garbage collector paused (numba's set-up on
+    purpose, by one empty kernel), then freezes them (out of every later collection's
+    walk) and turns it back on before the command runs."""
     probe = _GC_PROBE.format(log=str(SAMPLES / "experiment1.mcap"), out=str(tmp_path))
     done = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=120
@@ -168,4 +171,5 @@ def test_the_console_entry_freezes_the_start_up_objects_and_then_collects(
     assert seen["code"] == 0
     assert seen["enabled"] is True  # the analysis runs with the collector on
     assert seen["numba"] is True  # the heavy imports were made before the freeze
+    assert seen["prepared"] == 1  # numba's set-up too, by its one empty kernel
     assert seen["frozen"] > 10_000  # ... and they are in the permanent generation
