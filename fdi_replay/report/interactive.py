@@ -19,7 +19,7 @@ import base64
 import hashlib
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import resources
 from typing import Any
 
@@ -57,6 +57,8 @@ FloatArray = NDArray[np.float64]
 COLUMNS = 400
 #: samples per chart of smooth series (parameter estimates θ̂: no spikes to keep)
 SMOOTH_POINTS = 300
+#: a series' values at the samples a chart draws (for one derived from a longer array)
+Values = Callable[[NDArray[np.intp]], NDArray[np.float64]]
 #: event bars of one kind a chart holds as they are (beyond: :func:`bounded_spans`); the
 #: page draws about a million a second, and redraws each chart's at every zoom and pan
 MAX_SPANS = 2000
@@ -138,7 +140,7 @@ def _chart(
     unit: str,
     t: FloatArray,
     *,
-    series: list[tuple[str, FloatArray, dict[str, Any]]],
+    series: Sequence[tuple[str, FloatArray | Values, dict[str, Any]]],
     spans: list[list[Any]],
     segments: list[tuple[int, int]],
     key: list[NDArray[np.intp]],
@@ -146,7 +148,8 @@ def _chart(
     y_range: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """One chart's data; ``key``: the decimation indices of the series whose min and max
-    decide the samples drawn (:func:`minmax_indices_columns` of each joint's column)."""
+    decide the samples drawn (:func:`minmax_indices_columns` of each joint's column). A
+    series given as a function is asked for its values at the samples drawn only."""
     n = t.shape[0]
     if key:
         idx = _kept(key, n)
@@ -160,7 +163,7 @@ def _chart(
     gaps = _gapped(idx, segments)
     out_series = []
     for label, y, style in series:
-        vals = _values(np.asarray(y, dtype=np.float64)[idx])
+        vals = _values(y(idx) if callable(y) else np.asarray(y, dtype=np.float64)[idx])
         for k in gaps:  # break the line at a gap between segments
             vals[k] = None
         out_series.append({"label": label, "y": vals, **style})
@@ -380,7 +383,13 @@ def parameter_group(data: ReportInput, res: ResidualResult) -> dict[str, Any] | 
         for k, name in enumerate(names):
             theta = np.asarray(res.theta[name], dtype=np.float64)
             th0 = res.theta0.get(name, float(theta[0]) if theta.size else 1.0)
-            ratio = theta / th0 if th0 != 0 else theta - th0
+
+            def ratio(
+                idx: NDArray[np.intp], theta: FloatArray = theta, th0: float = th0
+            ) -> FloatArray:
+                """θ̂/θ̂(0) at the samples drawn (not divided over the whole log)."""
+                return theta[idx] / th0 if th0 != 0 else theta[idx] - th0
+
             color, ls = series_style(k)
             dash = {"-": None, "--": [6, 4], ":": [2, 3], "-.": [6, 3, 2, 3]}[ls]
             short = name.partition(".")[2] if group != "shared" else name

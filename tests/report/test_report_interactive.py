@@ -140,3 +140,26 @@ def test_a_chart_with_a_flood_of_warnings_draws_bounded_bars_and_says_so() -> No
     bars = [sp for sp in first["spans"] if sp[2] == "warning"]
     assert len(bars) <= MAX_SPANS and "20,000 warning events in" in first["note"]
     assert "note" not in second  # its bars are as they are
+
+
+def test_the_estimates_chart_draws_each_ratio_to_its_start_at_the_times_drawn() -> None:
+    """θ̂(t)/θ̂(0) is taken at the drawn samples only: each value drawn is the estimate at
+    that time over its own θ̂(0), evenly spaced over the log (no spikes to keep)."""
+    from fdi_replay.report.interactive import SMOOTH_POINTS
+
+    data = synthetic_input(duration_s=100.0)  # 100 001 samples, many more than drawn
+    res = data.outcomes[0].result
+    t = res.theta_times
+    group = next(g for g in chart_data(data)["groups"] if g["title"].startswith("Parameter"))
+    drawn = 0
+    for chart in group["charts"]:
+        x = np.array(chart["x"])
+        assert x.size <= SMOOTH_POINTS + 2 and x[0] == t[0] and x[-1] == pytest.approx(t[-1])
+        idx = np.searchsorted(t, x - 1e-7)
+        for s in chart["series"]:
+            group_of = chart["title"].removeprefix("copies of ")
+            name = s["label"] if s["label"] in res.theta else f"{group_of}.{s['label']}"
+            want = res.theta[name][idx] / res.theta0[name]
+            assert np.array(s["y"], dtype=float) == pytest.approx(want, rel=1e-3)
+            drawn += 1
+    assert drawn == len(res.theta)
