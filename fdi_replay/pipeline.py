@@ -309,7 +309,8 @@ def analyze_log(
             on_progress=lambda frac: bar.update(frac - bar.done),
             window_ns=window_ns,
         )
-    release_free_memory()  # the decoded batches' heap pages, before the long arrays come
+    # the decoded batches' heap pages, before the long arrays come (as large as q)
+    release_free_memory(before=signals.q.nbytes)
     check_joints(signals, joints, log_path)
     check_span(signals, obs, det_settings, log_path)
     check_rate(signals, obs, joints)
@@ -319,7 +320,8 @@ def analyze_log(
     if signals.qd is None:
         differentiate_signals(signals, velocity, **vel_kw)
     t_s = signals.t_s
-    release_free_memory()  # the differentiation's temporaries (on an hour, about 120 MB)
+    # the differentiation's temporaries (on an hour, about 120 MB)
+    release_free_memory(before=signals.q.nbytes)
 
     outcomes: list[SchemeOutcome] = []
     detections: dict[str, Detection] = {}
@@ -422,7 +424,7 @@ def analyze_log(
                     metrics=metrics,
                 )
             del result, view
-            release_free_memory()  # detection's temporaries, before the next scheme's
+            release_free_memory(before=signals.q.nbytes)  # detection's, before the next
             outcomes.append(outcome)
             del outcome
 

@@ -39,3 +39,23 @@ def test_freed_small_arrays_are_returned_to_the_system() -> None:
 def test_without_malloc_trim_nothing_is_done(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(heap, "_malloc_trim", lambda: None)
     assert heap.release_free_memory() is False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc_trim")
+def test_free_pages_are_kept_for_arrays_the_heap_will_serve() -> None:
+    """Arrays under glibc's largest mmap threshold reuse the heap's free pages: before
+    those, the pages are kept (handing them back would fault them in again); before
+    arrays that large or larger (always mapped apart), they go back."""
+    if heap._malloc_trim() is None:
+        pytest.skip("this C library has no malloc_trim")
+    heap.release_free_memory()
+    blocks = [np.ones(1000) for _ in range(20_000)]
+    keep = blocks[::10]
+    del blocks
+    held = _rss_mb()
+    assert heap.release_free_memory(before=heap.ALWAYS_MAPPED - 1) is False
+    assert held - _rss_mb() < 10  # the 144 MB freed are still there for the next arrays
+    assert heap.release_free_memory(before=heap.ALWAYS_MAPPED)
+    assert held - _rss_mb() > 70  # and now went back
+    assert heap.ALWAYS_MAPPED == 32 * 1024 * 1024  # glibc's DEFAULT_MMAP_THRESHOLD_MAX
+    assert len(keep) == 2_000
