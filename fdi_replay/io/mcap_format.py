@@ -31,16 +31,20 @@ from fdi_replay.io.mcap_records import (
     MAGIC,
     OP_CHANNEL,
     OP_CHUNK,
+    OP_CHUNK_INDEX,
     OP_DATA_END,
     OP_FOOTER,
     OP_MESSAGE,
     OP_SCHEMA,
+    OP_STATISTICS,
     by_channel,
     channel_record,
     channel_stats,
     chunk_header,
+    chunk_index_record,
     declared_size,
     schema_record,
+    statistics_record,
 )
 from fdi_replay.io.source import BaseReader, Batch, Message, TopicInfo
 from fdi_replay.signals import QualityFinding
@@ -89,54 +93,57 @@ class _Summary(NamedTuple):
 
 @functools.lru_cache(maxsize=2)
 def _parse_summary(data: bytes) -> _Summary | None:
-    """The summary section ``data`` (through the footer) parsed by ``mcap``'s record
-    types; None when it is unusable. Kept for the same bytes: one command opens a log
-    more than once (to plan its pieces, then to read it), and an hour's summary of a
-    few thousand chunk indexes takes a third of a second to parse. Callers copy what
-    they keep (the dicts are shared)."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, ChunkIndex, Footer, Schema, Statistics
-    from mcap.stream_reader import StreamReader
-
-    records = StreamReader(
-        io.BytesIO(data), skip_magic=True, emit_chunks=True, record_size_limit=len(data)
-    ).records
-    stats: Statistics | None = None
+    """The summary section ``data`` (through the footer) read record by record; None
+    when it is unusable (a record past the end, a malformed one, no footer or no
+    statistics). Kept for the same bytes: one command opens a log more than once (to
+    plan its pieces, then to read it). Callers copy what they keep (the dicts are
+    shared)."""
+    where = "the MCAP summary section"
+    stats: tuple[int, int, dict[int, int]] | None = None
     schemas: dict[int, tuple[str, str, bytes]] = {}
     channels: dict[int, tuple[str, int, str]] = {}
     chunk_index: list[tuple[int, int, frozenset[int]]] = []
     bounds: dict[int, list[int]] = {}
+    view = memoryview(data)
+    i, end, footer = 0, len(data), False
     try:
-        for rec in records:
-            if isinstance(rec, Footer):
+        while i + 9 <= end:
+            op = data[i]
+            (n,) = struct.unpack_from("<Q", data, i + 1)
+            if n > end - i - 9:
+                return None  # a record runs past the end: damaged
+            content = view[i + 9 : i + 9 + n]
+            i += 9 + n
+            if op == OP_FOOTER:
+                footer = True
                 break
-            if isinstance(rec, Schema):
-                schemas[rec.id] = (rec.name, rec.encoding, bytes(rec.data))
-            elif isinstance(rec, Channel):
-                channels[rec.id] = (rec.topic, rec.schema_id, rec.message_encoding)
-            elif isinstance(rec, Statistics):
-                stats = rec
-            elif isinstance(rec, ChunkIndex):
-                t0, t1 = rec.message_start_time, rec.message_end_time
-                chunk_index.append(
-                    (t0, rec.chunk_start_offset, frozenset(rec.message_index_offsets))
-                )
-                for cid in rec.message_index_offsets:
+            if op == OP_SCHEMA:
+                sid, name, enc, sdata = schema_record(content, where)
+                schemas[sid] = (name, enc, sdata)
+            elif op == OP_CHANNEL:
+                cid, sid, topic, enc = channel_record(content, where)
+                channels[cid] = (topic, sid, enc)
+            elif op == OP_STATISTICS:
+                stats = statistics_record(content, where)
+            elif op == OP_CHUNK_INDEX:
+                t0, t1, offset, index = chunk_index_record(content, where)
+                chunk_index.append((t0, offset, frozenset(index)))
+                for cid in index:
                     lo_hi = bounds.setdefault(cid, [t0, t1])
                     lo_hi[0] = min(lo_hi[0], t0)
                     lo_hi[1] = max(lo_hi[1], t1)
-    except (McapError, struct.error, UnicodeDecodeError, ValueError):
+    except LogReadError:
         return None  # a damaged summary: the scan reads the data section instead
-    if stats is None:
+    if stats is None or not footer:
         return None
     chunk_index.sort()
     return _Summary(
         schemas,
         channels,
         tuple(chunk_index),
-        dict(stats.channel_message_counts),
+        stats[2],
         {cid: (lo, hi) for cid, (lo, hi) in bounds.items()},
-        (stats.message_start_time, stats.message_end_time),
+        (stats[0], stats[1]),
     )
 
 
@@ -183,8 +190,8 @@ class McapReader(BaseReader):
             self._scan_all()
 
     def _read_summary(self) -> bool:
-        """Topics, counts and times from the summary section, parsed by ``mcap``'s own
-        record types; False when there is none or it is unusable (the scan reads then)."""
+        """Topics, counts and times from the summary section; False when there is none
+        or it is unusable (the scan reads then)."""
         if self.size < 8 + _FOOTER_LEN + 8:
             return False
         footer_at = self.size - 8 - _FOOTER_LEN

@@ -1,8 +1,9 @@
 """MCAP record layout: opcodes, bounds-checked field reads, Schema/Channel/Chunk
-records, and the grouping of a chunk's message records by channel.
+records, the summary's ChunkIndex and Statistics records, and the grouping of a chunk's
+message records by channel.
 
-``mcap`` parses the summary section; these are the records the bulk reader meets in
-the data section itself (inside chunks, or between them), read in place.
+Records are read in place, where the bulk reader meets them: in the data section
+(inside chunks, or between them) and in the summary section.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ __all__ = [
     "channel_record",
     "channel_stats",
     "chunk_header",
+    "chunk_index_record",
     "declared_size",
     "schema_record",
+    "statistics_record",
 ]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -37,6 +40,15 @@ _FEW_CHANNELS = 8
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
+#: a ChunkIndex record's head: message start and end time, chunk offset and length, the
+#: byte length of its map of message index offsets
+_CHUNK_INDEX = struct.Struct("<QQQQI")
+#: a Statistics record's head: message count, schema count (u16), channel, attachment,
+#: metadata and chunk counts (u32), message start and end time, the byte length of its
+#: map of messages per channel
+_STATISTICS = struct.Struct("<QHIIIIQQI")
+#: one entry of a map<uint16, uint64>
+_MAP_ENTRY = 10
 
 
 class Fields:
@@ -88,6 +100,34 @@ def channel_record(content: bytes | memoryview, where: str) -> tuple[int, int, s
     is not read."""
     b = Fields(content, where)
     return b.u16(), b.u16(), b.string(), b.string()
+
+
+def _u16_u64_map(content: bytes | memoryview, at: int, size: int, where: str) -> dict[int, int]:
+    """The map<uint16, uint64> of ``size`` bytes at ``at`` in a record's ``content``."""
+    if size % _MAP_ENTRY or at + size > len(content):
+        raise LogReadError(f"{where}: a record's map runs past its record")
+    k = size // _MAP_ENTRY
+    vals = struct.unpack_from("<" + "HQ" * k, content, at)
+    return dict(zip(vals[0::2], vals[1::2], strict=True))
+
+
+def chunk_index_record(
+    content: bytes | memoryview, where: str
+) -> tuple[int, int, int, dict[int, int]]:
+    """A ChunkIndex record's (message start time, end time, chunk record offset,
+    message index offset per channel id); the fields after the map are not read."""
+    if len(content) < _CHUNK_INDEX.size:
+        raise LogReadError(f"{where}: a chunk index record is too short")
+    t0, t1, offset, _, size = _CHUNK_INDEX.unpack_from(content, 0)
+    return t0, t1, offset, _u16_u64_map(content, _CHUNK_INDEX.size, size, where)
+
+
+def statistics_record(content: bytes | memoryview, where: str) -> tuple[int, int, dict[int, int]]:
+    """A Statistics record's (message start time, end time, messages per channel id)."""
+    if len(content) < _STATISTICS.size:
+        raise LogReadError(f"{where}: a statistics record is too short")
+    *_, t0, t1, size = _STATISTICS.unpack_from(content, 0)
+    return t0, t1, _u16_u64_map(content, _STATISTICS.size, size, where)
 
 
 class ChunkHeader(NamedTuple):
