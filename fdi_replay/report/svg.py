@@ -14,6 +14,7 @@ another one.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Sequence
@@ -35,6 +36,17 @@ def _n(v: float) -> str:
     """A coordinate in pixels: one decimal, no trailing zeros (small pages)."""
     s = f"{v:.1f}"
     return s[:-2] if s.endswith(".0") else s
+
+
+def _points(cmd: list[str], xs: list[float], ys: list[float]) -> str:
+    """``"".join(c + _n(x) + " " + _n(y))`` over the points, made by one ``str.format``
+    of them all (a page has tens of thousands of points; a call of :func:`_n` per
+    coordinate was most of the figures' time): each coordinate has one decimal, so its
+    ``.0`` is the one before a space (x), a command letter or the end (y)."""
+    flat = itertools.chain.from_iterable(zip(cmd, xs, ys, strict=True))
+    text = ("{}{:.1f} {:.1f}" * len(cmd)).format(*flat)
+    text = text.replace(".0 ", " ").replace(".0L", "L").replace(".0M", "M")
+    return text[:-2] if text.endswith(".0") else text
 
 
 def nice_ticks(lo: float, hi: float, target: int = 6) -> list[float]:
@@ -114,10 +126,7 @@ class Panel:
         ys = np.clip(ys, self.y - 4 * self.h, self.y + 5 * self.h)
         start = ok & ~np.concatenate(([False], ok[:-1]))
         cmd = np.where(start[ok], "M", "L").tolist()
-        # each coordinate formatted from a Python float (3× faster than from a NumPy
-        # scalar: a page has tens of thousands of points)
-        px, py = map(_n, xs[ok].tolist()), map(_n, ys[ok].tolist())
-        return "".join(map("{}{} {}".format, cmd, px, py))
+        return _points(cmd, xs[ok].tolist(), ys[ok].tolist())
 
     def line(
         self, x: FloatArray, y: FloatArray, *, color: str, width: float = 1.2, dash: str = ""

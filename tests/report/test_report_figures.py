@@ -355,3 +355,28 @@ def test_same_series_is_allclose_over_the_whole_log() -> None:
     for b in (a.copy(), late, near, a[:-1], np.where(np.isnan(a), 0.0, a)):
         want = a.shape == b.shape and np.allclose(a, b, equal_nan=True)
         assert same_series(a, b) == want
+
+
+def test_path_points_are_each_coordinate_at_one_decimal_without_a_trailing_zero() -> None:
+    """The figures' path data made in one ``str.format`` is, byte for byte, each point's
+    command letter and its coordinates at one decimal with ``.0`` dropped (``_n``), for
+    halves and near-halves (round half to even on the double's exact value), signed
+    zeros, negatives and large values."""
+    from fdi_replay.report.svg import _n, _points
+
+    rng = np.random.default_rng(5)
+    special = [0.0, -0.0, 0.05, -0.05, 0.04, -0.04, 0.25, 0.35, 9.95, -9.95, 1e6, 123456.05]
+    for trial in range(400):
+        n = int(rng.integers(1, 40))
+        pick = trial % 3
+        if pick == 0:
+            v = rng.uniform(-1000, 1000, 2 * n)
+        elif pick == 1:
+            v = np.round(rng.uniform(-100, 100, 2 * n), 2)  # many x.x5
+        else:
+            v = rng.choice(special, 2 * n)
+        xs, ys = v[:n].tolist(), v[n:].tolist()
+        cmd = ["M" if k == 0 or rng.random() < 0.1 else "L" for k in range(n)]
+        want = "".join(f"{c}{_n(x)} {_n(y)}" for c, x, y in zip(cmd, xs, ys, strict=True))
+        assert _points(cmd, xs, ys) == want
+    assert _points(["M", "L"], [1.0, -0.04], [2.25, 3.0]) == "M1 2.2L-0 3"
