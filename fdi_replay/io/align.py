@@ -74,6 +74,16 @@ def _hold(
     return idx, before, stale
 
 
+def _rows_all(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``a.all(axis=1)`` of an (N, n) array, made column by column (NumPy's reduction
+    along a row of a few columns is about ten times slower: 12 against 1 ms on 600k
+    rows of 2)."""
+    out = a[:, 0].copy() if a.shape[1] else np.ones(a.shape[0], bool)
+    for j in range(1, a.shape[1]):
+        out &= a[:, j]
+    return out
+
+
 def _rel(t: int, t0: int) -> float:
     return (t - t0) * 1e-9
 
@@ -131,7 +141,8 @@ def align(
                 int(dup.sum()),
             )
         )
-    missing = ~hq.all(axis=1)
+    complete = _rows_all(hq)
+    missing = ~complete
     if missing.any():
         which = [joints[j] for j in range(len(joints)) if (~hq[:, j]).any()]
         findings.append(
@@ -144,7 +155,7 @@ def align(
                 int(missing.sum()),
             )
         )
-    bad = hq.all(axis=1) & ~np.isfinite(q).all(axis=1)
+    bad = complete & ~_rows_all(np.isfinite(q))
     if bad.any():
         findings.append(
             _Finding(

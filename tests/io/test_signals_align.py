@@ -182,3 +182,18 @@ def test_header_clock_differs_from_log_clock_of_commands(tmp_path: Path) -> None
     assert sig.n_samples == 100
     np.testing.assert_array_equal(sig.u[:, 0], np.arange(100.0))
     assert any(q.kind == "time_base" and "log time for positions" in q.message for q in sig.quality)
+
+
+def test_rows_all_is_numpys_all_along_each_row() -> None:
+    from fdi_replay.io.align import _rows_all
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 7):
+        for p_true in (0.5, 0.95, 1.0):
+            a = rng.random((1000, n)) < p_true
+            got = _rows_all(a)
+            assert got.dtype == bool and got.shape == (1000,)
+            assert np.array_equal(got, a.all(axis=1))
+    a = np.ones((5, 3), bool)
+    _rows_all(a)[:] = False
+    assert a.all()  # its own array: the input is not written through
