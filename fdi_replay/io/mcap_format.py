@@ -43,6 +43,7 @@ from fdi_replay.io.mcap_records import (
     chunk_header,
     chunk_index_record,
     declared_size,
+    records,
     schema_record,
     statistics_record,
 )
@@ -105,15 +106,10 @@ def _parse_summary(data: bytes) -> _Summary | None:
     chunk_index: list[tuple[int, int, frozenset[int]]] = []
     bounds: dict[int, list[int]] = {}
     view = memoryview(data)
-    i, end, footer = 0, len(data), False
+    footer = False
     try:
-        while i + 9 <= end:
-            op = data[i]
-            (n,) = struct.unpack_from("<Q", data, i + 1)
-            if n > end - i - 9:
-                return None  # a record runs past the end: damaged
-            content = view[i + 9 : i + 9 + n]
-            i += 9 + n
+        for op, at, n in records(data, f"{where}: a record runs past its end"):
+            content = view[at : at + n]
             if op == OP_FOOTER:
                 footer = True
                 break
@@ -518,18 +514,13 @@ class McapReader(BaseReader):
         if head[0] != OP_CHUNK or length > self.size - chunk - 9:
             return super().first_message(topic)
         buf = self._decompress(self._fh.read(length), where).tobytes()
-        i, end = 0, len(buf)
-        while i + 9 <= end:
-            op = buf[i]
-            (n,) = struct.unpack_from("<Q", buf, i + 1)
-            if n > end - i - 9:
-                raise LogReadError(f"{where}: chunk records are malformed; the log is corrupt")
+        malformed = f"{where}: chunk records are malformed; the log is corrupt"
+        for op, at, n in records(buf, malformed):
             if op == OP_MESSAGE and n >= 22:  # channel u16, sequence u32, two u64 times
-                (cid,) = struct.unpack_from("<H", buf, i + 9)
+                (cid,) = struct.unpack_from("<H", buf, at)
                 if cid in cids:
-                    (log_ns,) = struct.unpack_from("<Q", buf, i + 15)
-                    return Message(topic, int(log_ns), buf[i + 31 : i + 9 + n])
-            i += 9 + n
+                    (log_ns,) = struct.unpack_from("<Q", buf, at + 6)
+                    return Message(topic, int(log_ns), buf[at + 22 : at + n])
         return super().first_message(topic)
 
     def batches(self, topics: set[str]) -> Iterator[Batch]:

@@ -27,6 +27,7 @@ __all__ = [
     "chunk_header",
     "chunk_index_record",
     "declared_size",
+    "records",
     "schema_record",
     "statistics_record",
 ]
@@ -87,6 +88,19 @@ class Fields:
 
     def blob32(self) -> bytes:
         return self.take(self.u32())
+
+
+def records(buf: bytes | memoryview, malformed: str) -> Iterator[tuple[int, int, int]]:
+    """(opcode, content offset, content length) of each record of ``buf`` in turn, up
+    to its last whole record head; a record whose length runs past the end raises
+    :class:`LogReadError` with the message ``malformed``."""
+    i, end = 0, len(buf)
+    while i + 9 <= end:
+        (n,) = _U64.unpack_from(buf, i + 1)
+        if n > end - i - 9:
+            raise LogReadError(malformed)
+        yield buf[i], i + 9, n
+        i += 9 + n
 
 
 def schema_record(content: bytes | memoryview, where: str) -> tuple[int, str, str, bytes]:
