@@ -143,7 +143,9 @@ def _gather(  # noqa: PLR0917 - numba: positional only
 ) -> int:  # pragma: no cover - compiled
     # unsigned offsets (no negative-index wraparound to check) and a compare without an
     # early exit let LLVM vectorise the byte loops: three times the speed of a
-    # byte-by-byte compare that stops at the first difference
+    # byte-by-byte compare that stops at the first difference. Span s of row n goes to
+    # out[rows · start_s + n · length_s]: each span's rows are one contiguous block
+    rows = np.uint64(offsets.shape[0])
     n_ok = 0
     for r in range(offsets.shape[0]):
         o = np.uint64(offsets[r])
@@ -162,8 +164,9 @@ def _gather(  # noqa: PLR0917 - numba: positional only
             for s in range(spans.shape[0]):
                 a = o + np.uint64(spans[s, 0])
                 n = np.uint64(spans[s, 1])
+                d = rows * w + np.uint64(n_ok) * n
                 for b in range(n):
-                    out[n_ok, w + b] = buf[a + b]
+                    out[d + b] = buf[a + b]
                 w += n
             n_ok += 1
     return n_ok
@@ -181,16 +184,22 @@ def gather_matching(
     fixed: NDArray[np.int64],
     fixed_val: NDArray[np.uint8],
     spans: NDArray[np.int64],
-) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
+) -> tuple[NDArray[np.bool_], list[NDArray[np.uint8]]]:
     """Rows whose bytes in the ``fixed`` runs equal ``fixed_val``, and their ``spans`` bytes.
 
     ``fixed`` and ``spans`` are (k, 2): (offset, length) byte ranges inside each message
     (every message at ``offsets`` must hold them all). ``fixed_val`` is the expected bytes
-    of the ``fixed`` runs one after the other; each output row holds the ``spans``
-    bytes one after the other.
+    of the ``fixed`` runs one after the other. Per span, a C-contiguous (rows, length)
+    block of the matching rows' bytes, so a span of values is viewed as an array that
+    copies in one block.
     """
-    width = int(spans[:, 1].sum()) if spans.size else 0
-    out = np.empty((offsets.shape[0], width), np.uint8)
-    ok = np.empty(offsets.shape[0], np.bool_)
+    rows = offsets.shape[0]
+    lengths = spans[:, 1].tolist() if spans.size else []
+    out = np.empty(rows * sum(lengths), np.uint8)
+    ok = np.empty(rows, np.bool_)
     n_ok = _gather(buf, offsets, fixed, fixed_val, spans, out, ok)
-    return ok, out[:n_ok]
+    blocks, at = [], 0
+    for n in lengths:
+        blocks.append(out[at : at + n_ok * n].reshape(n_ok, n))
+        at += rows * n
+    return ok, blocks

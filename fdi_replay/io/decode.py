@@ -88,6 +88,113 @@ class _Part:
     names: tuple[str, ...]
     values: tuple[NDArray[np.float64], ...]  # per FIELDS, (m, len(names)) or (m, 0)
     fast: bool
+    #: per FIELDS, which values the messages carried (None: all those of ``values``)
+    has: tuple[NDArray[np.bool_], ...] | None = None
+
+
+class _Rows:
+    """One JointState topic's decoded rows in the order they come.
+
+    When the log tells the topic's message count (``cap``, e.g. an MCAP summary's
+    statistics) and every part names the same joints in the same order (the usual
+    log), each part is copied straight into arrays of ``cap`` rows, which are the
+    result: the parts are not held until the end and copied again (on a 7-joint hour
+    they are about 630 MB). Rows never written are never touched, so a count that is
+    too large costs no memory. Otherwise — no count, another joint list,
+    more rows than counted — the rows so far become one part and the parts are joined
+    by :func:`_assemble`, as they would have been."""
+
+    def __init__(self, cap: int, keep: tuple[bool, ...], tally: Tally) -> None:
+        self.cap = cap
+        self.keep = keep
+        self.tally = tally
+        self.parts: list[_Part] = []
+        self.n = 0
+        self.n_fast = 0
+        self.n_fast_spilled = 0  # rows of fast parts in the part the arrays became
+        self.names: tuple[str, ...] | None = None
+        self.seq = self.log_ns = self.header_ns = np.empty(0, np.int64)
+        self.values: dict[str, NDArray[np.float64]] = {}
+        self.has: dict[str, NDArray[np.bool_]] = {}
+
+    def _open(self, names: tuple[str, ...]) -> bool:
+        """Allocate the arrays for ``names`` (within the budgets); False when not."""
+        b = self.tally.budgets
+        nj = len(names)
+        if nj > b.joints or self.cap > b.samples or self.cap * nj > b.cells:
+            return False  # _assemble refuses what is really over, with its message
+        cap = self.cap
+        self.names = names
+        self.seq = np.empty(cap, np.int64)
+        self.log_ns = np.empty(cap, np.int64)
+        self.header_ns = np.empty(cap, np.int64)
+        kept = [f for k, f in enumerate(FIELDS) if self.keep[k]]
+        self.values = {f: np.empty((cap, nj)) for f in kept}
+        self.has = {f: np.zeros((cap, nj), bool) for f in kept}
+        return True
+
+    def append(self, p: _Part) -> None:
+        """Take part ``p``: into the arrays where it fits them, else as a part."""
+        m = int(p.seq.shape[0])
+        if not self.parts and self.cap > 0:
+            if self.names is None and not self._open(p.names):
+                self.cap = 0
+            elif p.names == self.names and self.n + m <= self.cap:
+                self._write(p, m)
+                return
+            self._spill()
+        self.parts.append(p)
+
+    def _write(self, p: _Part, m: int) -> None:
+        sl = slice(self.n, self.n + m)
+        self.seq[sl] = p.seq
+        self.log_ns[sl] = p.log_ns
+        self.header_ns[sl] = p.header_ns
+        nj = len(p.names)
+        for k, f in enumerate(FIELDS):
+            if not self.keep[k]:
+                continue
+            v = p.values[k]
+            if v.shape[1] == nj:
+                self.values[f][sl] = v
+                self.has[f][sl] = True
+            else:  # (the decoders give a field all the names' values or none)
+                self.values[f][sl] = np.nan
+        self.n += m
+        if p.fast:
+            self.n_fast += m
+
+    def _spill(self) -> None:
+        """The rows written so far as the first part; the arrays are not written again."""
+        if self.names is not None and self.n:
+            n, kept = self.n, list(zip(self.keep, FIELDS, strict=True))
+            vals = tuple(self.values[f][:n] if k else np.empty((n, 0)) for k, f in kept)
+            has = tuple(self.has[f][:n] if k else np.empty((n, 0), bool) for k, f in kept)
+            head = _Part(
+                self.seq[:n], self.log_ns[:n], self.header_ns[:n], self.names, vals,
+                fast=False, has=has,
+            )  # fmt: skip
+            self.parts.append(head)
+            self.n_fast_spilled = self.n_fast
+        self.cap = 0
+
+    def result(self, topic: str) -> JointStateArrays:
+        """The topic's arrays, sorted by log time (see :func:`_assemble`)."""
+        if self.parts or self.names is None:
+            arr = _assemble(topic, self.parts, self.tally, self.keep)
+            arr.n_fast += self.n_fast_spilled
+            arr.n_generic = arr.n - arr.n_fast
+            return arr
+        n, names = self.n, self.names
+        where = f"{self.tally.where}: topic {printable(topic)!r}"
+        self.tally.check("samples", n, where)
+        self.tally.check("cells", n * len(names), where)
+        return _in_order(
+            topic, self.seq[:n], self.log_ns[:n], self.header_ns[:n], names,
+            {f: v[:n] for f, v in self.values.items()},
+            {f: h[:n] for f, h in self.has.items()},
+            self.n_fast,
+        )  # fmt: skip
 
 
 def load_joint_states(
@@ -109,7 +216,12 @@ def load_joint_states(
             raise TopicError(
                 f"{reader.path}: topic {t!r} is {reader.topics[t].msgtype}, not JointState"
             )
-    parts: dict[str, list[_Part]] = {t: [] for t in wanted}
+    # each topic's rows straight into arrays of its message count, where the log tells
+    # it for the whole read (not for one piece of the log)
+    whole = reader.window_ns is None
+    parts = {
+        t: _Rows(reader.topics[t].count if whole else 0, keep[t], reader.tally) for t in wanted
+    }
     layouts: dict[str, dict[int, list[Layout]]] = {t: {} for t in wanted}
     seq_base = dict.fromkeys(wanted, 0)
     malformed = dict.fromkeys(wanted, 0)
@@ -139,7 +251,7 @@ def load_joint_states(
             parts[b.topic].append(_Part(seq[k : k + 1], b.log_ns[k : k + 1], *part, fast=False))
     out = {}
     for t in wanted:
-        arr = _assemble(t, parts[t], reader.tally, keep[t])
+        arr = parts[t].result(t)
         arr.n_layouts = sum(len(v) for v in layouts[t].values())
         arr.n_malformed = malformed[t]
         arr.n_undecodable = undecodable[t]
@@ -163,7 +275,7 @@ def _fast_batch(  # noqa: PLR0917
     kind: str,
     seq: NDArray[np.int64],
     layouts: dict[int, list[Layout]],
-    parts: list[_Part],
+    parts: _Rows,
     keep: tuple[bool, ...],
 ) -> NDArray[np.int64]:
     """Decode what matches a known layout; return indices left for the generic decoder."""
@@ -422,10 +534,25 @@ def _assemble(
                 values[f][sl] = np.nan
             if v.shape[1] and cols:
                 values[f][sl, at] = v
-                has[f][sl, at] = True
+                has[f][sl, at] = True if p.has is None else p.has[k]
         if p.fast:
             n_fast += m
         row += m
+    return _in_order(topic, seq, log_ns, header_ns, tuple(names), values, has, n_fast)
+
+
+def _in_order(  # noqa: PLR0917
+    topic: str,
+    seq: NDArray[np.int64],
+    log_ns: NDArray[np.int64],
+    header_ns: NDArray[np.int64],
+    names: tuple[str, ...],
+    values: dict[str, NDArray[np.float64]],
+    has: dict[str, NDArray[np.bool_]],
+    n_fast: int,
+) -> JointStateArrays:
+    """The rows sorted by (log time, arrival ``seq``): as they are when already so."""
+    total = int(seq.shape[0])
     if total < 2 or (
         (np.diff(log_ns) >= 0).all() and ((np.diff(log_ns) > 0) | (np.diff(seq) > 0)).all()
     ):
@@ -436,7 +563,7 @@ def _assemble(
         topic,
         log_ns[order],
         header_ns[order],
-        tuple(names),
+        names,
         {f: v[order] for f, v in values.items()},
         {f: h[order] for f, h in has.items()},
         n_fast=n_fast,

@@ -165,8 +165,8 @@ def decode_same_layout(
     Returns ``(ok, stamp_ns, (position, velocity, effort))`` for the rows where
     the fixed bytes match the template (``ok``); the arrays hold only those rows.
     ``keep`` (per field, default all): a field not kept is not copied out and comes
-    back with no columns. The value arrays are views of one gathered block (a row
-    apart: strided), for the caller to copy where it keeps them.
+    back with no columns. Each value array is a C-contiguous view of its gathered block,
+    for the caller to copy where it keeps it.
     """
     keep = keep if keep is not None else (True,) * len(layout.arrays)
     fixed_runs, fixed_val = layout.fixed_runs
@@ -178,24 +178,23 @@ def decode_same_layout(
     ).reshape(-1, 2)
     from fdi_replay.io._scan import gather_matching  # compiled: loaded when first used
 
-    ok, rows = gather_matching(buf, offsets, fixed_runs, fixed_val, spans)
+    ok, blocks = gather_matching(buf, offsets, fixed_runs, fixed_val, spans)
+    n_ok = int(np.count_nonzero(ok))
     if layout.stamp_off >= 0:
+        head = blocks.pop(0)
         signed = "<i4" if layout.kind == "cdr" else "<u4"
-        sec = rows[:, 0:4].view(signed)[:, 0].astype(np.int64)
-        nsec = rows[:, 4:8].view("<u4")[:, 0].astype(np.int64)
+        sec = head[:, 0:4].view(signed)[:, 0].astype(np.int64)
+        nsec = head[:, 4:8].view("<u4")[:, 0].astype(np.int64)
         stamp = sec * 1_000_000_000 + nsec
-        col = 8
     else:
-        stamp = np.zeros(rows.shape[0], np.int64)
-        col = 0
+        stamp = np.zeros(n_ok, np.int64)
     values = []
+    taken = iter(blocks)
     for (_, count), k in zip(layout.arrays, keep, strict=True):
         if not k:
-            values.append(np.empty((rows.shape[0], 0)))
+            values.append(np.empty((n_ok, 0)))
             continue
-        block = rows[:, col : col + 8 * count]
-        col += 8 * count
-        # a view of the gathered rows, not a copy: the caller copies it into its arrays
-        v = block.view("<f8").reshape(rows.shape[0], count)
+        # a view of the gathered block, C-contiguous: the caller copies it in one piece
+        v = next(taken).view("<f8").reshape(n_ok, count)
         values.append(v if v.dtype.isnative else v.astype(np.float64))
     return ok, stamp, tuple(values)

@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 from logfixtures import JS, write_mcap
 
+from fdi_replay.budgets import Tally
 from fdi_replay.io import open_log
 from fdi_replay.io._scan import byte_runs, gather_matching
+from fdi_replay.io.decode import _assemble, _Part, _Rows
+from fdi_replay.io.jointstate import FIELDS
 from fdi_replay.io.mcap_records import by_channel
 
 T0 = 1_600_000_000_000_000_000
@@ -92,9 +95,13 @@ def test_gather_takes_exactly_the_messages_whose_fixed_bytes_match() -> None:
     for k in range(m):
         buf[offsets[k] : offsets[k] + size] = msgs[k]
     spans = np.array([[4, 8], [20, 16]], np.int64)
-    ok, rows = gather_matching(buf, offsets, byte_runs(fixed), template[fixed], spans)
+    ok, blocks = gather_matching(buf, offsets, byte_runs(fixed), template[fixed], spans)
     np.testing.assert_array_equal(ok, ~spoil)
-    np.testing.assert_array_equal(rows, np.hstack([msgs[~spoil, 4:12], msgs[~spoil, 20:36]]))
+    assert len(blocks) == 2
+    np.testing.assert_array_equal(blocks[0], msgs[~spoil, 4:12])
+    np.testing.assert_array_equal(blocks[1], msgs[~spoil, 20:36])
+    # each span's rows are one block: its values view without a stride between rows
+    assert all(b.flags.c_contiguous for b in blocks)
 
 
 @pytest.mark.parametrize("fast", [True, False])
@@ -130,3 +137,51 @@ def test_a_joint_or_field_a_message_lacks_is_nan_and_not_had(tmp_path: Path, fas
     np.testing.assert_array_equal(js.has["position"][:, col], ~np.isnan(want_p))
     np.testing.assert_array_equal(js.has["effort"][:, col], ~np.isnan(want_e))
     assert np.isnan(js.values["velocity"]).all() and not js.has["velocity"].any()
+
+
+def _parts(rng: np.random.Generator, n_parts: int, switch: int) -> list[_Part]:
+    """Parts as the decoders make them, some lacking a field (no values, not had); from
+    part ``switch`` on they name the joints in another order (and one more)."""
+    out, seq, t = [], 0, T0
+    for k in range(n_parts):
+        names = NAMES if k < switch else ("joint3", "joint2", "joint1")
+        m = int(rng.integers(1, 40))
+        vals = tuple(
+            np.empty((m, 0)) if rng.random() < 0.2 else rng.normal(size=(m, len(names)))
+            for _ in FIELDS
+        )
+        # log times may repeat and step back, so the rows may need sorting
+        log_ns = t + np.sort(rng.integers(-3, 50, m)) * DT
+        t = int(log_ns[-1])
+        header = rng.integers(0, 10**9, m)
+        out.append(_Part(np.arange(seq, seq + m), log_ns, header, names, vals, bool(k % 2)))
+        seq += m
+    return out
+
+
+@pytest.mark.parametrize("switch", [10**6, 0, 9])
+@pytest.mark.parametrize("cap", ["exact", "short", "long", "none"])
+def test_rows_written_in_place_equal_the_joined_parts(switch: int, cap: str) -> None:
+    rng = np.random.default_rng(switch % 97 + len(cap))
+    parts = _parts(rng, 30, switch)
+    total = sum(p.seq.shape[0] for p in parts)
+    keep = (True, False, True)
+    tally = Tally(10**6, "log.mcap")
+    want = _assemble("/js", list(parts), tally, keep)
+    size = {"exact": total, "short": total - 5, "long": 3 * total, "none": 0}[cap]
+    rows = _Rows(size, keep, tally)
+    for p in parts:
+        rows.append(p)
+    # in place only while every part fits the arrays and names the joints alike
+    alike = switch == 0 or switch >= len(parts)
+    assert (not rows.parts) == (cap in ("exact", "long") and alike)
+    got = rows.result("/js")
+    assert got.names == want.names
+    np.testing.assert_array_equal(got.log_ns, want.log_ns)
+    np.testing.assert_array_equal(got.header_ns, want.header_ns)
+    assert got.values.keys() == want.values.keys() == {"position", "effort"}
+    for f in want.values:
+        np.testing.assert_array_equal(got.values[f], want.values[f])  # NaN where not had
+        np.testing.assert_array_equal(got.has[f], want.has[f])
+    assert (got.n_fast, got.n_generic) == (want.n_fast, want.n_generic)
+    assert got.n_fast == sum(p.seq.shape[0] for p in parts if p.fast)
