@@ -62,9 +62,14 @@ class _Finding:
 
 def _hold(
     stream_t: NDArray[np.int64], t: NDArray[np.int64], max_gap_ns: int
-) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
-    """Zero-order hold of a stream with times ``stream_t`` (non-empty, sorted) at ``t``:
-    (index of the held sample, before-first mask, stale mask)."""
+) -> tuple[NDArray[np.int64] | None, NDArray[np.bool_], NDArray[np.bool_]]:
+    """Zero-order hold of a stream with times ``stream_t`` (non-empty, sorted) at ``t``
+    (strictly increasing): (index of the held sample, before-first mask, stale mask).
+    The index is None when the stream has exactly the times ``t`` (commands stamped
+    with the positions: each sample holds its own)."""
+    if stream_t.shape == t.shape and np.array_equal(stream_t, t):
+        none = np.zeros(t.shape, bool)
+        return None, none, none
     idx = np.searchsorted(stream_t, t, side="right") - 1
     before = idx < 0
     if stream_t.shape[0] > 2:  # a slow command stream is not stale between its own samples
@@ -72,6 +77,37 @@ def _hold(
     np.clip(idx, 0, stream_t.shape[0] - 1, out=idx)
     stale = ~before & ((t - stream_t[idx]) > max_gap_ns)
     return idx, before, stale
+
+
+def _runs_of_shared_times(commands: list[Stream]) -> list[tuple[int, int]]:
+    """(first, end) of each run of consecutive joints whose streams share one time array."""
+    runs: list[tuple[int, int]] = []
+    for j, s in enumerate(commands):
+        if runs and s.t is commands[runs[-1][0]].t:
+            runs[-1] = (runs[-1][0], j + 1)
+        else:
+            runs.append((j, j + 1))
+    return runs
+
+
+#: rows of ``u`` filled at a time, every column of them while they are in the cache
+_FILL_ROWS = 1 << 15
+
+
+def _fill_columns(
+    u: NDArray[np.float64],
+    j0: int,
+    values: list[NDArray[np.float64]],
+    idx: NDArray[np.int64] | None,
+) -> None:
+    """``u[:, j0 + k] = values[k][idx]`` (``values[k]`` itself for no ``idx``), by blocks of
+    rows: column by column over all of ``u``, each column's pass would go through the
+    whole array (on an hour of 7 joints 0.18 against 0.07 s)."""
+    for a in range(0, u.shape[0], _FILL_ROWS):
+        b = min(a + _FILL_ROWS, u.shape[0])
+        at = None if idx is None else idx[a:b]
+        for k, v in enumerate(values):
+            u[a:b, j0 + k] = v[a:b] if at is None else v[at]
 
 
 def _rows_all(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -167,6 +203,8 @@ def align(
             )
         )
     keep = ~dup & ~missing & ~bad
+    checked_t: NDArray[np.int64] | None = None  # the command times last checked for order
+    backwards = False
     for j, s in enumerate(commands):
         nonfinite = ~np.isfinite(s.v)
         if nonfinite.any():
@@ -181,9 +219,12 @@ def align(
                 )
             )
             commands[j] = Stream(s.t[~nonfinite], s.v[~nonfinite])
-        if (np.diff(commands[j].t) < 0).any():
-            o = np.argsort(commands[j].t, kind="stable")
-            commands[j] = Stream(commands[j].t[o], commands[j].v[o])
+        ct = commands[j].t
+        if ct is not checked_t:  # joints of one command message share their times
+            checked_t, backwards = ct, bool((np.diff(ct) < 0).any())
+        if backwards:
+            o = np.argsort(ct, kind="stable")
+            commands[j] = Stream(ct[o], commands[j].v[o])
     # time window (seconds from the log start)
     if options.start_s is not None:
         keep &= t >= base0 + round(options.start_s * 1e9)
@@ -252,17 +293,16 @@ def align(
     u = np.empty((t.shape[0], len(joints)))
     drop_before = np.zeros(t.shape, bool)
     drop_stale = np.zeros(t.shape, bool)
-    held_t: NDArray[np.int64] | None = None  # the times `idx` holds (None: none yet)
-    idx = np.empty(0, np.int64)
     for j, s in enumerate(commands):
         if s.t.shape[0] == 0:
             raise SignalError(f"no finite commands for joint {joints[j]!r}")
-        if s.t is not held_t:  # joints of one command message share their times: held once
-            held_t = s.t
-            idx, before, stale = _hold(s.t, t, max_gap_ns)
-            drop_before |= before
-            drop_stale |= stale
-        u[:, j] = s.v[idx]
+    # joints of one command message share their times: held once for each run of them
+    for j0, j1 in _runs_of_shared_times(commands):
+        idx, before, stale = _hold(commands[j0].t, t, max_gap_ns)
+        drop_before |= before
+        drop_stale |= stale
+        _fill_columns(u, j0, [s.v for s in commands[j0:j1]], idx)
+        del idx
     if drop_before.any():
         findings.append(
             _Finding(

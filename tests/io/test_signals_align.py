@@ -197,3 +197,51 @@ def test_rows_all_is_numpys_all_along_each_row() -> None:
     a = np.ones((5, 3), bool)
     _rows_all(a)[:] = False
     assert a.all()  # its own array: the input is not written through
+
+
+def test_a_stream_stamped_with_the_positions_holds_each_sample_its_own() -> None:
+    from fdi_replay.io.align import _hold
+
+    t = T0 + np.cumsum(np.random.default_rng(4).integers(1, 5, 500)) * MS
+    idx, before, stale = _hold(t.copy(), t, 10 * MS)  # equal times, another array
+    assert idx is None and not before.any() and not stale.any()
+    # what the general hold gives for them
+    ref = np.searchsorted(t, t, side="right") - 1
+    assert np.array_equal(ref, np.arange(t.shape[0]))
+    # one stamp apart: the general hold, the sample before held
+    shifted = t.copy()
+    shifted[7] += 1
+    idx, before, stale = _hold(shifted, t, 10 * MS)
+    assert idx is not None and idx[7] == 6 and np.array_equal(np.delete(idx, 7), np.delete(ref, 7))
+
+
+@pytest.mark.parametrize("with_idx", [False, True])
+def test_columns_filled_by_blocks_equal_the_column_copies(with_idx: bool) -> None:
+    from fdi_replay.io.align import _FILL_ROWS, _fill_columns
+
+    rng = np.random.default_rng(int(with_idx))
+    n = 2 * _FILL_ROWS + 123  # three blocks, the last a short one
+    src = rng.normal(size=(n + 40, 5))
+    idx = np.sort(rng.integers(0, n + 40, n)) if with_idx else None
+    u = np.full((n, 6), np.nan)
+    _fill_columns(u, 1, [src[:n, k] if idx is None else src[:, k] for k in range(5)], idx)
+    want = src[:n] if idx is None else src[idx]
+    assert np.isnan(u[:, 0]).all()  # the columns before j0 untouched
+    np.testing.assert_array_equal(u[:, 1:], want)
+
+
+def test_commands_of_joints_apart_in_time_are_held_on_their_own(tmp_path: Path) -> None:
+    # joint2's command NaN now and then: its stream loses those samples (and so its
+    # times), so the joints are held in two runs, each the last finite command
+    pos = ramp_positions(60)
+    cmd: list[JS | F64Array] = [
+        JS(p.log_ns, ("joint1", "joint2"),
+           effort=(float(k), float("nan") if k % 7 == 3 else -float(k)), stamp_ns=p.stamp_ns)
+        for k, p in enumerate(pos)
+    ]  # fmt: skip
+    sig = load_signals(write(tmp_path, pos, cmd))
+    k = (sig.t_ns - T0) // MS
+    np.testing.assert_array_equal(sig.u[:, 0], k)
+    np.testing.assert_array_equal(sig.u[:, 1], -np.where(k % 7 == 3, k - 1, k))
+    nan = [q for q in sig.quality if q.kind == "nan"]
+    assert nan and "joint2" in nan[0].message
