@@ -121,12 +121,19 @@ def _digits(y: FloatArray) -> int:
 
 def _values(y: FloatArray) -> list[float | None]:
     """JSON numbers at 4–5 significant digits of the series' largest value; NaN → null."""
-    rounded = np.round(y, _digits(y))
-    return [None if not math.isfinite(v) else v for v in rounded.tolist()]
+    return _finite_or_none(np.round(y, _digits(y)))
 
 
 def _times(t: FloatArray) -> list[float | None]:
-    return [None if not math.isfinite(v) else v for v in np.round(t, 6).tolist()]
+    return _finite_or_none(np.round(t, 6))
+
+
+def _finite_or_none(x: FloatArray) -> list[float | None]:
+    """``x`` as Python floats, None where a value is not finite (JSON's null)."""
+    out: list[float | None] = x.tolist()
+    for k in np.flatnonzero(~np.isfinite(x)).tolist():
+        out[k] = None
+    return out
 
 
 def _gapped(idx: NDArray[np.intp], segments: list[tuple[int, int]]) -> list[int]:

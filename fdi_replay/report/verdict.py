@@ -51,7 +51,11 @@ def finite_residual(outcome: SchemeOutcome, joint: str) -> bool:
     r = np.asarray(outcome.result.r)
     if r.ndim != 2 or r.shape[0] == 0:
         return False
-    return bool(np.isfinite(r[:, names.index(joint)]).any())
+    col = r[:, names.index(joint)]
+    # block by block, from the start: a residual is finite from its first samples on, so
+    # an hour's column (29 MB, strided) is rarely read beyond the first block
+    step = 1 << 14
+    return any(bool(np.isfinite(col[k : k + step]).any()) for k in range(0, col.shape[0], step))
 
 
 def _mismatch(outcome: SchemeOutcome, joint: str) -> JointMismatch | None:

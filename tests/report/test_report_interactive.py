@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import re
 from pathlib import Path
 
@@ -163,3 +164,24 @@ def test_the_estimates_chart_draws_each_ratio_to_its_start_at_the_times_drawn() 
             assert np.array(s["y"], dtype=float) == pytest.approx(want, rel=1e-3)
             drawn += 1
     assert drawn == len(res.theta)
+
+
+def test_chart_numbers_are_the_values_with_null_where_not_finite() -> None:
+    from fdi_replay.report.interactive import _finite_or_none, _times, _values
+
+    rng = np.random.default_rng(2)
+    y = rng.normal(size=500) * 1e-3
+    y[[0, 7, 499]] = np.nan
+    y[[3, 4]] = np.inf, -np.inf
+    y[9] = -0.0
+    for x in (y, np.zeros(0), np.full(3, np.nan)):
+        got = _finite_or_none(x)
+        assert got == [v if math.isfinite(v) else None for v in x.tolist()]
+        assert all(v is None or type(v) is float for v in got)  # Python floats, for JSON
+    assert str(_finite_or_none(y)[9]) == "-0.0"
+    vals = _values(y)  # rounded to 4-5 significant digits of the largest finite value
+    top = float(np.max(np.abs(y[np.isfinite(y)])))
+    for v, x in zip(vals, y.tolist(), strict=True):
+        assert (v is None) == (not math.isfinite(x))
+        assert v is None or abs(v - x) <= 1e-4 * top
+    assert _times(np.array([0.1234567, np.nan])) == [0.123457, None]

@@ -11,7 +11,7 @@ import numpy as np
 from fdi_replay.report import write_reports
 from fdi_replay.report.glossary import GLOSSARY
 from fdi_replay.report.synthetic import synthetic_input
-from fdi_replay.report.verdict import evidence, joint_verdicts
+from fdi_replay.report.verdict import evidence, finite_residual, joint_verdicts
 from fdi_replay.results import Event, JointMismatch
 
 
@@ -54,6 +54,22 @@ def test_joint_without_residual_is_not_analysed() -> None:
     ]
     v = {x.joint: x.verdict for x in joint_verdicts(data)}
     assert v == {"joint1": "fault", "joint2": "not analysed"}
+
+
+def test_a_residual_finite_anywhere_is_one_to_analyse() -> None:
+    o = synthetic_input().outcomes[0]
+    # longer than the synthetic log: several of the blocks the search goes by
+    r = np.tile(o.result.r, (9, 1))
+    o = dataclasses.replace(o, result=dataclasses.replace(o.result, r=r))
+    r[:, 1] = np.nan
+    assert finite_residual(o, "joint1") and not finite_residual(o, "joint2")
+    for k in (r.shape[0] - 1, r.shape[0] // 2, 0):  # late, in the middle, first
+        r[:, 1] = np.nan
+        r[k, 1] = 0.0
+        assert finite_residual(o, "joint2")
+    r[:, 1] = np.inf  # infinite is not finite
+    assert not finite_residual(o, "joint2")
+    assert not finite_residual(o, "joint9")  # not a joint of the scheme
 
 
 def test_evidence_names_the_fit_and_r2() -> None:
