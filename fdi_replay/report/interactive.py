@@ -111,6 +111,14 @@ def _kept(indices: list[NDArray[np.intp]], n: int, columns: int = COLUMNS) -> ND
     return np.unique(np.concatenate([*indices, np.array([0, n - 1], dtype=np.intp)]))
 
 
+def _extremes(y: FloatArray, idx: NDArray[np.intp]) -> FloatArray:
+    """The samples ``idx`` of ``y`` its min/max decimation picked: each bin's smallest and
+    largest value (NaN aside), so the same finite extremes as ``y`` when no pick is ±∞
+    (an infinite value can hide a bin's finite extreme: then all of ``y``)."""
+    picked = y[idx]
+    return y if np.isinf(picked).any() else picked
+
+
 def _digits(y: FloatArray) -> int:
     finite = np.abs(y[np.isfinite(y)])
     top = float(finite.max()) if finite.size else 0.0
@@ -309,7 +317,7 @@ def residual_group(data: ReportInput, o: SchemeOutcome) -> dict[str, Any]:
             series.append(("raw r", r, {"color": SIGNAL_COLOR, "alpha": 0.22, "width": 1}))
             series.append(("filtered r", rf, {"color": SIGNAL_COLOR, "width": 1.6}))
             key = [rf_idx[j], r_idx[j]]
-            lim, _ = focus_limit(rf, h_f)
+            lim, _ = focus_limit(_extremes(rf, rf_idx[j]), h_f)
             y_range = None if lim is None else (-lim, lim)
         else:
             series.append(("r", r, {"color": SIGNAL_COLOR, "width": 1.4}))

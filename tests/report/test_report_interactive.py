@@ -185,3 +185,23 @@ def test_chart_numbers_are_the_values_with_null_where_not_finite() -> None:
         assert (v is None) == (not math.isfinite(x))
         assert v is None or abs(v - x) <= 1e-4 * top
     assert _times(np.array([0.1234567, np.nan])) == [0.123457, None]
+
+
+def test_the_decimations_picks_hold_the_finite_extremes() -> None:
+    from fdi_replay.report.decimate import finite_range, minmax_indices
+    from fdi_replay.report.interactive import _extremes
+
+    rng = np.random.default_rng(8)
+    for n in (100, 5_000, 123_457):
+        y = rng.normal(size=n).cumsum()
+        y[rng.random(n) < 0.05] = np.nan
+        y[: n // 50] = np.nan  # whole bins of NaN
+        idx = minmax_indices(y, COLUMNS)
+        assert finite_range(_extremes(y, idx)) == finite_range(y)
+        # an infinite value: its bin's pick, which hides the finite extreme beside it
+        z = y.copy()
+        k = int(np.nanargmax(z))
+        z[k + 1 if k + 1 < n else k - 1] = np.inf
+        zi = minmax_indices(z, COLUMNS)
+        assert _extremes(z, zi) is z
+        assert finite_range(_extremes(z, zi)) == finite_range(z)
