@@ -169,6 +169,14 @@ class Signals:
         return out
 
     @property
+    def duration_s(self) -> float:
+        """Seconds from the first sample to the last (``t_s[-1]``, without making
+        ``t_s``); 0 with no samples."""
+        if not self.t_ns.shape[0]:
+            return 0.0
+        return float(np.float64(self.t_ns[-1] - self.t_ns[0]) * 1e-9)
+
+    @property
     def n_samples(self) -> int:
         """Number of samples N."""
         return int(self.t_ns.shape[0])

@@ -149,3 +149,27 @@ def test_a_packed_fit_reads_as_the_dict_it_was_made_from() -> None:
     assert as_packed == event and as_packed.to_dict() == event.to_dict()
     # the same line of events.json
     assert _line(_event_dict(as_packed, "")) == _line(_event_dict(event, ""))
+
+
+def test_a_logs_duration_is_the_last_of_its_sample_times() -> None:
+    import dataclasses
+
+    from fdi_replay.report.synthetic import synthetic_input
+    from fdi_replay.signals import Signals
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 1000):
+        # stamps of today's clock (1.7e18 ns), irregular steps
+        t_ns = 1_765_000_000_123_456_789 + np.cumsum(rng.integers(1, 10**7, n)).astype(np.int64)
+        s = Signals(t_ns, np.zeros((n, 2)), np.zeros((n, 2)), ("a", "b"))
+        assert s.duration_s == float(s.t_s[-1])  # to the bit
+    empty = Signals(np.zeros(0, np.int64), np.zeros((0, 1)), np.zeros((0, 1)), ("a",))
+    assert empty.duration_s == 0.0
+    # the report's times: made once, made again for other signals
+    data = synthetic_input()
+    assert data.t_s is data.t_s
+    np.testing.assert_array_equal(data.t_s, data.signals.t_s)
+    later = data.signals.t_ns + np.arange(data.signals.n_samples)  # other times
+    other = dataclasses.replace(data.signals, t_ns=later)
+    data.signals = other
+    np.testing.assert_array_equal(data.t_s, other.t_s)

@@ -290,7 +290,7 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
 def summary_lines(result: AnalysisResult) -> list[str]:
     """The short stdout summary: one header line, one line per event, a verdict."""
     s = result.signals
-    dur = float(s.t_s[-1]) if s.n_samples else 0.0
+    dur = s.duration_s
     n = s.meta.get("n_samples", s.n_samples)  # a pieced log holds a thinned copy
     pieces = f" in {s.meta['pieces']} pieces" if s.meta.get("pieces") else ""
     lines = [

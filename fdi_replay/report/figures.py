@@ -221,7 +221,7 @@ def _per_joint_lines(
     fig.suptitle(
         title, x=LEFT_IN / WIDTH_IN, ha="left", fontsize=11, y=1 - 0.12 / fig.get_figheight()
     )
-    t = data.signals.t_s
+    t = data.t_s
     segs = segments_of(data)
     for j, ax in enumerate(axes):
         if values is None or j >= len(names):

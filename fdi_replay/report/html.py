@@ -346,7 +346,7 @@ def render_html(
     bodies = ia.scripts() if interactive else []
     css = _css() + ("\n" + ia.uplot_css() if interactive else "")
     s = data.signals
-    duration = data.meta("duration_s", float(s.t_s[-1]) if s.t_s.size else 0.0)
+    duration = data.meta("duration_s", s.duration_s)
     pieces = f"in {esc(data.meta('pieces'))} pieces · " if data.meta("pieces") else ""
     sub = (
         f"{esc(data.log_path.name)} · {esc(duration)} s · "

@@ -42,8 +42,8 @@ def joints_section(data: ReportInput) -> str:
 
 def summary_section(data: ReportInput) -> str:
     s = data.signals
-    t = s.t_s
-    duration = data.meta("duration_s", float(t[-1]) if t.size else 0.0)
+    t = data.t_s
+    duration = data.meta("duration_s", s.duration_s)
     rate = data.meta("rate_hz")
     if rate is None and t.size > 1:
         rate = (t.size - 1) / float(t[-1] - t[0]) if t[-1] > t[0] else None

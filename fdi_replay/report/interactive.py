@@ -361,7 +361,7 @@ def _signal_group(
 ) -> dict[str, Any] | None:
     if values is None:
         return None
-    t = data.signals.t_s
+    t = data.t_s
     segs = _segments(data, t.shape[0])
     charts = []
     every = minmax_indices_columns(values, COLUMNS)  # each joint's, in one pass

@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from fdi_replay import naming
 from fdi_replay.errors import UsageError
 from fdi_replay.results import SchemeOutcome, Truth
@@ -53,6 +56,18 @@ class ReportInput:
     warnings: list[str] = field(default_factory=list)
     #: per scheme, the HTML's drawing of series the analysis has already let go
     drawn: Mapping[str, SchemeDrawing] = field(default_factory=dict)
+    #: :attr:`t_s` once made, with the signals it was made of
+    _times: tuple[Signals, NDArray[np.float64]] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
+
+    @property
+    def t_s(self) -> NDArray[np.float64]:
+        """The signals' sample times [s] (:attr:`Signals.t_s`), made once for all the
+        report's charts and tables (an hour's is 29 MB)."""
+        if self._times is None or self._times[0] is not self.signals:
+            self._times = (self.signals, self.signals.t_s)
+        return self._times[1]
 
     @property
     def stem(self) -> str:

@@ -41,11 +41,9 @@ WARN_COLOR = "#E69F00"
 
 def time_range(data: ReportInput) -> tuple[float, float]:
     """The log's time range [s]: the x-range of every time-series figure."""
-    t_ns = data.signals.t_ns
-    if not t_ns.shape[0]:
+    if not data.signals.n_samples:
         return (0.0, 1.0)
-    # the ends of Signals.t_s, without building the whole array
-    lo, hi = 0.0, float(np.float64(t_ns[-1] - t_ns[0]) * 1e-9)
+    lo, hi = 0.0, data.signals.duration_s  # the ends of Signals.t_s, without making it
     return (lo, hi if hi > lo else lo + 1.0)
 
 
