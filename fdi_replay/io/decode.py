@@ -123,7 +123,12 @@ class _Rows:
         nj = len(names)
         if nj > b.joints or self.cap > b.samples or self.cap * nj > b.cells:
             return False  # _assemble refuses what is really over, with its message
-        cap = self.cap
+        self._allocate(names)
+        return True
+
+    def _allocate(self, names: tuple[str, ...]) -> None:
+        """Arrays of ``cap`` rows for the joints ``names``, none of their values had yet."""
+        cap, nj = self.cap, len(names)
         self.names = names
         self.seq = np.empty(cap, np.int64)
         self.log_ns = np.empty(cap, np.int64)
@@ -131,7 +136,6 @@ class _Rows:
         kept = [f for k, f in enumerate(FIELDS) if self.keep[k]]
         self.values = {f: np.empty((cap, nj)) for f in kept}
         self.has = {f: np.zeros((cap, nj), bool) for f in kept}
-        return True
 
     def append(self, p: _Part) -> None:
         """Take part ``p``: into the arrays where it fits them, else as a part."""
@@ -140,26 +144,31 @@ class _Rows:
             if self.names is None and not self._open(p.names):
                 self.cap = 0
             elif p.names == self.names and self.n + m <= self.cap:
-                self._write(p, m)
+                self._write(p)
                 return
             self._spill()
         self.parts.append(p)
 
-    def _write(self, p: _Part, m: int) -> None:
+    def _write(self, p: _Part, at: slice | NDArray[np.int64] = slice(None)) -> None:
+        """Part ``p`` as the next rows, its values in the columns ``at`` of the arrays'
+        joints (a slice: in their order); NaN and not had where it has none."""
+        m = int(p.seq.shape[0])
         sl = slice(self.n, self.n + m)
         self.seq[sl] = p.seq
         self.log_ns[sl] = p.log_ns
         self.header_ns[sl] = p.header_ns
-        nj = len(p.names)
+        nj = len(self.names or ())
         for k, f in enumerate(FIELDS):
             if not self.keep[k]:
                 continue
             v = p.values[k]
-            if v.shape[1] == nj:
-                self.values[f][sl] = v
-                self.has[f][sl] = True
-            else:  # (the decoders give a field all the names' values or none)
+            # in the usual log every message names every joint in one order: a block
+            # copy, no row set twice; else the rows are NaN before the values go in
+            if not (isinstance(at, slice) and v.shape[1] == nj):
                 self.values[f][sl] = np.nan
+            if v.shape[1] and p.names:
+                self.values[f][sl, at] = v
+                self.has[f][sl, at] = True if p.has is None else p.has[k]
         self.n += m
         if p.fast:
             self.n_fast += m
@@ -185,16 +194,28 @@ class _Rows:
             arr.n_fast += self.n_fast_spilled
             arr.n_generic = arr.n - arr.n_fast
             return arr
-        n, names = self.n, self.names
-        where = f"{self.tally.where}: topic {printable(topic)!r}"
-        self.tally.check("samples", n, where)
-        self.tally.check("cells", n * len(names), where)
+        _check_size(self.tally, topic, self.n, len(self.names))
+        return self._ordered(topic)
+
+    def _ordered(self, topic: str) -> JointStateArrays:
+        """The rows written, sorted by (log time, arrival)."""
+        n, names = self.n, self.names or ()
         return _in_order(
             topic, self.seq[:n], self.log_ns[:n], self.header_ns[:n], names,
             {f: v[:n] for f, v in self.values.items()},
             {f: h[:n] for f, h in self.has.items()},
             self.n_fast,
         )  # fmt: skip
+
+
+def _where(tally: Tally, topic: str) -> str:
+    return f"{tally.where}: topic {printable(topic)!r}"
+
+
+def _check_size(tally: Tally, topic: str, total: int, nj: int) -> None:
+    """Refuse a topic of ``total`` messages of ``nj`` joints over the budgets."""
+    tally.check("samples", total, _where(tally, topic))
+    tally.check("cells", total * nj, _where(tally, topic))
 
 
 def load_joint_states(
@@ -488,9 +509,10 @@ _STAMP_MAX_S = 9.2e9  # seconds: int64 nanoseconds end near 2262
 def _assemble(
     topic: str, parts: list[_Part], tally: Tally, keep: tuple[bool, ...]
 ) -> JointStateArrays:
+    """``parts`` joined in their order, on the union of their joint names (in order of
+    first appearance): NaN where a message has no value."""
     names: list[str] = []
     index: dict[str, int] = {}
-    where = f"{tally.where}: topic {printable(topic)!r}"
     joints_max = tally.budgets.joints
     for p in parts:
         for nm in p.names:
@@ -498,47 +520,19 @@ def _assemble(
                 index[nm] = len(names)
                 names.append(nm)
                 if len(names) > joints_max:
-                    tally.check("joints", len(names), where)
+                    tally.check("joints", len(names), _where(tally, topic))
     total = sum(int(p.seq.shape[0]) for p in parts)
     nj = len(names)
-    tally.check("samples", total, where)
-    tally.check("cells", total * nj, where)
-    seq = np.empty(total, np.int64)
-    log_ns = np.empty(total, np.int64)
-    header_ns = np.empty(total, np.int64)
-    kept = [(k, f) for k, f in enumerate(FIELDS) if keep[k]]
-    # NaN where a message has no value: the rows of a part that does not fill all of
-    # them are set to NaN before its values go in (in the usual log every message names
-    # every joint in one order, and no row is filled twice)
-    values = {f: np.empty((total, nj)) for _, f in kept}
-    has = {f: np.zeros((total, nj), bool) for _, f in kept}
-    row = 0
-    n_fast = 0
+    _check_size(tally, topic, total, nj)
+    rows = _Rows(total, keep, tally)
+    rows._allocate(tuple(names))
     parts.reverse()  # taken from the end, each part let go once copied: no second copy held
     while parts:
         p = parts.pop()
-        m = int(p.seq.shape[0])
-        sl = slice(row, row + m)
-        seq[sl] = p.seq
-        log_ns[sl] = p.log_ns
-        header_ns[sl] = p.header_ns
         cols = [index[nm] for nm in p.names]
         # the union's own order (the usual case): a block copy, not a scatter by column
-        at: slice | NDArray[np.int64] = (
-            slice(None) if cols == list(range(nj)) else np.array(cols, np.int64)
-        )
-        for k, f in kept:
-            v = p.values[k]
-            whole = isinstance(at, slice) and v.shape[1] == nj
-            if not whole:
-                values[f][sl] = np.nan
-            if v.shape[1] and cols:
-                values[f][sl, at] = v
-                has[f][sl, at] = True if p.has is None else p.has[k]
-        if p.fast:
-            n_fast += m
-        row += m
-    return _in_order(topic, seq, log_ns, header_ns, tuple(names), values, has, n_fast)
+        rows._write(p, slice(None) if cols == list(range(nj)) else np.array(cols, np.int64))
+    return rows._ordered(topic)
 
 
 def _in_order(  # noqa: PLR0917
