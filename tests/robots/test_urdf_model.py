@@ -171,6 +171,31 @@ def test_compiled_kernel_matches_numpy_reference(panda9) -> None:  # type: ignor
     np.testing.assert_array_equal(panda9.Y_alpha(q, qd), Ya)
 
 
+def test_each_sample_is_computed_as_alone(panda9) -> None:  # type: ignore[no-untyped-def]
+    """The kernel runs samples side by side (``_LANES`` at a time, the last group short):
+    every sample's regressors, packed entries, momentum and α are those of that sample
+    computed alone, to the bit (the same operations, only interleaved)."""
+    from fdi_replay.robots.urdf.kernel import _LANES
+
+    N = 2 * _LANES + 5
+    q, qd, _ = _states(9, N, 11)
+    qd[::3, 2] = 0.0  # sign q̇ = 0 (F_c) and -0.0 beside nonzero samples
+    qd[1::4, 7] = -0.0
+    rng = np.random.default_rng(12)
+    entries = tuple(
+        tuple(np.nonzero(rng.random((9, w)) < 0.5))
+        for w in (len(panda9._p.cols), len(panda9._a.cols))
+    )
+    together = (*panda9.regressors(q, qd), *panda9.packed_regressors(q, qd, *entries),
+                panda9.momentum(q, qd), panda9.alpha(q, qd))  # fmt: skip
+    for s in (0, 1, _LANES - 1, _LANES, N - 1):
+        one = (q[s : s + 1], qd[s : s + 1])
+        alone = (*panda9.regressors(*one), *panda9.packed_regressors(*one, *entries),
+                 panda9.momentum(*one), panda9.alpha(*one))  # fmt: skip
+        for a, b in zip(together, alone, strict=True):
+            assert a[s].tobytes() == b[0].tobytes()
+
+
 def test_any_entries_asked_are_the_whole_regressors_entries(panda9) -> None:  # type: ignore[no-untyped-def]
     """The kernel computes only the (joint, link) blocks whose entries are asked for and
     writes each entry where it goes: any subset of entries, in any order, is the whole
