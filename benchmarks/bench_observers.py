@@ -72,6 +72,7 @@ def split_timing(
     )
     t_reg = t_core = 0.0
     p_entries, a_entries = lay.p_entries, lay.a_entries  # packed as run_observer reads them
+    index = lay.kernel_index
     for a in range(0, N, block):
         b = min(a + block, N)
         c0 = time.thread_time()
@@ -83,7 +84,7 @@ def split_timing(
         c1 = time.thread_time()
         observer_kernel(
             t[a:b], u[a:b], Ya, Yp, D, K, lay.gamma, lay.lo, lay.hi,
-            lay.a_ptr, lay.a_par, lay.p_ptr, lay.p_par,
+            *index,
             True, True, lay.coupled, a == 0, integ, r, g, theta, tprev, r_out[a:b], th_out,
             True, a, 1,
         )  # fmt: skip

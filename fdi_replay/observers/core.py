@@ -234,11 +234,7 @@ def _compiled_run(
     separate = _separate(layout)
 
     p_entries, a_entries = layout.p_entries, layout.a_entries  # what the kernel reads
-    # the kernel's index arrays unsigned: an index that cannot be negative needs no
-    # wrap-around (a compare and an add per read); a 7-joint sample is 40 % quicker
-    a_ptr, a_par, p_ptr, p_par = (
-        x.astype(np.uint64) for x in (layout.a_ptr, layout.a_par, layout.p_ptr, layout.p_par)
-    )
+    a_ptr, a_par, p_ptr, p_par = layout.kernel_index
 
     def inputs(s0: int, a: int, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Y_p, Y_α and D of samples a..b−1 (of the segment starting at s0), packed."""
