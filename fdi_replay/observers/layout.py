@@ -66,8 +66,12 @@ class Layout:
     def kernel_index(self) -> tuple[NDArray[np.uint64], ...]:
         """``a_ptr``, ``a_par``, ``p_ptr``, ``p_par`` as the observer kernel takes them:
         unsigned, so an index read from them needs no wrap-around check (a compare and
-        an add per read; a 7-joint arm's sample is 40 % quicker)."""
-        return tuple(x.astype(np.uint64) for x in (self.a_ptr, self.a_par, self.p_ptr, self.p_par))
+        an add per read; a 7-joint arm's sample is 40 % quicker). A negative entry, which
+        would wrap to an index far past the arrays, is refused."""
+        arrays = (self.a_ptr, self.a_par, self.p_ptr, self.p_par)
+        if any(x.size and int(x.min()) < 0 for x in arrays):
+            raise ValueError(f"{self.scheme} layout: negative parameter index")
+        return tuple(x.astype(np.uint64) for x in arrays)
 
     @property
     def p_entries(self) -> Entries:

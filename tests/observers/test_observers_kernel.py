@@ -618,3 +618,20 @@ def test_ctrl_c_in_a_block_the_caller_makes_stops_at_once(
         run_observer(model, t, q, qd, u, scheme="adapt-detect", block_size=100, progress=Meter())  # type: ignore[arg-type]
     assert pressed and after == []
     assert _helper_threads() == []
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_the_kernels_index_arrays_are_the_layouts_unsigned(scheme: Scheme) -> None:
+    """The kernel reads its index arrays unsigned (no wrap-around code per read): the
+    same values as the layout's; a negative entry, which would wrap to an index far past
+    the arrays, is refused instead."""
+    import dataclasses
+
+    lay = build_layout(GEARED, scheme, ObserverSettings())
+    index = lay.kernel_index
+    for got, want in zip(index, (lay.a_ptr, lay.a_par, lay.p_ptr, lay.p_par), strict=True):
+        assert got.dtype == np.uint64
+        np.testing.assert_array_equal(got.astype(np.int64), want)
+    bad = dataclasses.replace(lay, a_par=np.concatenate([lay.a_par[:-1], [-1]]))
+    with pytest.raises(ValueError, match="negative"):
+        _ = bad.kernel_index
