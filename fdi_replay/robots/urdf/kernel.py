@@ -47,21 +47,6 @@ def _to_frame(  # noqa: PLR0917
 
 
 @njit(cache=True, inline="always")
-def _to_frame_one(  # noqa: PLR0917
-    R: np.ndarray, p: np.ndarray, k: int, m: np.ndarray, out: np.ndarray, nb: int
-) -> None:
-    # :func:`_to_frame` of one world motion vector m (6,), the same for every sample
-    wx, wy, wz, m3, m4, m5 = m[0], m[1], m[2], m[3], m[4], m[5]
-    for j in range(nb):
-        nx = m3 + wy * p[k, 2, j] - wz * p[k, 1, j]
-        ny = m4 + wz * p[k, 0, j] - wx * p[k, 2, j]
-        nz = m5 + wx * p[k, 1, j] - wy * p[k, 0, j]
-        for a in range(3):
-            out[a, j] = R[k, 0, a, j] * wx + R[k, 1, a, j] * wy + R[k, 2, a, j] * wz
-            out[3 + a, j] = R[k, 0, a, j] * nx + R[k, 1, a, j] * ny + R[k, 2, a, j] * nz
-
-
-@njit(cache=True, inline="always")
 def _coefficients(u: np.ndarray, w: np.ndarray, out: np.ndarray, nb: int) -> None:
     # out[0:10, j] = the coefficients of uᵀ𝕀(φ)w of sample j (φ = m, mc, I_o upper triangle)
     for j in range(nb):
@@ -238,10 +223,11 @@ def regressor_kernel(  # noqa: PLR0917
     Bp = np.zeros((n, 12 * n, L) if dot else (0, 0, L))
     Ba = np.zeros((n, 12 * n, L) if dot else (0, 0, L))
     acc = np.empty(L)
-    ag = np.zeros(6)
-    ag[3] = -gravity[0]
-    ag[4] = -gravity[1]
-    ag[5] = -gravity[2]
+    ag = np.zeros((6, L))  # the base's acceleration −g, the same in every lane
+    for j in range(L):
+        ag[3, j] = -gravity[0]
+        ag[4, j] = -gravity[1]
+        ag[5, j] = -gravity[2]
     vk = np.empty((6, L))
     agk = np.empty((6, L))
     Sik = np.empty((6, L))
@@ -273,7 +259,7 @@ def regressor_kernel(  # noqa: PLR0917
             Ba[:, :, :] = 0.0
             for k in range(n):
                 _to_frame(R, p, k, v[k], vk, nb)
-                _to_frame_one(R, p, k, ag, agk, nb)
+                _to_frame(R, p, k, ag, agk, nb)
                 o = 10 * k
                 i = k
                 while i >= 0:
@@ -321,7 +307,7 @@ def regressor_kernel(  # noqa: PLR0917
             if not link_read[k]:
                 continue
             _to_frame(R, p, k, v[k], vk, nb)
-            _to_frame_one(R, p, k, ag, agk, nb)
+            _to_frame(R, p, k, ag, agk, nb)
             o = 10 * k
             i = k
             while i >= 0:
