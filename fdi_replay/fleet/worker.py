@@ -230,7 +230,7 @@ def _analyse(task: LogTask) -> dict[str, Any]:
             "robot": result.robot,
             "joints": list(s.joint_names),
             "n_samples": n,
-            "duration_s": float(s.t_s[-1]) if n else 0.0,
+            "duration_s": s.duration_s,
             "start_ns": int(s.t_ns[0]) if n else None,
             "quality": quality,
             "quality_problems": sum(1 for q in s.quality if q.kind not in INFO_KINDS),
